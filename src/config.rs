@@ -1,0 +1,340 @@
+//! Mission configuration: planet, vehicle, discretisation, solver, search, tightness and
+//! checker settings, and the request limits.
+//!
+//! Configuration is TOML with `deny_unknown_fields` everywhere, so a typo in a key is an error
+//! rather than a silently ignored setting. The shipped `config/default.toml` is compiled into
+//! the binary and *is* [`Config::default`], which keeps the file and the code from drifting.
+//! [`Config::validate`] runs at every load and names the offending key with the rule it broke.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// The shipped default configuration, reproducing `shared/reference/problem.md`.
+pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+
+/// A configuration that could not be loaded or is invalid.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {source}")]
+    Io {
+        /// Path that was read.
+        path: String,
+        /// Underlying error.
+        source: std::io::Error,
+    },
+    /// The TOML did not parse or did not match the schema (unknown key, wrong type, missing key).
+    #[error("invalid config: {0}")]
+    Parse(String),
+    /// A key has a value outside its allowed range.
+    #[error("invalid config: `{key}` {rule}")]
+    Invalid {
+        /// Dotted key, e.g. `vehicle.throttle_min`.
+        key: &'static str,
+        /// The rule the value broke.
+        rule: String,
+    },
+}
+
+/// Whole tpdg configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Planet and landing frame.
+    pub planet: PlanetConfig,
+    /// Lander vehicle.
+    pub vehicle: VehicleConfig,
+    /// Time discretisation.
+    pub discretisation: DiscretisationConfig,
+    /// Clarabel settings for one fixed-tf solve.
+    pub solver: SolverConfig,
+    /// Free-final-time search.
+    pub search: SearchConfig,
+    /// Tight-constraint extraction.
+    pub tightness: TightnessConfig,
+    /// Full-problem checker tolerances.
+    pub checker: CheckerConfig,
+    /// Limits on request parameters.
+    pub limits: LimitsConfig,
+}
+
+/// Planet and landing frame (origin at the target, z up).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanetConfig {
+    /// Human-readable name, reported only.
+    pub name: String,
+    /// Gravity vector in the landing frame, m/s^2.
+    pub gravity_mps2: [f64; 3],
+    /// Sidereal rotation period, s.
+    pub rotation_period_s: f64,
+    /// Latitude of the landing site, degrees.
+    pub latitude_deg: f64,
+}
+
+/// Lander vehicle constants.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    /// Dry mass, kg.
+    pub dry_mass_kg: f64,
+    /// Wet (initial) mass, kg.
+    pub wet_mass_kg: f64,
+    /// Specific impulse, s.
+    pub isp_s: f64,
+    /// Standard gravity used with Isp, m/s^2.
+    pub g0_mps2: f64,
+    /// Number of engines.
+    pub engines: u32,
+    /// Maximum thrust of one engine, N.
+    pub thrust_per_engine_n: f64,
+    /// Minimum throttle fraction.
+    pub throttle_min: f64,
+    /// Maximum throttle fraction.
+    pub throttle_max: f64,
+    /// Maximum speed, m/s.
+    pub v_max_mps: f64,
+}
+
+/// Time discretisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiscretisationConfig {
+    /// Number of nodes N (N - 1 intervals).
+    pub nodes: usize,
+}
+
+/// Clarabel settings for one fixed-final-time SOCP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Wall-clock limit of one solve, s.
+    pub time_limit_s: f64,
+    /// Interior-point iteration limit.
+    pub max_iter: u32,
+    /// Absolute duality-gap tolerance.
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance.
+    pub tol_gap_rel: f64,
+    /// Primal/dual feasibility tolerance.
+    pub tol_feas: f64,
+    /// Clarabel's Ruiz equilibration (on top of our physical variable scaling).
+    pub equilibrate: bool,
+}
+
+/// Free-final-time search settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchConfig {
+    /// Tolerance on the optimal final time, s.
+    pub tf_tol_s: f64,
+    /// Probes spent looking for a first feasible final time.
+    pub max_scan_solves: usize,
+    /// Cap on fixed-tf solves in one search.
+    pub max_solves: usize,
+}
+
+/// Tight-constraint extraction settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TightnessConfig {
+    /// Normalised slack at or below which a constraint counts as tight.
+    pub slack_tol: f64,
+}
+
+/// Worst violations the full-problem checker accepts, physical units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckerConfig {
+    /// Thrust magnitude bounds, relative to the bound.
+    pub thrust_rel: f64,
+    /// Thrust tilt from vertical beyond the pointing angle, degrees.
+    pub tilt_deg: f64,
+    /// Glideslope facet violation, m.
+    pub glideslope_m: f64,
+    /// Speed over v_max, m/s.
+    pub velocity_mps: f64,
+    /// Final mass below dry mass, kg.
+    pub dry_mass_kg: f64,
+    /// Boundary position error, m.
+    pub boundary_position_m: f64,
+    /// Boundary velocity error, m/s.
+    pub boundary_velocity_mps: f64,
+    /// Initial mass error, kg.
+    pub boundary_mass_kg: f64,
+    /// Discrete dynamics residual in position, m.
+    pub dynamics_position_m: f64,
+    /// Discrete dynamics residual in velocity, m/s.
+    pub dynamics_velocity_mps: f64,
+    /// Discrete dynamics residual in mass, kg.
+    pub dynamics_mass_kg: f64,
+}
+
+/// Limits on request parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Largest accepted |r0|, m.
+    pub r0_max_m: f64,
+    /// Largest accepted |v0|, m/s.
+    pub v0_max_mps: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config::from_toml_str(DEFAULT_TOML).expect("shipped config/default.toml is valid")
+    }
+}
+
+fn positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid { key, rule: format!("must be finite and > 0 (got {v})") })
+    }
+}
+
+fn finite(key: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid { key, rule: format!("must be finite (got {v})") })
+    }
+}
+
+impl Config {
+    /// Parses and validates a TOML document.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(one_line(text, &e)))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads, parses and validates a TOML file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Io { path: path.display().to_string(), source })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Checks every value against its rule; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let p = &self.planet;
+        for g in p.gravity_mps2 {
+            finite("planet.gravity_mps2", g)?;
+        }
+        positive("planet.rotation_period_s", p.rotation_period_s)?;
+        finite("planet.latitude_deg", p.latitude_deg)?;
+        if p.latitude_deg.abs() > 90.0 {
+            return Err(ConfigError::Invalid {
+                key: "planet.latitude_deg",
+                rule: format!("must be within [-90, 90] (got {})", p.latitude_deg),
+            });
+        }
+
+        let v = &self.vehicle;
+        positive("vehicle.dry_mass_kg", v.dry_mass_kg)?;
+        positive("vehicle.wet_mass_kg", v.wet_mass_kg)?;
+        if v.wet_mass_kg <= v.dry_mass_kg {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.wet_mass_kg",
+                rule: format!("must exceed vehicle.dry_mass_kg ({})", v.dry_mass_kg),
+            });
+        }
+        positive("vehicle.isp_s", v.isp_s)?;
+        positive("vehicle.g0_mps2", v.g0_mps2)?;
+        if v.engines == 0 {
+            return Err(ConfigError::Invalid { key: "vehicle.engines", rule: "must be >= 1".into() });
+        }
+        positive("vehicle.thrust_per_engine_n", v.thrust_per_engine_n)?;
+        positive("vehicle.throttle_min", v.throttle_min)?;
+        if !(v.throttle_max.is_finite() && v.throttle_max > v.throttle_min && v.throttle_max <= 1.0) {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.throttle_max",
+                rule: format!(
+                    "must satisfy throttle_min < throttle_max <= 1 (got {} with throttle_min {})",
+                    v.throttle_max, v.throttle_min
+                ),
+            });
+        }
+        // The LCvx mass linearisation z0(t) = ln(m_wet - alpha rho_max t) must exist up to
+        // tf_max = (m_wet - m_dry) / (alpha rho_min), i.e. (rho_max / rho_min)(m_wet - m_dry) < m_wet.
+        if v.throttle_max / v.throttle_min * (v.wet_mass_kg - v.dry_mass_kg) >= v.wet_mass_kg {
+            return Err(ConfigError::Invalid {
+                key: "vehicle.throttle_max",
+                rule: "must keep (throttle_max / throttle_min) * (wet - dry) < wet mass, or the LCvx \
+                       mass linearisation ln(m_wet - alpha rho_max t) is undefined before tf_max"
+                    .into(),
+            });
+        }
+        positive("vehicle.v_max_mps", v.v_max_mps)?;
+
+        let n = self.discretisation.nodes;
+        if !(3..=1000).contains(&n) {
+            return Err(ConfigError::Invalid {
+                key: "discretisation.nodes",
+                rule: format!("must be within [3, 1000] (got {n})"),
+            });
+        }
+
+        let s = &self.solver;
+        positive("solver.time_limit_s", s.time_limit_s)?;
+        if s.max_iter == 0 {
+            return Err(ConfigError::Invalid { key: "solver.max_iter", rule: "must be >= 1".into() });
+        }
+        positive("solver.tol_gap_abs", s.tol_gap_abs)?;
+        positive("solver.tol_gap_rel", s.tol_gap_rel)?;
+        positive("solver.tol_feas", s.tol_feas)?;
+
+        let q = &self.search;
+        positive("search.tf_tol_s", q.tf_tol_s)?;
+        if q.max_scan_solves < 2 {
+            return Err(ConfigError::Invalid {
+                key: "search.max_scan_solves",
+                rule: "must be >= 2".into(),
+            });
+        }
+        if q.max_solves < q.max_scan_solves {
+            return Err(ConfigError::Invalid {
+                key: "search.max_solves",
+                rule: format!("must be >= search.max_scan_solves ({})", q.max_scan_solves),
+            });
+        }
+
+        positive("tightness.slack_tol", self.tightness.slack_tol)?;
+
+        let c = &self.checker;
+        for (key, val) in [
+            ("checker.thrust_rel", c.thrust_rel),
+            ("checker.tilt_deg", c.tilt_deg),
+            ("checker.glideslope_m", c.glideslope_m),
+            ("checker.velocity_mps", c.velocity_mps),
+            ("checker.dry_mass_kg", c.dry_mass_kg),
+            ("checker.boundary_position_m", c.boundary_position_m),
+            ("checker.boundary_velocity_mps", c.boundary_velocity_mps),
+            ("checker.boundary_mass_kg", c.boundary_mass_kg),
+            ("checker.dynamics_position_m", c.dynamics_position_m),
+            ("checker.dynamics_velocity_mps", c.dynamics_velocity_mps),
+            ("checker.dynamics_mass_kg", c.dynamics_mass_kg),
+        ] {
+            positive(key, val)?;
+        }
+
+        positive("limits.r0_max_m", self.limits.r0_max_m)?;
+        positive("limits.v0_max_mps", self.limits.v0_max_mps)?;
+        Ok(())
+    }
+}
+
+/// TOML errors are multi-line (they quote the source); the CLI wants one line.
+fn one_line(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
+            format!("line {line}: {msg}")
+        }
+        None => msg,
+    }
+}

@@ -1,0 +1,14 @@
+//! tpdg: transformer-accelerated powered descent guidance.
+//!
+//! Library first: the binary (`src/main.rs`) is a thin clap front end over these modules.
+//! - [`config`]: mission configuration (planet, vehicle, discretisation, solver settings).
+//! - [`problem`]: theta, the exact discretisation, the constraint catalogue, SOCP assembly.
+//! - [`solve`]: the fixed-final-time solve, the free-final-time search, the full-problem
+//!   checker and tightness extraction.
+
+pub mod config;
+pub mod problem;
+pub mod solve;
+
+pub use config::{Config, ConfigError};
+pub use problem::{Problem, Theta, ThetaError, ThetaSi};

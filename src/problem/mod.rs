@@ -1,0 +1,117 @@
+//! The LCvx Mars landing problem: parameters, exact discretisation, the constraint catalogue
+//! and SOCP assembly.
+//!
+//! [`Problem`] is everything a fixed-final-time solve needs that does not depend on tf: the
+//! vehicle and planet constants from the configuration combined with one validated theta.
+//! The per-tf pieces ([`Discretisation`], the assembled [`Socp`]) are built from it.
+
+pub mod assemble;
+pub mod catalogue;
+pub mod discretise;
+pub mod theta;
+
+pub use assemble::{Socp, VarLayout};
+pub use catalogue::{Catalogue, Family};
+pub use discretise::Discretisation;
+pub use theta::{Theta, ThetaError, ThetaSi};
+
+use nalgebra::Vector3;
+
+use crate::config::Config;
+
+/// One landing problem: configuration constants combined with a validated theta.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    /// The configuration it was built from (solver, checker and search settings live there).
+    pub config: Config,
+    /// The request parameters, SI and radians.
+    pub theta: ThetaSi,
+    /// Number of nodes N.
+    pub n: usize,
+    /// Gravity in the landing frame, m/s^2.
+    pub gravity: Vector3<f64>,
+    /// Planet angular velocity in the landing frame, rad/s.
+    pub omega: Vector3<f64>,
+    /// Wet (initial) mass, kg.
+    pub m_wet: f64,
+    /// Dry mass, kg.
+    pub m_dry: f64,
+    /// Mass-flow coefficient alpha = 1 / (Isp g0 cos phi), s/m.
+    pub alpha: f64,
+    /// Lower thrust bound rho_min = engines * throttle_min * T_max * cos phi, N.
+    pub rho_min: f64,
+    /// Upper thrust bound rho_max = engines * throttle_max * T_max * cos phi, N.
+    pub rho_max: f64,
+    /// Speed limit, m/s.
+    pub v_max: f64,
+    /// The four glideslope facet normals h with the constraint h . r <= 0.
+    pub glideslope_facets: [Vector3<f64>; 4],
+    /// cos of the pointing limit.
+    pub cos_pointing: f64,
+}
+
+impl Problem {
+    /// Combines a (validated) configuration with a validated theta.
+    pub fn new(config: &Config, theta: &ThetaSi) -> Self {
+        let p = &config.planet;
+        let v = &config.vehicle;
+        let lat = p.latitude_deg.to_radians();
+        let w = 2.0 * std::f64::consts::PI / p.rotation_period_s;
+        let cos_phi = theta.engine_angle.cos();
+        let t_max = f64::from(v.engines) * v.thrust_per_engine_n;
+        let (cg, sg) = (theta.glideslope.cos(), theta.glideslope.sin());
+        Problem {
+            config: config.clone(),
+            theta: *theta,
+            n: config.discretisation.nodes,
+            gravity: Vector3::from(p.gravity_mps2),
+            omega: Vector3::new(w * lat.cos(), 0.0, w * lat.sin()),
+            m_wet: v.wet_mass_kg,
+            m_dry: v.dry_mass_kg,
+            alpha: 1.0 / (v.isp_s * v.g0_mps2 * cos_phi),
+            rho_min: v.throttle_min * t_max * cos_phi,
+            rho_max: v.throttle_max * t_max * cos_phi,
+            v_max: v.v_max_mps,
+            glideslope_facets: [
+                Vector3::new(cg, 0.0, -sg),
+                Vector3::new(-cg, 0.0, -sg),
+                Vector3::new(0.0, cg, -sg),
+                Vector3::new(0.0, -cg, -sg),
+            ],
+            cos_pointing: theta.pointing.cos(),
+        }
+    }
+
+    /// The constraint catalogue of this problem's discretisation.
+    pub fn catalogue(&self) -> Catalogue {
+        Catalogue::new(self.n)
+    }
+
+    /// Final-time search bracket of problem.md:
+    /// tf_min = m_dry |v0| / rho_max, tf_max = (m_wet - m_dry) / (alpha rho_min).
+    ///
+    /// tf_max is rigorous (burning at least rho_min for longer exhausts the propellant);
+    /// tf_min is the reference's heuristic lower end and is only used as a search bound.
+    pub fn tf_bounds(&self) -> (f64, f64) {
+        let v0 = Vector3::from(self.theta.v0).norm();
+        let lo = self.m_dry * v0 / self.rho_max;
+        let hi = (self.m_wet - self.m_dry) / (self.alpha * self.rho_min);
+        (lo, hi)
+    }
+
+    /// Node times t_k = k tf / (N - 1), s.
+    pub fn node_times(&self, tf: f64) -> Vec<f64> {
+        let dt = tf / (self.n - 1) as f64;
+        (0..self.n).map(|k| k as f64 * dt).collect()
+    }
+
+    /// LCvx mass reference z0(t) = ln(m_wet - alpha rho_max t) (the lowest reachable log-mass).
+    pub fn z0(&self, t: f64) -> f64 {
+        (self.m_wet - self.alpha * self.rho_max * t).ln()
+    }
+
+    /// Upper log-mass bound ln(m_wet - alpha rho_min t) (the highest reachable log-mass).
+    pub fn z_upper(&self, t: f64) -> f64 {
+        (self.m_wet - self.alpha * self.rho_min * t).ln()
+    }
+}

@@ -1,0 +1,192 @@
+//! One fixed-final-time LCvx solve with Clarabel, with explicit status handling.
+//!
+//! `Solved` is accepted; `AlmostSolved` (reduced accuracy) only when the full-problem checker
+//! passes on the extracted trajectory; (almost) primal infeasible is a certified
+//! [`FixedOutcome::Infeasible`]; everything else (iteration or time limit, numerical trouble)
+//! is [`FixedOutcome::Failed`], which callers must not mistake for infeasibility.
+
+use std::time::Instant;
+
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus as Cs};
+use nalgebra::Vector3;
+
+use super::check::check;
+use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
+use super::tightness::{Primal, slacks, tight_indices};
+use crate::problem::assemble::{Socp, assemble};
+use crate::problem::Problem;
+
+/// Result of one fixed-tf solve.
+#[derive(Debug, Clone)]
+pub enum FixedOutcome {
+    /// An accepted optimum.
+    Optimal(Box<Solution>),
+    /// Certified infeasible (or rejected before solving by a rigorous bound).
+    Infeasible {
+        /// Why, in words.
+        reason: String,
+        /// Iterations spent (0 when no solve ran).
+        iterations: u32,
+    },
+    /// The solver stopped without a verdict (limits, numerical error, or an AlmostSolved
+    /// answer that failed the checker).
+    Failed {
+        /// Why, in words.
+        reason: String,
+    },
+}
+
+impl FixedOutcome {
+    /// The solution, if optimal.
+    pub fn solution(&self) -> Option<&Solution> {
+        match self {
+            FixedOutcome::Optimal(s) => Some(s),
+            _ => None,
+        }
+    }
+}
+
+/// Solves the full fixed-tf problem at `tf` seconds within `time_limit_s`.
+pub fn solve_fixed_tf(problem: &Problem, tf: f64, time_limit_s: f64) -> FixedOutcome {
+    solve_fixed_tf_kept(problem, tf, None, time_limit_s)
+}
+
+/// Solves the fixed-tf problem at `tf` keeping only the catalogue entries flagged in `keep`
+/// (all when `None`).
+pub fn solve_fixed_tf_kept(
+    problem: &Problem,
+    tf: f64,
+    keep: Option<&[bool]>,
+    time_limit_s: f64,
+) -> FixedOutcome {
+    let (_, tf_max) = problem.tf_bounds();
+    if !(tf.is_finite() && tf > 0.0) {
+        return FixedOutcome::Infeasible {
+            reason: format!("final time must be finite and > 0 s (got {tf})"),
+            iterations: 0,
+        };
+    }
+    if tf > tf_max {
+        return FixedOutcome::Infeasible {
+            reason: format!(
+                "tf = {tf:.3} s exceeds tf_max = {tf_max:.3} s: burning at least rho_min that long \
+                 uses more than the available propellant"
+            ),
+            iterations: 0,
+        };
+    }
+    let start = Instant::now();
+    let socp = assemble(problem, tf, keep);
+    solve_socp(problem, &socp, time_limit_s, start)
+}
+
+/// Runs Clarabel on an assembled problem and interprets its status. `start` is when the
+/// caller began (so setup counts in the reported solve time).
+pub fn solve_socp(problem: &Problem, socp: &Socp, time_limit_s: f64, start: Instant) -> FixedOutcome {
+    let sc = &problem.config.solver;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .time_limit(time_limit_s.max(1e-3))
+        .max_iter(sc.max_iter)
+        .tol_gap_abs(sc.tol_gap_abs)
+        .tol_gap_rel(sc.tol_gap_rel)
+        .tol_feas(sc.tol_feas)
+        .equilibrate_enable(sc.equilibrate)
+        .build()
+        .expect("validated solver settings");
+    let mut solver = match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {
+        Ok(s) => s,
+        Err(e) => return FixedOutcome::Failed { reason: format!("solver setup: {e}") },
+    };
+    solver.solve();
+    let sol = &solver.solution;
+    let iterations = sol.iterations;
+    let status = match sol.status {
+        Cs::Solved => SolverStatus::Solved,
+        Cs::AlmostSolved => SolverStatus::AlmostSolved,
+        Cs::PrimalInfeasible | Cs::AlmostPrimalInfeasible => {
+            return FixedOutcome::Infeasible {
+                reason: format!("fixed-tf problem at tf = {:.3} s is primal infeasible ({:?})", socp.tf, sol.status),
+                iterations,
+            };
+        }
+        other => {
+            return FixedOutcome::Failed {
+                reason: format!("solver stopped at tf = {:.3} s with status {other:?}", socp.tf),
+            };
+        }
+    };
+    let x = extract(socp, &sol.x);
+    let mut solution = build_solution(problem, &x, status);
+    solution.iterations = iterations;
+    solution.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
+    if status == SolverStatus::AlmostSolved && !solution.check.passed {
+        return FixedOutcome::Failed {
+            reason: format!(
+                "AlmostSolved at tf = {:.3} s but the full-problem check failed: {}",
+                socp.tf,
+                solution.check.failed.join(", ")
+            ),
+        };
+    }
+    FixedOutcome::Optimal(Box::new(solution))
+}
+
+/// Converts the scaled decision vector back to physical values.
+pub fn extract(socp: &Socp, x: &[f64]) -> Primal {
+    let l = &socp.layout;
+    let n = l.n;
+    let r = (0..n)
+        .map(|k| Vector3::new(x[l.r(k, 0)], x[l.r(k, 1)], x[l.r(k, 2)]) * l.r_s)
+        .collect();
+    let v = (0..n)
+        .map(|k| Vector3::new(x[l.v(k, 0)], x[l.v(k, 1)], x[l.v(k, 2)]) * l.v_s)
+        .collect();
+    let z = (0..n).map(|k| socp.z0[k] + l.z_s * x[l.dz(k)]).collect();
+    let u = (0..n - 1)
+        .map(|k| Vector3::new(x[l.u(k, 0)], x[l.u(k, 1)], x[l.u(k, 2)]) * l.a_s)
+        .collect();
+    let xi = (0..n - 1).map(|k| x[l.xi(k)] * l.a_s).collect();
+    Primal { tf: socp.tf, r, v, z, u, xi }
+}
+
+/// Builds the reported solution (trajectory, strategy, check) from physical values.
+pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> Solution {
+    let n = problem.n;
+    let mass: Vec<f64> = x.z.iter().map(|z| z.exp()).collect();
+    let trajectory = Trajectory {
+        t_s: problem.node_times(x.tf),
+        r_m: x.r.iter().map(|r| [r.x, r.y, r.z]).collect(),
+        v_mps: x.v.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        mass_kg: mass.clone(),
+        thrust_n: (0..n - 1)
+            .map(|k| {
+                let t = x.u[k] * mass[k];
+                [t.x, t.y, t.z]
+            })
+            .collect(),
+    };
+    let s = slacks(problem, x);
+    let tight = tight_indices(&s, problem.config.tightness.slack_tol);
+    let relaxation_gap = x
+        .u
+        .iter()
+        .zip(&x.xi)
+        .map(|(u, xi)| ((xi - u.norm()) / xi.abs().max(f64::MIN_POSITIVE)).abs())
+        .fold(0.0, f64::max);
+    let check = check(problem, &trajectory).expect("trajectory built with the problem's shape");
+    Solution {
+        solver_status: status,
+        tf_s: x.tf,
+        fuel_kg: problem.m_wet - mass[n - 1],
+        final_mass_kg: mass[n - 1],
+        trajectory,
+        strategy: StrategyReport { tight, predicted_tf_s: None },
+        relaxation_gap,
+        iterations: 0,
+        solve_time_ms: 0.0,
+        check,
+        slacks: s,
+        xi_mps2: x.xi.clone(),
+    }
+}

@@ -1,0 +1,295 @@
+//! Free-final-time search: the full LCvx baseline.
+//!
+//! Fuel as a function of tf is unimodal on its feasible interval (problem.md) and +infinity
+//! outside it. A pure golden-section search over [tf_min, tf_max] breaks when both of its
+//! first interior probes are infeasible (a narrow feasible window), and reports a feasible
+//! theta as infeasible. This search works in two phases:
+//!
+//! 1. **Bracket.** Probe the two golden-section points first (a feasible one is the start
+//!    golden section would have used anyway), then ever finer dyadic grids of
+//!    [tf_min, tf_max] until a feasible final time is found, at most
+//!    `search.max_scan_solves` probes. The best probe and its probed neighbours (or the ends
+//!    of the interval) bracket the minimum: by unimodality it lies between them.
+//! 2. **Minimise.** Brent's bounded minimisation (parabolic steps with golden-section
+//!    safeguards, as in `scipy.optimize.fminbound`) inside that bracket to `search.tf_tol_s`.
+//!    Infeasible and failed probes count as +infinity; a parabolic step is only tried when the
+//!    three points it interpolates are finite, so a failed probe costs a golden step, not the
+//!    search.
+//!
+//! Only certified infeasibility of every probe is reported as infeasible; a scan whose
+//! probes failed numerically is reported as a failure.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::fixed::{FixedOutcome, solve_fixed_tf};
+use super::solution::Solution;
+use crate::problem::Problem;
+
+/// One probed final time.
+#[derive(Debug, Clone, Serialize)]
+pub struct Probe {
+    /// Final time, s.
+    pub tf_s: f64,
+    /// Fuel at this tf, kg (None when infeasible or failed).
+    pub fuel_kg: Option<f64>,
+    /// `optimal`, `infeasible` or `failed`.
+    pub outcome: &'static str,
+}
+
+/// Why the search ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchStop {
+    /// The minimiser bracket shrank to the tolerance.
+    Converged,
+    /// `search.max_solves` was reached; the best probe is returned.
+    MaxSolves,
+    /// The caller's deadline passed.
+    Deadline,
+}
+
+/// Outcome of a free-final-time search.
+#[derive(Debug, Clone)]
+pub enum SearchOutcome {
+    /// The fuel-optimal final time and its solution.
+    Optimal {
+        /// Best solution found.
+        solution: Box<Solution>,
+        /// Why the search stopped.
+        stop: SearchStop,
+    },
+    /// No feasible final time exists in the searched range.
+    Infeasible {
+        /// Why, in words.
+        reason: String,
+    },
+    /// The search could not decide (solver failures or the deadline).
+    Failed {
+        /// Why, in words.
+        reason: String,
+    },
+}
+
+/// A finished search: outcome plus what it cost.
+#[derive(Debug, Clone)]
+pub struct SearchResult {
+    /// The outcome.
+    pub outcome: SearchOutcome,
+    /// Number of fixed-tf solves (every probe, including infeasible ones).
+    pub solves: usize,
+    /// Every probe, in order.
+    pub probes: Vec<Probe>,
+}
+
+struct Searcher<'a> {
+    problem: &'a Problem,
+    deadline: Option<Instant>,
+    probes: Vec<Probe>,
+    best: Option<Box<Solution>>,
+    failures: usize,
+    stop: Option<SearchStop>,
+}
+
+impl Searcher<'_> {
+    fn out_of_budget(&mut self) -> bool {
+        if self.probes.len() >= self.problem.config.search.max_solves {
+            self.stop = Some(SearchStop::MaxSolves);
+        }
+        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            self.stop = Some(SearchStop::Deadline);
+        }
+        self.stop.is_some()
+    }
+
+    /// Fuel at `tf`, +infinity when infeasible or failed.
+    fn eval(&mut self, tf: f64) -> f64 {
+        let mut limit = self.problem.config.solver.time_limit_s;
+        if let Some(d) = self.deadline {
+            limit = limit.min(d.saturating_duration_since(Instant::now()).as_secs_f64());
+        }
+        let outcome = solve_fixed_tf(self.problem, tf, limit);
+        let (fuel, label) = match outcome {
+            FixedOutcome::Optimal(sol) => {
+                let f = sol.fuel_kg;
+                if self.best.as_ref().is_none_or(|b| f < b.fuel_kg) {
+                    self.best = Some(sol);
+                }
+                (Some(f), "optimal")
+            }
+            FixedOutcome::Infeasible { .. } => (None, "infeasible"),
+            FixedOutcome::Failed { .. } => {
+                self.failures += 1;
+                (None, "failed")
+            }
+        };
+        self.probes.push(Probe { tf_s: tf, fuel_kg: fuel, outcome: label });
+        fuel.unwrap_or(f64::INFINITY)
+    }
+
+    fn probed_near(&self, tf: f64, eps: f64) -> bool {
+        self.probes.iter().any(|p| (p.tf_s - tf).abs() < eps)
+    }
+
+    /// Phase 1: find a feasible tf. Returns false when none was found.
+    fn scan(&mut self, lo: f64, hi: f64) -> bool {
+        const INV_PHI: f64 = 0.618_033_988_749_894_8;
+        let budget = self.problem.config.search.max_scan_solves;
+        let w = hi - lo;
+        for tf in [hi - INV_PHI * w, lo + INV_PHI * w] {
+            if self.out_of_budget() {
+                return false;
+            }
+            if self.eval(tf).is_finite() {
+                return true;
+            }
+        }
+        let mut level = 1u32;
+        while self.probes.len() < budget {
+            let parts = 1u64 << level;
+            let spacing = w / parts as f64;
+            for j in (1..parts).step_by(2) {
+                let tf = lo + w * j as f64 / parts as f64;
+                if self.probed_near(tf, 0.25 * spacing) {
+                    continue;
+                }
+                if self.probes.len() >= budget || self.out_of_budget() {
+                    return false;
+                }
+                if self.eval(tf).is_finite() {
+                    return true;
+                }
+            }
+            level += 1;
+        }
+        false
+    }
+
+    /// Phase 2: Brent's bounded minimisation on (a, b) from the feasible point x.
+    fn brent(&mut self, mut a: f64, mut b: f64, x0: f64, f0: f64, tol: f64) {
+        const CGOLD: f64 = 0.381_966_011_250_105_1;
+        let (mut x, mut w, mut v) = (x0, x0, x0);
+        let (mut fx, mut fw, mut fv) = (f0, f0, f0);
+        let (mut d, mut e) = (0.0f64, 0.0f64);
+        let tol1 = 0.5 * tol;
+        loop {
+            let xm = 0.5 * (a + b);
+            let tol2 = 2.0 * tol1;
+            if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+                self.stop = Some(SearchStop::Converged);
+                return;
+            }
+            if self.out_of_budget() {
+                return;
+            }
+            let mut golden = true;
+            if e.abs() > tol1 && fx.is_finite() && fw.is_finite() && fv.is_finite() {
+                let r = (x - w) * (fx - fv);
+                let mut q = (x - v) * (fx - fw);
+                let mut p = (x - v) * q - (x - w) * r;
+                q = 2.0 * (q - r);
+                if q > 0.0 {
+                    p = -p;
+                }
+                q = q.abs();
+                let etemp = e;
+                if p.abs() < (0.5 * q * etemp).abs() && p > q * (a - x) && p < q * (b - x) {
+                    e = d;
+                    d = p / q;
+                    let u = x + d;
+                    if u - a < tol2 || b - u < tol2 {
+                        d = tol1.copysign(xm - x);
+                    }
+                    golden = false;
+                }
+            }
+            if golden {
+                e = if x >= xm { a - x } else { b - x };
+                d = CGOLD * e;
+            }
+            let u = if d.abs() >= tol1 { x + d } else { x + tol1.copysign(d) };
+            let fu = self.eval(u);
+            if fu <= fx {
+                if u >= x {
+                    a = x;
+                } else {
+                    b = x;
+                }
+                (v, fv, w, fw, x, fx) = (w, fw, x, fx, u, fu);
+            } else {
+                if u < x {
+                    a = u;
+                } else {
+                    b = u;
+                }
+                if fu <= fw || w == x {
+                    (v, fv, w, fw) = (w, fw, u, fu);
+                } else if fu <= fv || v == x || v == w {
+                    (v, fv) = (u, fu);
+                }
+            }
+        }
+    }
+}
+
+/// Searches the fuel-optimal final time of `problem` over [tf_min, tf_max], stopping early
+/// at `deadline` if one is given.
+pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
+    let (lo, hi) = problem.tf_bounds();
+    let mut s = Searcher { problem, deadline, probes: Vec::new(), best: None, failures: 0, stop: None };
+    if !(lo < hi) {
+        return SearchResult {
+            outcome: SearchOutcome::Infeasible {
+                reason: format!(
+                    "tf_min = {lo:.3} s (stopping |v0| at full thrust) is not below tf_max = {hi:.3} s \
+                     (propellant at minimum throttle)"
+                ),
+            },
+            solves: 0,
+            probes: Vec::new(),
+        };
+    }
+    let found = s.scan(lo, hi);
+    if !found {
+        let n = s.probes.len();
+        let outcome = if s.stop == Some(SearchStop::Deadline) {
+            SearchOutcome::Failed { reason: format!("deadline passed after {n} probes without a feasible tf") }
+        } else if s.failures > 0 {
+            SearchOutcome::Failed {
+                reason: format!(
+                    "no feasible tf among {n} probes of [{lo:.3}, {hi:.3}] s, but {} probes failed \
+                     numerically, so infeasibility is not certified",
+                    s.failures
+                ),
+            }
+        } else {
+            let finest = s
+                .probes
+                .iter()
+                .map(|p| p.tf_s)
+                .chain([lo, hi])
+                .collect::<Vec<_>>();
+            let mut sorted = finest;
+            sorted.sort_by(f64::total_cmp);
+            let gap = sorted.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+            SearchOutcome::Infeasible {
+                reason: format!(
+                    "every one of {n} probed final times in [{lo:.3}, {hi:.3}] s is certified \
+                     infeasible (largest unprobed gap {gap:.2} s)"
+                ),
+            }
+        };
+        return SearchResult { outcome, solves: n, probes: s.probes };
+    }
+    // Bracket: neighbours of the best probe.
+    let best_tf = s.best.as_ref().expect("scan found a feasible probe").tf_s;
+    let best_f = s.best.as_ref().expect("scan found a feasible probe").fuel_kg;
+    let a = s.probes.iter().map(|p| p.tf_s).filter(|&t| t < best_tf).fold(lo, f64::max);
+    let b = s.probes.iter().map(|p| p.tf_s).filter(|&t| t > best_tf).fold(hi, f64::min);
+    s.brent(a, b, best_tf, best_f, problem.config.search.tf_tol_s);
+    let stop = s.stop.unwrap_or(SearchStop::Converged);
+    let solves = s.probes.len();
+    let solution = s.best.expect("a feasible probe exists");
+    SearchResult { outcome: SearchOutcome::Optimal { solution, stop }, solves, probes: s.probes }
+}

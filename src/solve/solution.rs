@@ -1,0 +1,82 @@
+//! Result types of a fixed-final-time solve, shared by the full search and (later) the
+//! reduced T-PDG pipeline. Field names carry their units because they are the JSON API.
+
+use serde::{Deserialize, Serialize};
+
+use super::check::CheckReport;
+
+/// A trajectory at the N nodes, physical units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// Node times, s (N).
+    pub t_s: Vec<f64>,
+    /// Positions in the landing frame, m (N x 3).
+    pub r_m: Vec<[f64; 3]>,
+    /// Velocities, m/s (N x 3).
+    pub v_mps: Vec<[f64; 3]>,
+    /// Masses, kg (N).
+    pub mass_kg: Vec<f64>,
+    /// Thrust vectors on each interval, `thrust_n[k] = mass_kg[k] * u_k`, N (N-1 x 3).
+    pub thrust_n: Vec<[f64; 3]>,
+}
+
+/// Clarabel's verdict on an accepted solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverStatus {
+    /// Converged to full accuracy.
+    Solved,
+    /// Converged to reduced accuracy; accepted only because the full-problem checker passed.
+    AlmostSolved,
+}
+
+/// The strategy of a solution: which catalogue entries are tight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StrategyReport {
+    /// Strategy indices (catalogue order) of the tight constraints.
+    pub tight: Vec<usize>,
+    /// Final time a predictor proposed, s (null for the full search).
+    pub predicted_tf_s: Option<f64>,
+}
+
+/// An accepted fixed-final-time solution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Solution {
+    /// Solver verdict.
+    pub solver_status: SolverStatus,
+    /// Final time, s.
+    pub tf_s: f64,
+    /// Propellant used, kg.
+    pub fuel_kg: f64,
+    /// Mass at touchdown, kg.
+    pub final_mass_kg: f64,
+    /// The trajectory.
+    pub trajectory: Trajectory,
+    /// Tight constraints at this solution.
+    pub strategy: StrategyReport,
+    /// Largest relative gap (xi_k - |u_k|) / xi_k of the LCvx relaxation (0 when lossless).
+    pub relaxation_gap: f64,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Wall time of setup plus solve, ms.
+    pub solve_time_ms: f64,
+    /// Full-problem check of the trajectory.
+    pub check: CheckReport,
+    /// Normalised slack of every catalogue entry (see [`super::tightness`]); not serialised.
+    #[serde(skip)]
+    pub slacks: Vec<f64>,
+    /// The LCvx slack xi_k on each interval, m/s^2; not serialised.
+    #[serde(skip)]
+    pub xi_mps2: Vec<f64>,
+}
+
+impl Solution {
+    /// Tight bits over the catalogue, 1 = tight.
+    pub fn tight_bits(&self) -> Vec<bool> {
+        let mut bits = vec![false; self.slacks.len()];
+        for &i in &self.strategy.tight {
+            bits[i] = true;
+        }
+        bits
+    }
+}
