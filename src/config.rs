@@ -121,6 +121,8 @@ pub struct SolverConfig {
     pub tol_feas: f64,
     /// Clarabel's Ruiz equilibration (on top of our physical variable scaling).
     pub equilibrate: bool,
+    /// Clarabel's iterative refinement of each KKT solve.
+    pub iterative_refinement: bool,
 }
 
 /// Free-final-time search settings.

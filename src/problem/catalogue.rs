@@ -182,3 +182,52 @@ impl Catalogue {
         digest.iter().take(8).map(|b| format!("{b:02x}")).collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_matches_problem_md() {
+        let c = Catalogue::new(50);
+        assert_eq!(c.len(), 397);
+        assert_eq!(c.offset(Family::Velocity), 0);
+        assert_eq!(c.offset(Family::Glideslope), 50);
+        assert_eq!(c.offset(Family::ThrustLower), 100);
+        assert_eq!(c.offset(Family::ThrustUpper), 149);
+        assert_eq!(c.offset(Family::ThrustNorm), 198);
+        assert_eq!(c.offset(Family::MassLower), 247);
+        assert_eq!(c.offset(Family::MassUpper), 297);
+        assert_eq!(c.offset(Family::Pointing), 347);
+        assert_eq!(c.offset(Family::DryMass), 396);
+        assert_eq!(c.entry(396), Some(Entry { family: Family::DryMass, node: 49 }));
+        assert_eq!(c.entry(397), None);
+    }
+
+    #[test]
+    fn index_and_entry_round_trip() {
+        for n in [3, 10, 50] {
+            let c = Catalogue::new(n);
+            assert_eq!(c.len(), 8 * n - 3);
+            for (i, e) in c.entries().enumerate() {
+                assert_eq!(c.index(e.family, e.node), i);
+            }
+        }
+    }
+
+    #[test]
+    fn fingerprint_tracks_layout_and_constants() {
+        let cfg = Config::default();
+        let base = Catalogue::new(50).fingerprint(&cfg);
+        assert_eq!(base.len(), 16);
+        assert_eq!(base, Catalogue::new(50).fingerprint(&cfg), "deterministic");
+        assert_ne!(base, Catalogue::new(40).fingerprint(&cfg));
+        let mut other = cfg.clone();
+        other.vehicle.throttle_min = 0.25;
+        assert_ne!(base, Catalogue::new(50).fingerprint(&other));
+        // Solver settings do not change what a strategy bit means.
+        let mut solver = cfg.clone();
+        solver.solver.max_iter = 7;
+        assert_eq!(base, Catalogue::new(50).fingerprint(&solver));
+    }
+}

@@ -92,6 +92,7 @@ pub fn solve_socp(problem: &Problem, socp: &Socp, time_limit_s: f64, start: Inst
         .tol_gap_rel(sc.tol_gap_rel)
         .tol_feas(sc.tol_feas)
         .equilibrate_enable(sc.equilibrate)
+        .iterative_refinement_enable(sc.iterative_refinement)
         .build()
         .expect("validated solver settings");
     let mut solver = match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {

@@ -151,7 +151,7 @@ impl Searcher<'_> {
             let spacing = w / parts as f64;
             for j in (1..parts).step_by(2) {
                 let tf = lo + w * j as f64 / parts as f64;
-                if self.probed_near(tf, 0.25 * spacing) {
+                if self.probed_near(tf, 0.1 * spacing) {
                     continue;
                 }
                 if self.probes.len() >= budget || self.out_of_budget() {

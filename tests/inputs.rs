@@ -1,0 +1,184 @@
+//! Bad theta and bad configuration are refused with the field or key named, both through
+//! the library and through the `tpdg solve` command (exit code 2, one line on stderr).
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+use tpdg::config::DEFAULT_TOML;
+use tpdg::{Config, ConfigError, Theta};
+
+fn limits() -> tpdg::config::LimitsConfig {
+    Config::default().limits
+}
+
+fn field_of(theta: Theta) -> (&'static str, String) {
+    let e = theta.validate(&limits()).expect_err("should be invalid");
+    (e.field, e.rule)
+}
+
+#[test]
+fn nominal_theta_is_valid() {
+    let t = Theta::nominal().validate(&limits()).unwrap();
+    assert!((t.engine_angle - 10f64.to_radians()).abs() < 1e-15);
+}
+
+#[test]
+fn bad_theta_names_the_field() {
+    let n = Theta::nominal;
+    assert_eq!(field_of(Theta { engine_angle_deg: f64::NAN, ..n() }).0, "engine_angle_deg");
+    assert_eq!(field_of(Theta { engine_angle_deg: 90.0, ..n() }).0, "engine_angle_deg");
+    assert_eq!(field_of(Theta { engine_angle_deg: -1.0, ..n() }).0, "engine_angle_deg");
+    assert!(Theta { engine_angle_deg: 0.0, ..n() }.validate(&limits()).is_ok());
+    assert_eq!(field_of(Theta { glideslope_deg: 0.0, ..n() }).0, "glideslope_deg");
+    assert_eq!(field_of(Theta { glideslope_deg: 90.5, ..n() }).0, "glideslope_deg");
+    assert!(Theta { glideslope_deg: 90.0, ..n() }.validate(&limits()).is_ok());
+    assert_eq!(field_of(Theta { pointing_deg: 0.0, ..n() }).0, "pointing_deg");
+    assert_eq!(field_of(Theta { pointing_deg: f64::INFINITY, ..n() }).0, "pointing_deg");
+    let (f, rule) = field_of(Theta { r0: vec![1.0, 2.0], ..n() });
+    assert_eq!(f, "r0");
+    assert!(rule.contains("exactly 3"), "{rule}");
+    assert_eq!(field_of(Theta { r0: vec![1.0, 2.0, 3.0, 4.0], ..n() }).0, "r0");
+    assert_eq!(field_of(Theta { r0: vec![1.0, f64::NAN, 3.0], ..n() }).0, "r0");
+    let (f, rule) = field_of(Theta { r0: vec![1e6, 0.0, 0.0], ..n() });
+    assert_eq!(f, "r0");
+    assert!(rule.contains("magnitude"), "{rule}");
+    assert_eq!(field_of(Theta { v0: vec![], ..n() }).0, "v0");
+    assert_eq!(field_of(Theta { v0: vec![0.0, 0.0, -1e4], ..n() }).0, "v0");
+}
+
+#[test]
+fn theta_json_refuses_unknown_and_missing_fields() {
+    let ok = r#"{"engine_angle_deg": 10, "glideslope_deg": 80, "pointing_deg": 60, "r0": [2000, 2000, 1000], "v0": [-15, -15, -30]}"#;
+    let t: Theta = serde_json::from_str(ok).unwrap();
+    assert_eq!(t, Theta::nominal());
+    let extra = ok.replace("\"v0\"", "\"speed\": 3, \"v0\"");
+    let e = serde_json::from_str::<Theta>(&extra).unwrap_err().to_string();
+    assert!(e.contains("unknown field `speed`"), "{e}");
+    let missing = r#"{"engine_angle_deg": 10, "glideslope_deg": 80, "r0": [0,0,1], "v0": [0,0,0]}"#;
+    let e = serde_json::from_str::<Theta>(missing).unwrap_err().to_string();
+    assert!(e.contains("pointing_deg"), "{e}");
+}
+
+#[test]
+fn default_config_is_problem_md() {
+    let c = Config::default();
+    assert_eq!(c.discretisation.nodes, 50);
+    assert_eq!(c.planet.gravity_mps2, [0.0, 0.0, -3.7114]);
+    assert_eq!(c.planet.rotation_period_s, 88642.44);
+    assert_eq!(c.planet.latitude_deg, 30.0);
+    assert_eq!((c.vehicle.dry_mass_kg, c.vehicle.wet_mass_kg), (1505.0, 1905.0));
+    assert_eq!((c.vehicle.isp_s, c.vehicle.g0_mps2), (225.0, 9.807));
+    assert_eq!((c.vehicle.engines, c.vehicle.thrust_per_engine_n), (6, 3100.0));
+    assert_eq!((c.vehicle.throttle_min, c.vehicle.throttle_max), (0.3, 0.8));
+    assert!((c.vehicle.v_max_mps - 500.0 / 3.6).abs() < 1e-9);
+    let p = tpdg::Problem::new(&c, &Theta::nominal().validate(&c.limits).unwrap());
+    let cos_phi = 10f64.to_radians().cos();
+    assert!((p.rho_min - 6.0 * 0.3 * 3100.0 * cos_phi).abs() < 1e-9);
+    assert!((p.rho_max - 6.0 * 0.8 * 3100.0 * cos_phi).abs() < 1e-9);
+    assert!((p.alpha - 1.0 / (225.0 * 9.807 * cos_phi)).abs() < 1e-15);
+    let w = 2.0 * std::f64::consts::PI / 88642.44;
+    assert!((p.omega.x - w * 30f64.to_radians().cos()).abs() < 1e-18);
+    assert!((p.omega.z - w * 30f64.to_radians().sin()).abs() < 1e-18);
+    assert_eq!(p.omega.y, 0.0);
+}
+
+fn config_err(edit: impl Fn(&str) -> String) -> ConfigError {
+    Config::from_toml_str(&edit(DEFAULT_TOML)).expect_err("should be refused")
+}
+
+#[test]
+fn bad_config_names_the_key() {
+    let e = config_err(|s| s.replace("nodes = 50", "nodes = 50\nnodez = 3")).to_string();
+    assert!(e.contains("unknown field `nodez`"), "{e}");
+    let e = config_err(|s| s.replace("[limits]", "[limits]\nextra = 1")).to_string();
+    assert!(e.contains("unknown field `extra`"), "{e}");
+    let e = config_err(|s| s.replace("throttle_min = 0.3", "throttle_min = nan")).to_string();
+    assert!(e.contains("vehicle.throttle_min"), "{e}");
+    let e = config_err(|s| s.replace("throttle_max = 0.8", "throttle_max = 0.2")).to_string();
+    assert!(e.contains("vehicle.throttle_max"), "{e}");
+    let e = config_err(|s| s.replace("wet_mass_kg = 1905.0", "wet_mass_kg = 1000.0")).to_string();
+    assert!(e.contains("vehicle.wet_mass_kg"), "{e}");
+    let e = config_err(|s| s.replace("nodes = 50", "nodes = 2")).to_string();
+    assert!(e.contains("discretisation.nodes"), "{e}");
+    let e = config_err(|s| s.replace("isp_s = 225.0", "isp_s = -1.0")).to_string();
+    assert!(e.contains("vehicle.isp_s"), "{e}");
+    let e = config_err(|s| s.replace("nodes = 50", "nodes = \"fifty\"")).to_string();
+    assert!(e.contains("invalid type"), "{e}");
+    let e = config_err(|s| s.replace("v0_max_mps = 500.0\n", "")).to_string();
+    assert!(e.contains("missing field `v0_max_mps`"), "{e}");
+}
+
+fn tpdg(args: &[&str], stdin: &str) -> (i32, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn tpdg");
+    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn cli_solves_nominal_from_stdin() {
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let (code, out, _) = tpdg(&["solve", "--mode", "full", "-"], &theta);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["path"], "full");
+    assert!((v["tf_s"].as_f64().unwrap() - 46.585).abs() < 0.01);
+    assert!(v["solves"].as_u64().unwrap() > 1);
+    assert!(v["timings_ms"]["total"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["trajectory"]["t_s"].as_array().unwrap().len(), 50);
+    assert_eq!(v["trajectory"]["thrust_n"].as_array().unwrap().len(), 49);
+    // thrust_n[k] = mass_kg[k] * u_k: magnitude within the thrust bounds.
+    let t0: Vec<f64> = v["trajectory"]["thrust_n"][0].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let mag = (t0[0] * t0[0] + t0[1] * t0[1] + t0[2] * t0[2]).sqrt();
+    assert!(mag <= 6.0 * 0.8 * 3100.0 * 10f64.to_radians().cos() * (1.0 + 1e-6));
+}
+
+#[test]
+fn cli_fixed_tf_infeasible_is_exit_0() {
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let (code, out, _) = tpdg(&["solve", "--tf", "20", "-"], &theta);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "infeasible");
+    assert!(v["reason"].as_str().unwrap().contains("infeasible"));
+    assert!(v.get("trajectory").is_none());
+}
+
+#[test]
+fn cli_invalid_input_is_exit_2_one_line() {
+    let bad = r#"{"engine_angle_deg": 95, "glideslope_deg": 80, "pointing_deg": 60, "r0": [2000, 2000, 1000], "v0": [-15, -15, -30]}"#;
+    let (code, out, err) = tpdg(&["solve", "-"], bad);
+    assert_eq!(code, 2);
+    assert!(out.is_empty());
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("engine_angle_deg"), "{err}");
+
+    let (code, _, err) = tpdg(&["solve", "-"], "{not json");
+    assert_eq!(code, 2);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+
+    let dir = std::env::temp_dir().join(format!("tpdg-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, DEFAULT_TOML.replace("[solver]", "[solver]\nturbo = true")).unwrap();
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let (code, _, err) = tpdg(&["solve", "--config", cfg.to_str().unwrap(), "-"], &theta);
+    assert_eq!(code, 2);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("turbo"), "{err}");
+
+    let (code, _, err) = tpdg(&["solve", "--tf=-3", "-"], &theta);
+    assert_eq!(code, 2);
+    assert!(err.contains("--tf"), "{err}");
+}
