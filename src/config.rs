@@ -193,7 +193,10 @@ fn positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError::Invalid { key, rule: format!("must be finite and > 0 (got {v})") })
+        Err(ConfigError::Invalid {
+            key,
+            rule: format!("must be finite and > 0 (got {v})"),
+        })
     }
 }
 
@@ -201,22 +204,28 @@ fn finite(key: &'static str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError::Invalid { key, rule: format!("must be finite (got {v})") })
+        Err(ConfigError::Invalid {
+            key,
+            rule: format!("must be finite (got {v})"),
+        })
     }
 }
 
 impl Config {
     /// Parses and validates a TOML document.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(one_line(text, &e)))?;
+        let cfg: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(one_line(text, &e)))?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Reads, parses and validates a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_toml_str(&text)
     }
 
@@ -247,11 +256,15 @@ impl Config {
         positive("vehicle.isp_s", v.isp_s)?;
         positive("vehicle.g0_mps2", v.g0_mps2)?;
         if v.engines == 0 {
-            return Err(ConfigError::Invalid { key: "vehicle.engines", rule: "must be >= 1".into() });
+            return Err(ConfigError::Invalid {
+                key: "vehicle.engines",
+                rule: "must be >= 1".into(),
+            });
         }
         positive("vehicle.thrust_per_engine_n", v.thrust_per_engine_n)?;
         positive("vehicle.throttle_min", v.throttle_min)?;
-        if !(v.throttle_max.is_finite() && v.throttle_max > v.throttle_min && v.throttle_max <= 1.0) {
+        if !(v.throttle_max.is_finite() && v.throttle_max > v.throttle_min && v.throttle_max <= 1.0)
+        {
             return Err(ConfigError::Invalid {
                 key: "vehicle.throttle_max",
                 rule: format!(
@@ -265,9 +278,10 @@ impl Config {
         if v.throttle_max / v.throttle_min * (v.wet_mass_kg - v.dry_mass_kg) >= v.wet_mass_kg {
             return Err(ConfigError::Invalid {
                 key: "vehicle.throttle_max",
-                rule: "must keep (throttle_max / throttle_min) * (wet - dry) < wet mass, or the LCvx \
+                rule:
+                    "must keep (throttle_max / throttle_min) * (wet - dry) < wet mass, or the LCvx \
                        mass linearisation ln(m_wet - alpha rho_max t) is undefined before tf_max"
-                    .into(),
+                        .into(),
             });
         }
         positive("vehicle.v_max_mps", v.v_max_mps)?;
@@ -283,7 +297,10 @@ impl Config {
         let s = &self.solver;
         positive("solver.time_limit_s", s.time_limit_s)?;
         if s.max_iter == 0 {
-            return Err(ConfigError::Invalid { key: "solver.max_iter", rule: "must be >= 1".into() });
+            return Err(ConfigError::Invalid {
+                key: "solver.max_iter",
+                rule: "must be >= 1".into(),
+            });
         }
         positive("solver.tol_gap_abs", s.tol_gap_abs)?;
         positive("solver.tol_gap_rel", s.tol_gap_rel)?;

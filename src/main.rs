@@ -11,7 +11,11 @@ use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_free_tf};
 use tpdg::{Config, Problem, Theta};
 
 #[derive(Parser)]
-#[command(name = "tpdg", version, about = "Powered descent guidance: LCvx solves with transformer-predicted strategies")]
+#[command(
+    name = "tpdg",
+    version,
+    about = "Powered descent guidance: LCvx solves with transformer-predicted strategies"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -55,10 +59,13 @@ fn load_inputs(args: &SolveArgs) -> Result<(Config, Theta)> {
     };
     let text = if args.theta == "-" {
         let mut s = String::new();
-        std::io::stdin().read_to_string(&mut s).context("reading theta from stdin")?;
+        std::io::stdin()
+            .read_to_string(&mut s)
+            .context("reading theta from stdin")?;
         s
     } else {
-        std::fs::read_to_string(&args.theta).with_context(|| format!("reading theta file {}", args.theta))?
+        std::fs::read_to_string(&args.theta)
+            .with_context(|| format!("reading theta file {}", args.theta))?
     };
     let theta: Theta = serde_json::from_str(&text).context("invalid theta JSON")?;
     Ok((config, theta))
@@ -67,10 +74,14 @@ fn load_inputs(args: &SolveArgs) -> Result<(Config, Theta)> {
 fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
     let start = Instant::now();
     let (config, theta) = load_inputs(args).map_err(InputError)?;
-    let theta_si = theta.validate(&config.limits).map_err(|e| InputError(e.into()))?;
+    let theta_si = theta
+        .validate(&config.limits)
+        .map_err(|e| InputError(e.into()))?;
     if let Some(tf) = args.tf {
         if !(tf.is_finite() && tf > 0.0) {
-            return Err(InputError(anyhow::anyhow!("invalid --tf: must be finite and > 0 s (got {tf})")));
+            return Err(InputError(anyhow::anyhow!(
+                "invalid --tf: must be finite and > 0 s (got {tf})"
+            )));
         }
     }
     let problem = Problem::new(&config, &theta_si);
@@ -96,7 +107,11 @@ fn main() -> ExitCode {
                         return ExitCode::from(1);
                     }
                 }
-                if resp.status == Status::Failed { ExitCode::from(1) } else { ExitCode::SUCCESS }
+                if resp.status == Status::Failed {
+                    ExitCode::from(1)
+                } else {
+                    ExitCode::SUCCESS
+                }
             }
             Err(InputError(e)) => {
                 eprintln!("error: {}", format!("{e:#}").replace('\n', " "));

@@ -23,7 +23,11 @@ fn assert_caught(p: &Problem, base: &Trajectory, family: &str, perturb: impl Fn(
     perturb(&mut t);
     let rep = check(p, &t).expect("same shape");
     assert!(!rep.passed, "{family}: perturbation not caught");
-    assert!(rep.failed.iter().any(|f| f == family), "{family} not among failures {:?}", rep.failed);
+    assert!(
+        rep.failed.iter().any(|f| f == family),
+        "{family} not among failures {:?}",
+        rep.failed
+    );
 }
 
 #[test]

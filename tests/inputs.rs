@@ -25,25 +25,115 @@ fn nominal_theta_is_valid() {
 #[test]
 fn bad_theta_names_the_field() {
     let n = Theta::nominal;
-    assert_eq!(field_of(Theta { engine_angle_deg: f64::NAN, ..n() }).0, "engine_angle_deg");
-    assert_eq!(field_of(Theta { engine_angle_deg: 90.0, ..n() }).0, "engine_angle_deg");
-    assert_eq!(field_of(Theta { engine_angle_deg: -1.0, ..n() }).0, "engine_angle_deg");
-    assert!(Theta { engine_angle_deg: 0.0, ..n() }.validate(&limits()).is_ok());
-    assert_eq!(field_of(Theta { glideslope_deg: 0.0, ..n() }).0, "glideslope_deg");
-    assert_eq!(field_of(Theta { glideslope_deg: 90.5, ..n() }).0, "glideslope_deg");
-    assert!(Theta { glideslope_deg: 90.0, ..n() }.validate(&limits()).is_ok());
-    assert_eq!(field_of(Theta { pointing_deg: 0.0, ..n() }).0, "pointing_deg");
-    assert_eq!(field_of(Theta { pointing_deg: f64::INFINITY, ..n() }).0, "pointing_deg");
-    let (f, rule) = field_of(Theta { r0: vec![1.0, 2.0], ..n() });
+    assert_eq!(
+        field_of(Theta {
+            engine_angle_deg: f64::NAN,
+            ..n()
+        })
+        .0,
+        "engine_angle_deg"
+    );
+    assert_eq!(
+        field_of(Theta {
+            engine_angle_deg: 90.0,
+            ..n()
+        })
+        .0,
+        "engine_angle_deg"
+    );
+    assert_eq!(
+        field_of(Theta {
+            engine_angle_deg: -1.0,
+            ..n()
+        })
+        .0,
+        "engine_angle_deg"
+    );
+    assert!(
+        Theta {
+            engine_angle_deg: 0.0,
+            ..n()
+        }
+        .validate(&limits())
+        .is_ok()
+    );
+    assert_eq!(
+        field_of(Theta {
+            glideslope_deg: 0.0,
+            ..n()
+        })
+        .0,
+        "glideslope_deg"
+    );
+    assert_eq!(
+        field_of(Theta {
+            glideslope_deg: 90.5,
+            ..n()
+        })
+        .0,
+        "glideslope_deg"
+    );
+    assert!(
+        Theta {
+            glideslope_deg: 90.0,
+            ..n()
+        }
+        .validate(&limits())
+        .is_ok()
+    );
+    assert_eq!(
+        field_of(Theta {
+            pointing_deg: 0.0,
+            ..n()
+        })
+        .0,
+        "pointing_deg"
+    );
+    assert_eq!(
+        field_of(Theta {
+            pointing_deg: f64::INFINITY,
+            ..n()
+        })
+        .0,
+        "pointing_deg"
+    );
+    let (f, rule) = field_of(Theta {
+        r0: vec![1.0, 2.0],
+        ..n()
+    });
     assert_eq!(f, "r0");
     assert!(rule.contains("exactly 3"), "{rule}");
-    assert_eq!(field_of(Theta { r0: vec![1.0, 2.0, 3.0, 4.0], ..n() }).0, "r0");
-    assert_eq!(field_of(Theta { r0: vec![1.0, f64::NAN, 3.0], ..n() }).0, "r0");
-    let (f, rule) = field_of(Theta { r0: vec![1e6, 0.0, 0.0], ..n() });
+    assert_eq!(
+        field_of(Theta {
+            r0: vec![1.0, 2.0, 3.0, 4.0],
+            ..n()
+        })
+        .0,
+        "r0"
+    );
+    assert_eq!(
+        field_of(Theta {
+            r0: vec![1.0, f64::NAN, 3.0],
+            ..n()
+        })
+        .0,
+        "r0"
+    );
+    let (f, rule) = field_of(Theta {
+        r0: vec![1e6, 0.0, 0.0],
+        ..n()
+    });
     assert_eq!(f, "r0");
     assert!(rule.contains("magnitude"), "{rule}");
     assert_eq!(field_of(Theta { v0: vec![], ..n() }).0, "v0");
-    assert_eq!(field_of(Theta { v0: vec![0.0, 0.0, -1e4], ..n() }).0, "v0");
+    assert_eq!(
+        field_of(Theta {
+            v0: vec![0.0, 0.0, -1e4],
+            ..n()
+        })
+        .0,
+        "v0"
+    );
 }
 
 #[test]
@@ -52,10 +142,14 @@ fn theta_json_refuses_unknown_and_missing_fields() {
     let t: Theta = serde_json::from_str(ok).unwrap();
     assert_eq!(t, Theta::nominal());
     let extra = ok.replace("\"v0\"", "\"speed\": 3, \"v0\"");
-    let e = serde_json::from_str::<Theta>(&extra).unwrap_err().to_string();
+    let e = serde_json::from_str::<Theta>(&extra)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("unknown field `speed`"), "{e}");
     let missing = r#"{"engine_angle_deg": 10, "glideslope_deg": 80, "r0": [0,0,1], "v0": [0,0,0]}"#;
-    let e = serde_json::from_str::<Theta>(missing).unwrap_err().to_string();
+    let e = serde_json::from_str::<Theta>(missing)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("pointing_deg"), "{e}");
 }
 
@@ -66,9 +160,15 @@ fn default_config_is_problem_md() {
     assert_eq!(c.planet.gravity_mps2, [0.0, 0.0, -3.7114]);
     assert_eq!(c.planet.rotation_period_s, 88642.44);
     assert_eq!(c.planet.latitude_deg, 30.0);
-    assert_eq!((c.vehicle.dry_mass_kg, c.vehicle.wet_mass_kg), (1505.0, 1905.0));
+    assert_eq!(
+        (c.vehicle.dry_mass_kg, c.vehicle.wet_mass_kg),
+        (1505.0, 1905.0)
+    );
     assert_eq!((c.vehicle.isp_s, c.vehicle.g0_mps2), (225.0, 9.807));
-    assert_eq!((c.vehicle.engines, c.vehicle.thrust_per_engine_n), (6, 3100.0));
+    assert_eq!(
+        (c.vehicle.engines, c.vehicle.thrust_per_engine_n),
+        (6, 3100.0)
+    );
     assert_eq!((c.vehicle.throttle_min, c.vehicle.throttle_max), (0.3, 0.8));
     assert!((c.vehicle.v_max_mps - 500.0 / 3.6).abs() < 1e-9);
     let p = tpdg::Problem::new(&c, &Theta::nominal().validate(&c.limits).unwrap());
@@ -116,7 +216,12 @@ fn tpdg(args: &[&str], stdin: &str) -> (i32, String, String) {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn tpdg");
-    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     (
         out.status.code().unwrap_or(-1),
@@ -139,7 +244,12 @@ fn cli_solves_nominal_from_stdin() {
     assert_eq!(v["trajectory"]["t_s"].as_array().unwrap().len(), 50);
     assert_eq!(v["trajectory"]["thrust_n"].as_array().unwrap().len(), 49);
     // thrust_n[k] = mass_kg[k] * u_k: magnitude within the thrust bounds.
-    let t0: Vec<f64> = v["trajectory"]["thrust_n"][0].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let t0: Vec<f64> = v["trajectory"]["thrust_n"][0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     let mag = (t0[0] * t0[0] + t0[1] * t0[1] + t0[2] * t0[2]).sqrt();
     assert!(mag <= 6.0 * 0.8 * 3100.0 * 10f64.to_radians().cos() * (1.0 + 1e-6));
 }
@@ -171,7 +281,11 @@ fn cli_invalid_input_is_exit_2_one_line() {
     let dir = std::env::temp_dir().join(format!("tpdg-cfg-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("bad.toml");
-    std::fs::write(&cfg, DEFAULT_TOML.replace("[solver]", "[solver]\nturbo = true")).unwrap();
+    std::fs::write(
+        &cfg,
+        DEFAULT_TOML.replace("[solver]", "[solver]\nturbo = true"),
+    )
+    .unwrap();
     let theta = serde_json::to_string(&Theta::nominal()).unwrap();
     let (code, _, err) = tpdg(&["solve", "--config", cfg.to_str().unwrap(), "-"], &theta);
     assert_eq!(code, 2);

@@ -30,7 +30,11 @@ fn optimal(p: &Problem) -> (Box<Solution>, usize) {
 
 /// |u_k| = xi_k to 1e-6 relative (the relaxation is lossless) and the checker passes.
 fn assert_lossless_and_checked(sol: &Solution) {
-    assert!(sol.relaxation_gap <= 1e-6, "relaxation gap {}", sol.relaxation_gap);
+    assert!(
+        sol.relaxation_gap <= 1e-6,
+        "relaxation gap {}",
+        sol.relaxation_gap
+    );
     let n = sol.trajectory.mass_kg.len();
     for k in 0..n - 1 {
         let t = sol.trajectory.thrust_n[k];
@@ -46,16 +50,26 @@ fn nominal_matches_reference() {
     let p = problem(&Theta::nominal());
     let (lo, hi) = p.tf_bounds();
     // problem.md: tf in [3.774, 158.177] s.
-    assert!((lo - 3.774).abs() < 1e-3 && (hi - 158.177).abs() < 1e-3, "bounds {lo} {hi}");
+    assert!(
+        (lo - 3.774).abs() < 1e-3 && (hi - 158.177).abs() < 1e-3,
+        "bounds {lo} {hi}"
+    );
     let (sol, solves) = optimal(&p);
     assert!((sol.tf_s - 46.585).abs() <= 0.01, "tf* = {}", sol.tf_s);
-    assert!((sol.fuel_kg - 210.24).abs() <= 0.05, "fuel = {}", sol.fuel_kg);
+    assert!(
+        (sol.fuel_kg - 210.24).abs() <= 0.05,
+        "fuel = {}",
+        sol.fuel_kg
+    );
     assert!((sol.final_mass_kg - 1694.76).abs() <= 0.05);
     // dt * sum xi = 254.12 (problem.md), in m/s.
     let dt = sol.tf_s / 49.0;
     let sum_xi: f64 = sol.xi_mps2.iter().sum::<f64>() * dt;
     assert!((sum_xi - 254.12).abs() <= 0.05, "dt sum xi = {sum_xi}");
-    assert!(solves < 28, "search used {solves} solves, golden section needs about 28");
+    assert!(
+        solves < 28,
+        "search used {solves} solves, golden section needs about 28"
+    );
     assert_lossless_and_checked(&sol);
 }
 
@@ -65,11 +79,16 @@ fn nominal_fixed_tf_feasibility_window() {
     let p = problem(&Theta::nominal());
     for tf in [20.0, 35.0, 140.0, 150.0] {
         let out = solve_fixed_tf(&p, tf, 1.0);
-        assert!(matches!(out, FixedOutcome::Infeasible { .. }), "tf {tf}: {out:?}");
+        assert!(
+            matches!(out, FixedOutcome::Infeasible { .. }),
+            "tf {tf}: {out:?}"
+        );
     }
     for tf in [40.0, 46.585, 100.0, 125.0] {
         let out = solve_fixed_tf(&p, tf, 1.0);
-        let sol = out.solution().unwrap_or_else(|| panic!("tf {tf} should be feasible: {out:?}"));
+        let sol = out
+            .solution()
+            .unwrap_or_else(|| panic!("tf {tf} should be feasible: {out:?}"));
         assert_lossless_and_checked(sol);
     }
 }
@@ -101,7 +120,12 @@ fn reference_dataset_rows_reproduce_tf() {
             v0: r.v0,
         });
         let (sol, _) = optimal(&problem(&theta));
-        assert!((sol.tf_s - r.tf_s).abs() <= 0.01, "row {i}: tf* {} vs published {}", sol.tf_s, r.tf_s);
+        assert!(
+            (sol.tf_s - r.tf_s).abs() <= 0.01,
+            "row {i}: tf* {} vs published {}",
+            sol.tf_s,
+            r.tf_s
+        );
         assert_lossless_and_checked(&sol);
     }
 }
@@ -109,15 +133,27 @@ fn reference_dataset_rows_reproduce_tf() {
 #[test]
 fn scp_toolbox_case_fixed_tf_fuels() {
     let p = problem(&scp_theta());
-    for (tf, fuel) in [(73.0, 378.33), (75.0, 374.04), (80.0, 378.80), (90.0, 397.76)] {
+    for (tf, fuel) in [
+        (73.0, 378.33),
+        (75.0, 374.04),
+        (80.0, 378.80),
+        (90.0, 397.76),
+    ] {
         let out = solve_fixed_tf(&p, tf, 1.0);
         let sol = out.solution().unwrap_or_else(|| panic!("tf {tf}: {out:?}"));
-        assert!((sol.fuel_kg - fuel).abs() <= 0.05, "tf {tf}: fuel {} vs {fuel}", sol.fuel_kg);
+        assert!(
+            (sol.fuel_kg - fuel).abs() <= 0.05,
+            "tf {tf}: fuel {} vs {fuel}",
+            sol.fuel_kg
+        );
         assert_lossless_and_checked(sol);
     }
     for tf in [100.0, 120.0] {
         let out = solve_fixed_tf(&p, tf, 1.0);
-        assert!(matches!(out, FixedOutcome::Infeasible { .. }), "tf {tf}: {out:?}");
+        assert!(
+            matches!(out, FixedOutcome::Infeasible { .. }),
+            "tf {tf}: {out:?}"
+        );
     }
 }
 
@@ -132,8 +168,16 @@ fn scp_toolbox_case_free_tf_survives_infeasible_golden_probes() {
     let SearchOutcome::Optimal { solution, .. } = res.outcome else {
         panic!("expected optimal: {:?}", res.outcome)
     };
-    assert!((solution.tf_s - 75.18).abs() <= 0.3, "tf* = {}", solution.tf_s);
-    assert!((solution.fuel_kg - 374.04).abs() <= 0.1, "fuel = {}", solution.fuel_kg);
+    assert!(
+        (solution.tf_s - 75.18).abs() <= 0.3,
+        "tf* = {}",
+        solution.tf_s
+    );
+    assert!(
+        (solution.fuel_kg - 374.04).abs() <= 0.1,
+        "fuel = {}",
+        solution.fuel_kg
+    );
     assert_lossless_and_checked(&solution);
     // Shape (problem.md): full thrust early, minimum thrust mid-course, pointing binds.
     let traj = &solution.trajectory;
@@ -141,12 +185,21 @@ fn scp_toolbox_case_free_tf_survives_infeasible_golden_probes() {
         let t = traj.thrust_n[k];
         (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt()
     };
-    let at = |t: f64| traj.t_s.iter().position(|&x| x >= t).expect("time in range");
+    let at = |t: f64| {
+        traj.t_s
+            .iter()
+            .position(|&x| x >= t)
+            .expect("time in range")
+    };
     assert!((mag(at(10.0)) - p.rho_max).abs() < 1e-3 * p.rho_max);
     assert!((mag(at(50.0)) - p.rho_min).abs() < 1e-3 * p.rho_min);
     let cat = p.catalogue();
     assert!(
-        solution.strategy.tight.iter().any(|&i| cat.entry(i).unwrap().family == tpdg::problem::Family::Pointing),
+        solution
+            .strategy
+            .tight
+            .iter()
+            .any(|&i| cat.entry(i).unwrap().family == tpdg::problem::Family::Pointing),
         "pointing should bind"
     );
 }
@@ -154,7 +207,11 @@ fn scp_toolbox_case_free_tf_survives_infeasible_golden_probes() {
 #[test]
 fn far_infeasible_theta_is_reported_with_reason() {
     // Falling at 130 m/s from 300 m: no final time can stop it.
-    let theta = Theta { r0: vec![100.0, 100.0, 300.0], v0: vec![0.0, 0.0, -130.0], ..Theta::nominal() };
+    let theta = Theta {
+        r0: vec![100.0, 100.0, 300.0],
+        v0: vec![0.0, 0.0, -130.0],
+        ..Theta::nominal()
+    };
     let res = solve_free_tf(&problem(&theta), None);
     match res.outcome {
         SearchOutcome::Infeasible { reason } => assert!(reason.contains("infeasible"), "{reason}"),

@@ -182,7 +182,11 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
             eq.push(&entries, disc.pd[i] / si);
         }
         eq.push(
-            &[(lay.dz(k + 1), 1.0), (lay.dz(k), -1.0), (lay.xi(k), disc.alpha_dt * a_s / z_s)],
+            &[
+                (lay.dz(k + 1), 1.0),
+                (lay.dz(k), -1.0),
+                (lay.xi(k), disc.alpha_dt * a_s / z_s),
+            ],
             (z0[k] - z0[k + 1]) / z_s,
         );
     }
@@ -199,13 +203,16 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     for k in 0..n {
         if has(Family::Glideslope, k) {
             for h in &problem.glideslope_facets {
-                nn.push(&[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)], 0.0);
+                nn.push(
+                    &[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)],
+                    0.0,
+                );
             }
         }
     }
-    for k in 0..n - 1 {
+    for (k, z0k) in z0.iter().enumerate().take(n - 1) {
         if has(Family::ThrustUpper, k) {
-            let mu_max = problem.rho_max * (-z0[k]).exp();
+            let mu_max = problem.rho_max * (-z0k).exp();
             nn.push(&[(lay.xi(k), a_s / mu_max), (lay.dz(k), z_s)], 1.0);
         }
     }
@@ -221,11 +228,17 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     }
     for k in 0..n - 1 {
         if has(Family::Pointing, k) {
-            nn.push(&[(lay.xi(k), problem.cos_pointing), (lay.u(k, 2), -1.0)], 0.0);
+            nn.push(
+                &[(lay.xi(k), problem.cos_pointing), (lay.u(k, 2), -1.0)],
+                0.0,
+            );
         }
     }
     if has(Family::DryMass, n - 1) {
-        nn.push(&[(lay.dz(n - 1), -1.0)], (z0[n - 1] - problem.m_dry.ln()) / z_s);
+        nn.push(
+            &[(lay.dz(n - 1), -1.0)],
+            (z0[n - 1] - problem.m_dry.ln()) / z_s,
+        );
     }
 
     // Second-order cones: s = b - A x in SOC.
@@ -240,11 +253,11 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
             soc_dims.push(4);
         }
     }
-    for k in 0..n - 1 {
+    for (k, z0k) in z0.iter().enumerate().take(n - 1) {
         if has(Family::ThrustLower, k) {
             // mu_min (1 - dz + dz^2/2) <= xi  <=>  dz^2 <= 2 sigma with
             // sigma = xi / mu_min - 1 + dz  <=>  ||(dz, sigma - 1/2)|| <= sigma + 1/2.
-            let c = a_s / (problem.rho_min * (-z0[k]).exp());
+            let c = a_s / (problem.rho_min * (-z0k).exp());
             let lin = [(lay.xi(k), -c), (lay.dz(k), -z_s)];
             soc.push(&lin, -0.5);
             soc.push(&[(lay.dz(k), -z_s)], 0.0);
@@ -291,5 +304,16 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
         q[lay.xi(k)] = 1.0 / (n - 1) as f64;
     }
 
-    Socp { p: CscMatrix::zeros((nv, nv)), q, a, b, cones, layout: lay, tf, disc, z0, kept }
+    Socp {
+        p: CscMatrix::zeros((nv, nv)),
+        q,
+        a,
+        b,
+        cones,
+        layout: lay,
+        tf,
+        disc,
+        z0,
+        kept,
+    }
 }

@@ -116,14 +116,21 @@ impl Catalogue {
 
     /// Index of the first entry of `family`.
     pub fn offset(&self, family: Family) -> usize {
-        Family::ORDER.iter().take_while(|&&f| f != family).map(|f| f.count(self.n)).sum()
+        Family::ORDER
+            .iter()
+            .take_while(|&&f| f != family)
+            .map(|f| f.count(self.n))
+            .sum()
     }
 
     /// Strategy index of (family, node). Panics if `node` is outside the family: callers
     /// iterate over `0..family.count(n)`, so that would be a programming error.
     pub fn index(&self, family: Family, node: usize) -> usize {
         let node_in_family = if family == Family::DryMass { 0 } else { node };
-        assert!(node_in_family < family.count(self.n), "{family:?} has no node {node}");
+        assert!(
+            node_in_family < family.count(self.n),
+            "{family:?} has no node {node}"
+        );
         self.offset(family) + node_in_family
     }
 
@@ -133,7 +140,11 @@ impl Catalogue {
         for family in Family::ORDER {
             let c = family.count(self.n);
             if i < start + c {
-                let node = if family == Family::DryMass { self.n - 1 } else { i - start };
+                let node = if family == Family::DryMass {
+                    self.n - 1
+                } else {
+                    i - start
+                };
                 return Some(Entry { family, node });
             }
             start += c;
@@ -200,7 +211,13 @@ mod tests {
         assert_eq!(c.offset(Family::MassUpper), 297);
         assert_eq!(c.offset(Family::Pointing), 347);
         assert_eq!(c.offset(Family::DryMass), 396);
-        assert_eq!(c.entry(396), Some(Entry { family: Family::DryMass, node: 49 }));
+        assert_eq!(
+            c.entry(396),
+            Some(Entry {
+                family: Family::DryMass,
+                node: 49
+            })
+        );
         assert_eq!(c.entry(397), None);
     }
 

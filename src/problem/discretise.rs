@@ -36,10 +36,12 @@ impl Discretisation {
         let w = skew(&problem.omega);
         // Augmented state (r, v, u, 1): 10 x 10.
         let mut m = SMatrix::<f64, 10, 10>::zeros();
-        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+        m.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&Matrix3::identity());
         m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-(w * w)));
         m.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-2.0 * w));
-        m.fixed_view_mut::<3, 3>(3, 6).copy_from(&Matrix3::identity());
+        m.fixed_view_mut::<3, 3>(3, 6)
+            .copy_from(&Matrix3::identity());
         m.fixed_view_mut::<3, 1>(3, 9).copy_from(&problem.gravity);
         let e = (m * dt).exp();
         Discretisation {
@@ -77,7 +79,13 @@ mod tests {
         let g = p.gravity;
         for i in 0..3 {
             for j in 0..6 {
-                let a_rr = if j == i { 1.0 } else if j == i + 3 { dt } else { 0.0 };
+                let a_rr = if j == i {
+                    1.0
+                } else if j == i + 3 {
+                    dt
+                } else {
+                    0.0
+                };
                 let a_vv = if j == i + 3 { 1.0 } else { 0.0 };
                 assert!((d.ad[(i, j)] - a_rr).abs() < 1e-14);
                 assert!((d.ad[(i + 3, j)] - a_vv).abs() < 1e-14);

@@ -79,13 +79,22 @@ impl Theta {
             let lo_ok = if lo_open { v > 0.0 } else { v >= 0.0 };
             let hi_ok = if hi_open { v < 90.0 } else { v <= 90.0 };
             if !v.is_finite() {
-                return Err(ThetaError { field, rule: format!("must be finite (got {v})") });
+                return Err(ThetaError {
+                    field,
+                    rule: format!("must be finite (got {v})"),
+                });
             }
             if lo_ok && hi_ok {
                 Ok(v.to_radians())
             } else {
-                let (l, h) = (if lo_open { "(" } else { "[" }, if hi_open { ")" } else { "]" });
-                Err(ThetaError { field, rule: format!("must be in {l}0, 90{h} degrees (got {v})") })
+                let (l, h) = (
+                    if lo_open { "(" } else { "[" },
+                    if hi_open { ")" } else { "]" },
+                );
+                Err(ThetaError {
+                    field,
+                    rule: format!("must be in {l}0, 90{h} degrees (got {v})"),
+                })
             }
         };
         let engine_angle = angle("engine_angle_deg", self.engine_angle_deg, false, true)?;
@@ -99,7 +108,10 @@ impl Theta {
                 });
             }
             if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-                return Err(ThetaError { field, rule: format!("must be finite (got {bad})") });
+                return Err(ThetaError {
+                    field,
+                    rule: format!("must be finite (got {bad})"),
+                });
             }
             let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
             if norm > max {
@@ -112,6 +124,12 @@ impl Theta {
         };
         let r0 = vec3("r0", &self.r0, limits.r0_max_m, "m")?;
         let v0 = vec3("v0", &self.v0, limits.v0_max_mps, "m/s")?;
-        Ok(ThetaSi { engine_angle, glideslope, pointing, r0, v0 })
+        Ok(ThetaSi {
+            engine_angle,
+            glideslope,
+            pointing,
+            r0,
+            v0,
+        })
     }
 }

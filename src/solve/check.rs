@@ -62,20 +62,56 @@ pub struct ShapeError(pub String);
 
 impl MaxViolation {
     /// (name, violation, allowed) for every family.
-    pub fn against(&self, problem: &Problem, tol: &CheckerConfig) -> [(&'static str, f64, f64); 12] {
+    pub fn against(
+        &self,
+        problem: &Problem,
+        tol: &CheckerConfig,
+    ) -> [(&'static str, f64, f64); 12] {
         [
-            ("thrust_lower_n", self.thrust_lower_n, tol.thrust_rel * problem.rho_min),
-            ("thrust_upper_n", self.thrust_upper_n, tol.thrust_rel * problem.rho_max),
+            (
+                "thrust_lower_n",
+                self.thrust_lower_n,
+                tol.thrust_rel * problem.rho_min,
+            ),
+            (
+                "thrust_upper_n",
+                self.thrust_upper_n,
+                tol.thrust_rel * problem.rho_max,
+            ),
             ("tilt_deg", self.tilt_deg, tol.tilt_deg),
             ("glideslope_m", self.glideslope_m, tol.glideslope_m),
             ("velocity_mps", self.velocity_mps, tol.velocity_mps),
             ("dry_mass_kg", self.dry_mass_kg, tol.dry_mass_kg),
-            ("boundary_position_m", self.boundary_position_m, tol.boundary_position_m),
-            ("boundary_velocity_mps", self.boundary_velocity_mps, tol.boundary_velocity_mps),
-            ("boundary_mass_kg", self.boundary_mass_kg, tol.boundary_mass_kg),
-            ("dynamics_position_m", self.dynamics_position_m, tol.dynamics_position_m),
-            ("dynamics_velocity_mps", self.dynamics_velocity_mps, tol.dynamics_velocity_mps),
-            ("dynamics_mass_kg", self.dynamics_mass_kg, tol.dynamics_mass_kg),
+            (
+                "boundary_position_m",
+                self.boundary_position_m,
+                tol.boundary_position_m,
+            ),
+            (
+                "boundary_velocity_mps",
+                self.boundary_velocity_mps,
+                tol.boundary_velocity_mps,
+            ),
+            (
+                "boundary_mass_kg",
+                self.boundary_mass_kg,
+                tol.boundary_mass_kg,
+            ),
+            (
+                "dynamics_position_m",
+                self.dynamics_position_m,
+                tol.dynamics_position_m,
+            ),
+            (
+                "dynamics_velocity_mps",
+                self.dynamics_velocity_mps,
+                tol.dynamics_velocity_mps,
+            ),
+            (
+                "dynamics_mass_kg",
+                self.dynamics_mass_kg,
+                tol.dynamics_mass_kg,
+            ),
         ]
     }
 }
@@ -88,7 +124,12 @@ fn v3(a: &[f64; 3]) -> Vector3<f64> {
 /// `problem.config.checker`.
 pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeError> {
     let n = problem.n;
-    let lens = [traj.t_s.len(), traj.r_m.len(), traj.v_mps.len(), traj.mass_kg.len()];
+    let lens = [
+        traj.t_s.len(),
+        traj.r_m.len(),
+        traj.v_mps.len(),
+        traj.mass_kg.len(),
+    ];
     if lens.iter().any(|&l| l != n) || traj.thrust_n.len() != n - 1 {
         return Err(ShapeError(format!(
             "expected {n} nodes and {} thrust intervals, got t {}, r {}, v {}, mass {}, thrust {}",
@@ -108,7 +149,9 @@ pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeE
     for (k, t) in traj.t_s.iter().enumerate() {
         let expect = traj.t_s[0] + k as f64 * dt;
         if (t - expect).abs() > 1e-9 * tf.max(1.0) {
-            return Err(ShapeError(format!("node times must be uniform (t[{k}] = {t}, expected {expect})")));
+            return Err(ShapeError(format!(
+                "node times must be uniform (t[{k}] = {t}, expected {expect})"
+            )));
         }
     }
     let disc = Discretisation::new(problem, dt);
@@ -125,8 +168,15 @@ pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeE
         let tn = t.norm();
         up(&mut mv.thrust_lower_n, problem.rho_min - tn);
         up(&mut mv.thrust_upper_n, tn - problem.rho_max);
-        let tilt = if tn > 0.0 { (t.z / tn).clamp(-1.0, 1.0).acos() } else { 0.0 };
-        up(&mut mv.tilt_deg, (tilt - problem.theta.pointing).to_degrees());
+        let tilt = if tn > 0.0 {
+            (t.z / tn).clamp(-1.0, 1.0).acos()
+        } else {
+            0.0
+        };
+        up(
+            &mut mv.tilt_deg,
+            (tilt - problem.theta.pointing).to_degrees(),
+        );
 
         let m = traj.mass_kg[k];
         let u = t / m;
@@ -144,28 +194,47 @@ pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeE
         up(&mut mv.dynamics_position_m, r_res);
         up(&mut mv.dynamics_velocity_mps, v_res);
         let m_next = m * (-disc.alpha_dt * u.norm()).exp();
-        up(&mut mv.dynamics_mass_kg, (m_next - traj.mass_kg[k + 1]).abs());
+        up(
+            &mut mv.dynamics_mass_kg,
+            (m_next - traj.mass_kg[k + 1]).abs(),
+        );
     }
     for k in 0..n {
         let r = v3(&traj.r_m[k]);
         for h in &problem.glideslope_facets {
             up(&mut mv.glideslope_m, h.dot(&r));
         }
-        up(&mut mv.velocity_mps, v3(&traj.v_mps[k]).norm() - problem.v_max);
+        up(
+            &mut mv.velocity_mps,
+            v3(&traj.v_mps[k]).norm() - problem.v_max,
+        );
     }
     up(&mut mv.dry_mass_kg, problem.m_dry - traj.mass_kg[n - 1]);
-    let (r0, v0) = (Vector3::from(problem.theta.r0), Vector3::from(problem.theta.v0));
+    let (r0, v0) = (
+        Vector3::from(problem.theta.r0),
+        Vector3::from(problem.theta.v0),
+    );
     up(&mut mv.boundary_position_m, (v3(&traj.r_m[0]) - r0).norm());
     up(&mut mv.boundary_position_m, v3(&traj.r_m[n - 1]).norm());
-    up(&mut mv.boundary_velocity_mps, (v3(&traj.v_mps[0]) - v0).norm());
+    up(
+        &mut mv.boundary_velocity_mps,
+        (v3(&traj.v_mps[0]) - v0).norm(),
+    );
     up(&mut mv.boundary_velocity_mps, v3(&traj.v_mps[n - 1]).norm());
-    up(&mut mv.boundary_mass_kg, (traj.mass_kg[0] - problem.m_wet).abs());
+    up(
+        &mut mv.boundary_mass_kg,
+        (traj.mass_kg[0] - problem.m_wet).abs(),
+    );
 
     let failed: Vec<String> = mv
         .against(problem, &problem.config.checker)
         .iter()
-        .filter(|(_, v, allowed)| !(*v <= *allowed))
+        .filter(|(_, v, allowed)| v.partial_cmp(allowed).is_none_or(|o| o.is_gt()))
         .map(|(name, _, _)| (*name).to_string())
         .collect();
-    Ok(CheckReport { max_violation: mv, passed: failed.is_empty(), failed })
+    Ok(CheckReport {
+        max_violation: mv,
+        passed: failed.is_empty(),
+        failed,
+    })
 }

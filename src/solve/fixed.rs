@@ -13,8 +13,8 @@ use nalgebra::Vector3;
 use super::check::check;
 use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use super::tightness::{Primal, slacks, tight_indices};
-use crate::problem::assemble::{Socp, assemble};
 use crate::problem::Problem;
+use crate::problem::assemble::{Socp, assemble};
 
 /// Result of one fixed-tf solve.
 #[derive(Debug, Clone)]
@@ -82,7 +82,12 @@ pub fn solve_fixed_tf_kept(
 
 /// Runs Clarabel on an assembled problem and interprets its status. `start` is when the
 /// caller began (so setup counts in the reported solve time).
-pub fn solve_socp(problem: &Problem, socp: &Socp, time_limit_s: f64, start: Instant) -> FixedOutcome {
+pub fn solve_socp(
+    problem: &Problem,
+    socp: &Socp,
+    time_limit_s: f64,
+    start: Instant,
+) -> FixedOutcome {
     let sc = &problem.config.solver;
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -95,10 +100,15 @@ pub fn solve_socp(problem: &Problem, socp: &Socp, time_limit_s: f64, start: Inst
         .iterative_refinement_enable(sc.iterative_refinement)
         .build()
         .expect("validated solver settings");
-    let mut solver = match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {
-        Ok(s) => s,
-        Err(e) => return FixedOutcome::Failed { reason: format!("solver setup: {e}") },
-    };
+    let mut solver =
+        match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {
+            Ok(s) => s,
+            Err(e) => {
+                return FixedOutcome::Failed {
+                    reason: format!("solver setup: {e}"),
+                };
+            }
+        };
     solver.solve();
     let sol = &solver.solution;
     let iterations = sol.iterations;
@@ -107,13 +117,19 @@ pub fn solve_socp(problem: &Problem, socp: &Socp, time_limit_s: f64, start: Inst
         Cs::AlmostSolved => SolverStatus::AlmostSolved,
         Cs::PrimalInfeasible | Cs::AlmostPrimalInfeasible => {
             return FixedOutcome::Infeasible {
-                reason: format!("fixed-tf problem at tf = {:.3} s is primal infeasible ({:?})", socp.tf, sol.status),
+                reason: format!(
+                    "fixed-tf problem at tf = {:.3} s is primal infeasible ({:?})",
+                    socp.tf, sol.status
+                ),
                 iterations,
             };
         }
         other => {
             return FixedOutcome::Failed {
-                reason: format!("solver stopped at tf = {:.3} s with status {other:?}", socp.tf),
+                reason: format!(
+                    "solver stopped at tf = {:.3} s with status {other:?}",
+                    socp.tf
+                ),
             };
         }
     };
@@ -148,7 +164,14 @@ pub fn extract(socp: &Socp, x: &[f64]) -> Primal {
         .map(|k| Vector3::new(x[l.u(k, 0)], x[l.u(k, 1)], x[l.u(k, 2)]) * l.a_s)
         .collect();
     let xi = (0..n - 1).map(|k| x[l.xi(k)] * l.a_s).collect();
-    Primal { tf: socp.tf, r, v, z, u, xi }
+    Primal {
+        tf: socp.tf,
+        r,
+        v,
+        z,
+        u,
+        xi,
+    }
 }
 
 /// Builds the reported solution (trajectory, strategy, check) from physical values.
@@ -169,12 +192,11 @@ pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> So
     };
     let s = slacks(problem, x);
     let tight = tight_indices(&s, problem.config.tightness.slack_tol);
-    let relaxation_gap = x
-        .u
-        .iter()
-        .zip(&x.xi)
-        .map(|(u, xi)| ((xi - u.norm()) / xi.abs().max(f64::MIN_POSITIVE)).abs())
-        .fold(0.0, f64::max);
+    let relaxation_gap =
+        x.u.iter()
+            .zip(&x.xi)
+            .map(|(u, xi)| ((xi - u.norm()) / xi.abs().max(f64::MIN_POSITIVE)).abs())
+            .fold(0.0, f64::max);
     let check = check(problem, &trajectory).expect("trajectory built with the problem's shape");
     Solution {
         solver_status: status,
@@ -182,7 +204,10 @@ pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> So
         fuel_kg: problem.m_wet - mass[n - 1],
         final_mass_kg: mass[n - 1],
         trajectory,
-        strategy: StrategyReport { tight, predicted_tf_s: None },
+        strategy: StrategyReport {
+            tight,
+            predicted_tf_s: None,
+        },
         relaxation_gap,
         iterations: 0,
         solve_time_ms: 0.0,

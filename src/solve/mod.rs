@@ -46,6 +46,10 @@ pub struct SolveResponse {
     pub reason: Option<String>,
     /// Number of fixed-tf SOCP solves spent.
     pub solves: usize,
+    /// Lower bound on the fuel of any trajectory (the relaxation's optimum over the searched
+    /// final times), kg; equals `fuel_kg` when the relaxation is lossless there. Full search only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fuel_bound_kg: Option<f64>,
     /// The solution (only when `status` is `optimal`).
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub solution: Option<Box<Solution>>,
@@ -63,6 +67,7 @@ impl SolveResponse {
                 path: "full",
                 reason: None,
                 solves,
+                fuel_bound_kg: None,
                 solution: Some(sol),
                 timings_ms: Timings { total: total_ms },
             }
@@ -87,6 +92,7 @@ impl SolveResponse {
             path: "full",
             reason: Some(reason),
             solves,
+            fuel_bound_kg: None,
             solution: None,
             timings_ms: Timings { total: total_ms },
         }
@@ -95,11 +101,23 @@ impl SolveResponse {
     /// Response of a free-final-time search.
     pub fn from_search(res: SearchResult, total_ms: f64) -> Self {
         match res.outcome {
-            SearchOutcome::Optimal { solution, .. } => Self::from_solution(solution, res.solves, total_ms),
+            SearchOutcome::Optimal {
+                solution,
+                fuel_bound_kg,
+                ..
+            } => {
+                let mut r = Self::from_solution(solution, res.solves, total_ms);
+                if r.status == Status::Optimal {
+                    r.fuel_bound_kg = Some(fuel_bound_kg);
+                }
+                r
+            }
             SearchOutcome::Infeasible { reason } => {
                 Self::without_solution(Status::Infeasible, reason, res.solves, total_ms)
             }
-            SearchOutcome::Failed { reason } => Self::without_solution(Status::Failed, reason, res.solves, total_ms),
+            SearchOutcome::Failed { reason } => {
+                Self::without_solution(Status::Failed, reason, res.solves, total_ms)
+            }
         }
     }
 
@@ -107,10 +125,15 @@ impl SolveResponse {
     pub fn from_fixed(out: FixedOutcome, total_ms: f64) -> Self {
         match out {
             FixedOutcome::Optimal(sol) => Self::from_solution(sol, 1, total_ms),
-            FixedOutcome::Infeasible { reason, iterations } => {
-                Self::without_solution(Status::Infeasible, reason, usize::from(iterations > 0), total_ms)
+            FixedOutcome::Infeasible { reason, iterations } => Self::without_solution(
+                Status::Infeasible,
+                reason,
+                usize::from(iterations > 0),
+                total_ms,
+            ),
+            FixedOutcome::Failed { reason } => {
+                Self::without_solution(Status::Failed, reason, 1, total_ms)
             }
-            FixedOutcome::Failed { reason } => Self::without_solution(Status::Failed, reason, 1, total_ms),
         }
     }
 }

@@ -18,6 +18,14 @@
 //!
 //! Only certified infeasibility of every probe is reported as infeasible; a scan whose
 //! probes failed numerically is reported as a failure.
+//!
+//! **Losslessness.** The search minimises the relaxation's fuel, which is unimodal in tf.
+//! On the discretised problem the relaxation is occasionally not lossless (|u_k| < xi_k at a
+//! node, about 1 theta in 250 across the paper's box; the thrust there is below rho_min), and
+//! such a trajectory fails the full-problem checker. The search therefore also keeps the best
+//! *verified* probe: it returns the relaxation's optimum when that passes the checker, and
+//! otherwise the best probe that does, with `fuel_bound_kg` (the relaxation's best fuel, a lower
+//! bound on any trajectory of the discretised problem) so the suboptimality is explicit.
 
 use std::time::Instant;
 
@@ -55,8 +63,12 @@ pub enum SearchStop {
 pub enum SearchOutcome {
     /// The fuel-optimal final time and its solution.
     Optimal {
-        /// Best solution found.
+        /// Best verified solution found.
         solution: Box<Solution>,
+        /// The relaxation's best fuel over all probes, kg: a lower bound on the fuel of any
+        /// trajectory of the discretised problem. Equals `solution.fuel_kg` when the
+        /// relaxation is lossless at its optimum.
+        fuel_bound_kg: f64,
         /// Why the search stopped.
         stop: SearchStop,
     },
@@ -87,7 +99,10 @@ struct Searcher<'a> {
     problem: &'a Problem,
     deadline: Option<Instant>,
     probes: Vec<Probe>,
+    /// Best probe of the relaxation (drives the minimiser).
     best: Option<Box<Solution>>,
+    /// Best probe that passed the full-problem checker (what is returned).
+    best_verified: Option<Box<Solution>>,
     failures: usize,
     stop: Option<SearchStop>,
 }
@@ -113,6 +128,9 @@ impl Searcher<'_> {
         let (fuel, label) = match outcome {
             FixedOutcome::Optimal(sol) => {
                 let f = sol.fuel_kg;
+                if sol.check.passed && self.best_verified.as_ref().is_none_or(|b| f < b.fuel_kg) {
+                    self.best_verified = Some(sol.clone());
+                }
                 if self.best.as_ref().is_none_or(|b| f < b.fuel_kg) {
                     self.best = Some(sol);
                 }
@@ -124,7 +142,11 @@ impl Searcher<'_> {
                 (None, "failed")
             }
         };
-        self.probes.push(Probe { tf_s: tf, fuel_kg: fuel, outcome: label });
+        self.probes.push(Probe {
+            tf_s: tf,
+            fuel_kg: fuel,
+            outcome: label,
+        });
         fuel.unwrap_or(f64::INFINITY)
     }
 
@@ -208,7 +230,11 @@ impl Searcher<'_> {
                 e = if x >= xm { a - x } else { b - x };
                 d = CGOLD * e;
             }
-            let u = if d.abs() >= tol1 { x + d } else { x + tol1.copysign(d) };
+            let u = if d.abs() >= tol1 {
+                x + d
+            } else {
+                x + tol1.copysign(d)
+            };
             let fu = self.eval(u);
             if fu <= fx {
                 if u >= x {
@@ -237,8 +263,16 @@ impl Searcher<'_> {
 /// at `deadline` if one is given.
 pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
     let (lo, hi) = problem.tf_bounds();
-    let mut s = Searcher { problem, deadline, probes: Vec::new(), best: None, failures: 0, stop: None };
-    if !(lo < hi) {
+    let mut s = Searcher {
+        problem,
+        deadline,
+        probes: Vec::new(),
+        best: None,
+        best_verified: None,
+        failures: 0,
+        stop: None,
+    };
+    if lo.partial_cmp(&hi).is_none_or(|o| o.is_ge()) {
         return SearchResult {
             outcome: SearchOutcome::Infeasible {
                 reason: format!(
@@ -254,7 +288,9 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
     if !found {
         let n = s.probes.len();
         let outcome = if s.stop == Some(SearchStop::Deadline) {
-            SearchOutcome::Failed { reason: format!("deadline passed after {n} probes without a feasible tf") }
+            SearchOutcome::Failed {
+                reason: format!("deadline passed after {n} probes without a feasible tf"),
+            }
         } else if s.failures > 0 {
             SearchOutcome::Failed {
                 reason: format!(
@@ -280,16 +316,54 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                 ),
             }
         };
-        return SearchResult { outcome, solves: n, probes: s.probes };
+        return SearchResult {
+            outcome,
+            solves: n,
+            probes: s.probes,
+        };
     }
     // Bracket: neighbours of the best probe.
     let best_tf = s.best.as_ref().expect("scan found a feasible probe").tf_s;
-    let best_f = s.best.as_ref().expect("scan found a feasible probe").fuel_kg;
-    let a = s.probes.iter().map(|p| p.tf_s).filter(|&t| t < best_tf).fold(lo, f64::max);
-    let b = s.probes.iter().map(|p| p.tf_s).filter(|&t| t > best_tf).fold(hi, f64::min);
+    let best_f = s
+        .best
+        .as_ref()
+        .expect("scan found a feasible probe")
+        .fuel_kg;
+    let a = s
+        .probes
+        .iter()
+        .map(|p| p.tf_s)
+        .filter(|&t| t < best_tf)
+        .fold(lo, f64::max);
+    let b = s
+        .probes
+        .iter()
+        .map(|p| p.tf_s)
+        .filter(|&t| t > best_tf)
+        .fold(hi, f64::min);
     s.brent(a, b, best_tf, best_f, problem.config.search.tf_tol_s);
     let stop = s.stop.unwrap_or(SearchStop::Converged);
     let solves = s.probes.len();
-    let solution = s.best.expect("a feasible probe exists");
-    SearchResult { outcome: SearchOutcome::Optimal { solution, stop }, solves, probes: s.probes }
+    let best = s.best.expect("a feasible probe exists");
+    let outcome = match s.best_verified {
+        Some(solution) => SearchOutcome::Optimal {
+            fuel_bound_kg: best.fuel_kg,
+            solution,
+            stop,
+        },
+        None => SearchOutcome::Failed {
+            reason: format!(
+                "the relaxation is not lossless at any probed tf (at tf = {:.3} s: relaxation gap {:.3}, \
+                 checker failed on {}); no verified trajectory",
+                best.tf_s,
+                best.relaxation_gap,
+                best.check.failed.join(", ")
+            ),
+        },
+    };
+    SearchResult {
+        outcome,
+        solves,
+        probes: s.probes,
+    }
 }

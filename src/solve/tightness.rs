@@ -82,5 +82,10 @@ pub fn slacks(problem: &Problem, x: &Primal) -> Vec<f64> {
 
 /// Strategy indices whose slack is at most `tol`.
 pub fn tight_indices(slacks: &[f64], tol: f64) -> Vec<usize> {
-    slacks.iter().enumerate().filter(|(_, s)| **s <= tol).map(|(i, _)| i).collect()
+    slacks
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| **s <= tol)
+        .map(|(i, _)| i)
+        .collect()
 }
