@@ -6,6 +6,8 @@
 //! - [`solve`]: the fixed-final-time solve, the free-final-time search, the full-problem
 //!   checker and tightness extraction.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod problem;
 pub mod solve;
