@@ -51,6 +51,8 @@ pub struct Config {
     pub solver: SolverConfig,
     /// Free-final-time search.
     pub search: SearchConfig,
+    /// The online T-PDG pipeline.
+    pub tpdg: TpdgConfig,
     /// Tight-constraint extraction.
     pub tightness: TightnessConfig,
     /// Full-problem checker tolerances.
@@ -135,6 +137,24 @@ pub struct SearchConfig {
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search.
     pub max_solves: usize,
+}
+
+/// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TpdgConfig {
+    /// Repair rounds after the first reduced solve.
+    pub max_repair_rounds: usize,
+    /// Normalised slack below `-guard_slack_tol` marks a dropped constraint as violated.
+    pub guard_slack_tol: f64,
+    /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
+    pub tf_schedule_rel: Vec<f64>,
+    /// Refine tf around the accepted one with a few reduced solves.
+    pub refine: bool,
+    /// Half-width of the refinement bracket, relative to tf.
+    pub refine_width_rel: f64,
+    /// Reduced solves the refinement may spend.
+    pub refine_max_solves: usize,
 }
 
 /// Tight-constraint extraction settings.
@@ -318,6 +338,38 @@ impl Config {
             return Err(ConfigError::Invalid {
                 key: "search.max_solves",
                 rule: format!("must be >= search.max_scan_solves ({})", q.max_scan_solves),
+            });
+        }
+
+        let t = &self.tpdg;
+        if t.max_repair_rounds > 50 {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.max_repair_rounds",
+                rule: format!("must be <= 50 (got {})", t.max_repair_rounds),
+            });
+        }
+        positive("tpdg.guard_slack_tol", t.guard_slack_tol)?;
+        if let Some(bad) = t
+            .tf_schedule_rel
+            .iter()
+            .find(|x| !(x.is_finite() && x.abs() < 1.0))
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.tf_schedule_rel",
+                rule: format!("entries must be finite and within (-1, 1) (got {bad})"),
+            });
+        }
+        if !(t.refine_width_rel.is_finite() && t.refine_width_rel > 0.0 && t.refine_width_rel < 1.0)
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.refine_width_rel",
+                rule: format!("must be within (0, 1) (got {})", t.refine_width_rel),
+            });
+        }
+        if t.refine && t.refine_max_solves < 2 {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.refine_max_solves",
+                rule: "must be >= 2 when tpdg.refine is on".into(),
             });
         }
 

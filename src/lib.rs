@@ -3,12 +3,16 @@
 //! Library first: the binary (`src/main.rs`) is a thin clap front end over these modules.
 //! - [`config`]: mission configuration (planet, vehicle, discretisation, solver settings).
 //! - [`problem`]: theta, the exact discretisation, the constraint catalogue, SOCP assembly.
-//! - [`solve`]: the fixed-final-time solve, the free-final-time search, the full-problem
-//!   checker and tightness extraction.
+//! - [`solve`]: the fixed-final-time solve, the free-final-time search, the T-PDG pipeline,
+//!   the full-problem checker and tightness extraction.
+//! - [`dataset`]: drawing theta around the nominal case.
+//! - [`predict`]: the strategy type and the predictors the pipeline consults.
 
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod dataset;
+pub mod predict;
 pub mod problem;
 pub mod solve;
 

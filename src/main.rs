@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_free_tf};
+use tpdg::predict::{NoPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor};
+use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_full, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
 #[derive(Parser)]
@@ -27,10 +28,20 @@ enum Command {
     Solve(SolveArgs),
 }
 
-#[derive(Clone, Copy, ValueEnum)]
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Mode {
     /// The full LCvx free-final-time search (or one fixed-tf solve with --tf).
     Full,
+    /// The T-PDG pipeline: predicted strategy, reduced solve, guard, repair, fallback.
+    Tpdg,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum PredictorKind {
+    /// Strategy read off a full search (costs a full search; for tests and evaluation).
+    Oracle,
+    /// No prediction: always the full search.
+    None,
 }
 
 #[derive(clap::Args)]
@@ -41,9 +52,21 @@ struct SolveArgs {
     /// Algorithm.
     #[arg(long, value_enum, default_value = "full")]
     mode: Mode,
-    /// Solve at this fixed final time instead of searching it, s.
+    /// Solve at this fixed final time instead of searching it, s (`--mode full` only).
     #[arg(long, value_name = "SECONDS")]
     tf: Option<f64>,
+    /// Strategy predictor for `--mode tpdg` (the ONNX models will become the default).
+    #[arg(long, value_enum, default_value = "oracle")]
+    predictor: PredictorKind,
+    /// Corrupt the prediction: flip this many random strategy bits (robustness testing).
+    #[arg(long, default_value_t = 0)]
+    flip_bits: usize,
+    /// Corrupt the prediction: scale the predicted tf by 1 + this (e.g. 0.05).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    tf_shift: f64,
+    /// Seed of the bit flips.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
     /// theta as JSON, or `-` for standard input.
     #[arg(value_name = "THETA_FILE", default_value = "-")]
     theta: String,
@@ -77,21 +100,46 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
     let theta_si = theta
         .validate(&config.limits)
         .map_err(|e| InputError(e.into()))?;
+    let bad = |msg: String| Err(InputError(anyhow::anyhow!(msg)));
     if let Some(tf) = args.tf {
         if !(tf.is_finite() && tf > 0.0) {
-            return Err(InputError(anyhow::anyhow!(
-                "invalid --tf: must be finite and > 0 s (got {tf})"
-            )));
+            return bad(format!("invalid --tf: must be finite and > 0 s (got {tf})"));
+        }
+        if args.mode != Mode::Full {
+            return bad("invalid --tf: a fixed final time applies to --mode full only".into());
         }
     }
+    if !(args.tf_shift.is_finite() && args.tf_shift.abs() < 1.0) {
+        return bad(format!(
+            "invalid --tf-shift: must be within (-1, 1) (got {})",
+            args.tf_shift
+        ));
+    }
     let problem = Problem::new(&config, &theta_si);
-    let ms = || start.elapsed().as_secs_f64() * 1e3;
     Ok(match (args.mode, args.tf) {
         (Mode::Full, Some(tf)) => {
             let out = solve_fixed_tf(&problem, tf, config.solver.time_limit_s);
-            SolveResponse::from_fixed(out, ms())
+            SolveResponse::from_fixed(out).finish(start)
         }
-        (Mode::Full, None) => SolveResponse::from_search(solve_free_tf(&problem, None), ms()),
+        (Mode::Full, None) => solve_full(&problem, None),
+        (Mode::Tpdg, _) => {
+            let base: Box<dyn StrategyPredictor> = match args.predictor {
+                PredictorKind::Oracle => Box::new(OraclePredictor),
+                PredictorKind::None => Box::new(NoPredictor),
+            };
+            let predictor: Box<dyn StrategyPredictor> =
+                if args.flip_bits > 0 || args.tf_shift != 0.0 {
+                    Box::new(PerturbPredictor {
+                        inner: base,
+                        flips: args.flip_bits,
+                        tf_shift_rel: args.tf_shift,
+                        seed: args.seed,
+                    })
+                } else {
+                    base
+                };
+            solve_tpdg(&problem, predictor.as_ref(), None)
+        }
     })
 }
 

@@ -296,3 +296,62 @@ fn cli_invalid_input_is_exit_2_one_line() {
     assert_eq!(code, 2);
     assert!(err.contains("--tf"), "{err}");
 }
+
+#[test]
+fn cli_tpdg_mode_with_oracle() {
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let (code, out, _) = tpdg(
+        &["solve", "--mode", "tpdg", "--predictor", "oracle", "-"],
+        &theta,
+    );
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["path"], "reduced");
+    assert!((v["strategy"]["predicted_tf_s"].as_f64().unwrap() - 46.585).abs() < 0.01);
+    assert!(!v["strategy"]["tight"].as_array().unwrap().is_empty());
+    assert!(v["guard"]["max_violation"]["tilt_deg"].is_number());
+    for phase in [
+        "predict",
+        "reduced_solve",
+        "guard",
+        "repair",
+        "refine",
+        "fallback",
+        "total",
+    ] {
+        assert!(v["timings_ms"][phase].is_number(), "timings_ms.{phase}");
+    }
+    // A corrupted prediction is repaired, still verified.
+    let (code, out, _) = tpdg(
+        &[
+            "solve",
+            "--mode",
+            "tpdg",
+            "--flip-bits",
+            "40",
+            "--tf-shift",
+            "-0.05",
+            "-",
+        ],
+        &theta,
+    );
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_ne!(v["path"], "reduced");
+    assert_eq!(v["guard"]["passed"], true);
+}
+
+#[test]
+fn cli_tpdg_mode_infeasible_is_exit_0() {
+    let theta = r#"{"engine_angle_deg": 10, "glideslope_deg": 80, "pointing_deg": 60, "r0": [100, 100, 300], "v0": [0, 0, -130]}"#;
+    let (code, out, _) = tpdg(&["solve", "--mode", "tpdg", "-"], theta);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "infeasible");
+    assert!(v["reason"].as_str().unwrap().contains("infeasible"));
+    let (code, _, err) = tpdg(&["solve", "--mode", "tpdg", "--tf", "40", "-"], theta);
+    assert_eq!(code, 2);
+    assert!(err.contains("--mode full"), "{err}");
+}

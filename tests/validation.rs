@@ -42,7 +42,7 @@ fn assert_lossless_and_checked(sol: &Solution) {
         let rel = (u - sol.xi_mps2[k]).abs() / sol.xi_mps2[k];
         assert!(rel <= 1e-6, "node {k}: |u| = {u}, xi = {}", sol.xi_mps2[k]);
     }
-    assert!(sol.check.passed, "checker failed: {:?}", sol.check);
+    assert!(sol.guard.passed, "checker failed: {:?}", sol.guard);
 }
 
 #[test]

@@ -108,6 +108,49 @@ impl Socp {
     }
 }
 
+/// Rows and cones of an assembled problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct ProblemSize {
+    /// Constraint rows.
+    pub rows: usize,
+    /// Cones (each zero/nonnegative row counts as one).
+    pub cones: usize,
+}
+
+/// Size of the fixed-tf problem for N nodes with `keep` (all entries when `None`), counted
+/// from the catalogue without assembling anything (sizes do not depend on tf or theta).
+pub fn problem_size(n: usize, keep: Option<&[bool]>) -> ProblemSize {
+    let eq = equality_rows(n);
+    let (mut rows, mut cones) = (eq, eq);
+    for (i, e) in Catalogue::new(n).entries().enumerate() {
+        if keep.is_none_or(|k| k[i]) {
+            let (r, c) = rows_and_cones(e.family);
+            rows += r;
+            cones += c;
+        }
+    }
+    ProblemSize { rows, cones }
+}
+
+/// Equality rows for N nodes: 7 per interval (dynamics) and 13 boundary conditions.
+pub fn equality_rows(n: usize) -> usize {
+    7 * (n - 1) + 13
+}
+
+/// Rows and cones one catalogue entry of `family` adds (a nonnegative row counts as a cone).
+pub fn rows_and_cones(family: Family) -> (usize, usize) {
+    match family {
+        Family::Velocity | Family::ThrustNorm => (4, 1),
+        Family::ThrustLower => (3, 1),
+        Family::Glideslope => (4, 4),
+        Family::ThrustUpper
+        | Family::MassLower
+        | Family::MassUpper
+        | Family::Pointing
+        | Family::DryMass => (1, 1),
+    }
+}
+
 /// Triplet rows of one cone group.
 #[derive(Default)]
 struct Rows {
@@ -315,5 +358,27 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
         disc,
         z0,
         kept,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::problem::Theta;
+
+    #[test]
+    fn counted_sizes_match_assembly() {
+        let cfg = Config::default();
+        let p = Problem::new(&cfg, &Theta::nominal().validate(&cfg.limits).unwrap());
+        let every_third: Vec<bool> = (0..p.catalogue().len()).map(|i| i % 3 == 0).collect();
+        for keep in [None, Some(every_third.as_slice())] {
+            let s = assemble(&p, 50.0, keep);
+            let size = problem_size(p.n, keep);
+            assert_eq!(s.rows(), size.rows);
+            assert_eq!(s.cone_count(), size.cones);
+            assert_eq!(s.a.m, size.rows);
+            assert_eq!(s.a.n, s.layout.len());
+        }
     }
 }

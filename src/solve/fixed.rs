@@ -137,12 +137,12 @@ pub fn solve_socp(
     let mut solution = build_solution(problem, &x, status);
     solution.iterations = iterations;
     solution.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
-    if status == SolverStatus::AlmostSolved && !solution.check.passed {
+    if status == SolverStatus::AlmostSolved && !solution.guard.passed {
         return FixedOutcome::Failed {
             reason: format!(
                 "AlmostSolved at tf = {:.3} s but the full-problem check failed: {}",
                 socp.tf,
-                solution.check.failed.join(", ")
+                solution.guard.failed.join(", ")
             ),
         };
     }
@@ -197,7 +197,9 @@ pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> So
             .zip(&x.xi)
             .map(|(u, xi)| ((xi - u.norm()) / xi.abs().max(f64::MIN_POSITIVE)).abs())
             .fold(0.0, f64::max);
-    let check = check(problem, &trajectory).expect("trajectory built with the problem's shape");
+    let t_check = Instant::now();
+    let guard = check(problem, &trajectory).expect("trajectory built with the problem's shape");
+    let check_time_ms = t_check.elapsed().as_secs_f64() * 1e3;
     Solution {
         solver_status: status,
         tf_s: x.tf,
@@ -206,12 +208,14 @@ pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> So
         trajectory,
         strategy: StrategyReport {
             tight,
+            predicted_tight: None,
             predicted_tf_s: None,
         },
         relaxation_gap,
         iterations: 0,
         solve_time_ms: 0.0,
-        check,
+        guard,
+        check_time_ms,
         slacks: s,
         xi_mps2: x.xi.clone(),
     }

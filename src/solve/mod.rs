@@ -1,15 +1,17 @@
 //! Solving the landing problem: one fixed-final-time SOCP ([`fixed`]), the free-final-time
-//! search ([`search`]), the full-problem checker ([`check`]) and tightness extraction
-//! ([`tightness`]), plus the JSON response the CLI prints.
+//! search ([`search`]), the T-PDG online pipeline ([`pipeline`]), the full-problem checker
+//! ([`check`]) and tightness extraction ([`tightness`]), plus the JSON response they share.
 
 pub mod check;
 pub mod fixed;
+pub mod pipeline;
 pub mod search;
 pub mod solution;
 pub mod tightness;
 
 pub use check::{CheckReport, MaxViolation, check};
 pub use fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_kept};
+pub use pipeline::{PipelineReport, keep_mask, solve_tpdg};
 pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 pub use solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 
@@ -27,9 +29,35 @@ pub enum Status {
     Failed,
 }
 
-/// Phase timings, ms.
-#[derive(Debug, Clone, Default, Serialize)]
+/// Which algorithm produced the answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Path {
+    /// T-PDG: the first reduced solve at the predicted tf passed the guard.
+    Reduced,
+    /// T-PDG: passed after repair rounds or at a tf from the schedule.
+    Repaired,
+    /// T-PDG: the reduced solves did not pass; the full search answered.
+    Fallback,
+    /// The full LCvx search (or one full fixed-tf solve) was asked for directly.
+    Full,
+}
+
+/// Phase timings, ms. Phases that did not run are 0.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Timings {
+    /// Strategy prediction.
+    pub predict: f64,
+    /// First reduced solve at each tried tf (assembly + Clarabel + extraction).
+    pub reduced_solve: f64,
+    /// Guard: dropped-constraint slacks and the full-problem checker.
+    pub guard: f64,
+    /// Repair rounds (re-solves with violated constraints added).
+    pub repair: f64,
+    /// Optional tf refinement.
+    pub refine: f64,
+    /// The full search (fallback or `full` mode).
+    pub fallback: f64,
     /// Wall time of the whole request.
     pub total: f64,
 }
@@ -39,12 +67,12 @@ pub struct Timings {
 pub struct SolveResponse {
     /// Verdict.
     pub status: Status,
-    /// Which algorithm produced it (`full` for the LCvx search or a fixed-tf solve).
-    pub path: &'static str,
-    /// Why the problem is infeasible or the solve failed (absent when optimal).
+    /// Which algorithm produced it.
+    pub path: Path,
+    /// Why the problem is infeasible or the solve failed, or a note on the path taken.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
-    /// Number of fixed-tf SOCP solves spent.
+    /// Number of fixed-tf SOCP solves spent (reduced and full).
     pub solves: usize,
     /// Lower bound on the fuel of any trajectory (the relaxation's optimum over the searched
     /// final times), kg; equals `fuel_kg` when the relaxation is lossless there. Full search only.
@@ -53,6 +81,9 @@ pub struct SolveResponse {
     /// The solution (only when `status` is `optimal`).
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub solution: Option<Box<Solution>>,
+    /// T-PDG pipeline details (T-PDG mode only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pipeline: Option<PipelineReport>,
     /// Timings.
     pub timings_ms: Timings,
 }
@@ -60,80 +91,92 @@ pub struct SolveResponse {
 impl SolveResponse {
     /// Turns an accepted solution into a response, refusing it when the full-problem checker
     /// did not pass: the service never returns an unverified trajectory.
-    pub fn from_solution(sol: Box<Solution>, solves: usize, total_ms: f64) -> Self {
-        if sol.check.passed {
+    pub fn from_solution(sol: Box<Solution>, path: Path, solves: usize) -> Self {
+        if sol.guard.passed {
             SolveResponse {
                 status: Status::Optimal,
-                path: "full",
+                path,
                 reason: None,
                 solves,
                 fuel_bound_kg: None,
                 solution: Some(sol),
-                timings_ms: Timings { total: total_ms },
+                pipeline: None,
+                timings_ms: Timings::default(),
             }
         } else {
-            Self::without_solution(
-                Status::Failed,
-                format!(
-                    "solution at tf = {:.3} s failed the full-problem check: {}",
-                    sol.tf_s,
-                    sol.check.failed.join(", ")
-                ),
-                solves,
-                total_ms,
-            )
+            let reason = format!(
+                "solution at tf = {:.3} s failed the full-problem check: {}",
+                sol.tf_s,
+                sol.guard.failed.join(", ")
+            );
+            Self::without_solution(Status::Failed, path, reason, solves)
         }
     }
 
     /// A response with no trajectory.
-    pub fn without_solution(status: Status, reason: String, solves: usize, total_ms: f64) -> Self {
+    pub fn without_solution(status: Status, path: Path, reason: String, solves: usize) -> Self {
         SolveResponse {
             status,
-            path: "full",
+            path,
             reason: Some(reason),
             solves,
             fuel_bound_kg: None,
             solution: None,
-            timings_ms: Timings { total: total_ms },
+            pipeline: None,
+            timings_ms: Timings::default(),
         }
     }
 
-    /// Response of a free-final-time search.
-    pub fn from_search(res: SearchResult, total_ms: f64) -> Self {
+    /// Response of a free-final-time search taken on `path`.
+    pub fn from_search(res: SearchResult, path: Path) -> Self {
         match res.outcome {
             SearchOutcome::Optimal {
                 solution,
                 fuel_bound_kg,
                 ..
             } => {
-                let mut r = Self::from_solution(solution, res.solves, total_ms);
+                let mut r = Self::from_solution(solution, path, res.solves);
                 if r.status == Status::Optimal {
                     r.fuel_bound_kg = Some(fuel_bound_kg);
                 }
                 r
             }
             SearchOutcome::Infeasible { reason } => {
-                Self::without_solution(Status::Infeasible, reason, res.solves, total_ms)
+                Self::without_solution(Status::Infeasible, path, reason, res.solves)
             }
             SearchOutcome::Failed { reason } => {
-                Self::without_solution(Status::Failed, reason, res.solves, total_ms)
+                Self::without_solution(Status::Failed, path, reason, res.solves)
             }
         }
     }
 
-    /// Response of one fixed-tf solve.
-    pub fn from_fixed(out: FixedOutcome, total_ms: f64) -> Self {
+    /// Response of one full fixed-tf solve.
+    pub fn from_fixed(out: FixedOutcome) -> Self {
         match out {
-            FixedOutcome::Optimal(sol) => Self::from_solution(sol, 1, total_ms),
+            FixedOutcome::Optimal(sol) => Self::from_solution(sol, Path::Full, 1),
             FixedOutcome::Infeasible { reason, iterations } => Self::without_solution(
                 Status::Infeasible,
+                Path::Full,
                 reason,
                 usize::from(iterations > 0),
-                total_ms,
             ),
             FixedOutcome::Failed { reason } => {
-                Self::without_solution(Status::Failed, reason, 1, total_ms)
+                Self::without_solution(Status::Failed, Path::Full, reason, 1)
             }
         }
     }
+
+    /// Sets the total wall time from `start` and returns self.
+    pub fn finish(mut self, start: std::time::Instant) -> Self {
+        self.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
+        self
+    }
+}
+
+/// The full free-final-time search as a response (`full` mode).
+pub fn solve_full(problem: &crate::Problem, deadline: Option<std::time::Instant>) -> SolveResponse {
+    let start = std::time::Instant::now();
+    let mut r = SolveResponse::from_search(solve_free_tf(problem, deadline), Path::Full);
+    r.timings_ms.fallback = start.elapsed().as_secs_f64() * 1e3;
+    r.finish(start)
 }

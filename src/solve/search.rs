@@ -128,7 +128,7 @@ impl Searcher<'_> {
         let (fuel, label) = match outcome {
             FixedOutcome::Optimal(sol) => {
                 let f = sol.fuel_kg;
-                if sol.check.passed && self.best_verified.as_ref().is_none_or(|b| f < b.fuel_kg) {
+                if sol.guard.passed && self.best_verified.as_ref().is_none_or(|b| f < b.fuel_kg) {
                     self.best_verified = Some(sol.clone());
                 }
                 if self.best.as_ref().is_none_or(|b| f < b.fuel_kg) {
@@ -357,7 +357,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                  checker failed on {}); no verified trajectory",
                 best.tf_s,
                 best.relaxation_gap,
-                best.check.failed.join(", ")
+                best.guard.failed.join(", ")
             ),
         },
     };

@@ -33,8 +33,11 @@ pub enum SolverStatus {
 /// The strategy of a solution: which catalogue entries are tight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StrategyReport {
-    /// Strategy indices (catalogue order) of the tight constraints.
+    /// Strategy indices (catalogue order) of the constraints tight at the returned solution.
     pub tight: Vec<usize>,
+    /// Strategy indices the predictor flagged tight (T-PDG mode only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predicted_tight: Option<Vec<usize>>,
     /// Final time a predictor proposed, s (null for the full search).
     pub predicted_tf_s: Option<f64>,
 }
@@ -60,8 +63,11 @@ pub struct Solution {
     pub iterations: u32,
     /// Wall time of setup plus solve, ms.
     pub solve_time_ms: f64,
-    /// Full-problem check of the trajectory.
-    pub check: CheckReport,
+    /// Full-problem check of the trajectory (the guard every returned answer has passed).
+    pub guard: CheckReport,
+    /// Time the full-problem check took, ms (part of `solve_time_ms`); not serialised.
+    #[serde(skip)]
+    pub check_time_ms: f64,
     /// Normalised slack of every catalogue entry (see [`super::tightness`]); not serialised.
     #[serde(skip)]
     pub slacks: Vec<f64>,

@@ -1,0 +1,348 @@
+//! The T-PDG online algorithm (the paper's Algorithm 1, done better): predicted strategy ->
+//! one reduced solve -> guard -> bounded repair -> nearby final times -> full-search fallback.
+//!
+//! **Why the guard is enough.** The reduced problem keeps the dynamics, the boundary
+//! conditions and a subset of the inequalities of the full fixed-tf SOCP, so it is a
+//! relaxation: its optimum x_r costs no more than the full optimum. If x_r also satisfies
+//! every *dropped* inequality, it is feasible for the full problem, hence optimal for it at
+//! that tf. The guard checks exactly that on the primal solution (normalised slacks of the
+//! dropped entries, [`super::tightness`]) and then runs the full-problem checker
+//! ([`super::check`]) on the trajectory, so the answer is also verified against the original
+//! non-convex constraints. Both are microseconds; nothing is re-solved to check.
+//!
+//! **Always kept.** The LCvx thrust-norm cones ‖u_k‖ <= xi_k are kept whatever the strategy
+//! says: without them u_k is unconstrained and xi_k, the only thing the objective sees, is
+//! bounded below by nothing but the (droppable) thrust lower bound, so a corrupted strategy
+//! could make the reduced problem unbounded. They are tight at every lossless optimum, so a
+//! correct strategy flags them anyway.
+//!
+//! **Infeasible reduced problems.** Because the reduced problem is a relaxation, its certified
+//! infeasibility at some tf proves the full problem infeasible there too; the pipeline then
+//! moves tf along `tpdg.tf_schedule_rel` before giving up and falling back.
+//!
+//! The answer is always either verified by the guard or comes from the full search, which
+//! itself only returns verified trajectories.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::fixed::{FixedOutcome, solve_fixed_tf_kept};
+use super::search::solve_free_tf;
+use super::solution::Solution;
+use super::{Path, SolveResponse, Timings};
+use crate::predict::{PredictError, Strategy, StrategyPredictor};
+use crate::problem::assemble::{ProblemSize, problem_size};
+use crate::problem::{Catalogue, Family, Problem};
+
+/// What the pipeline did, for the response.
+#[derive(Debug, Clone, Serialize)]
+pub struct PipelineReport {
+    /// Predictor name.
+    pub predictor: String,
+    /// Repair rounds spent (over all tried final times).
+    pub repair_rounds: usize,
+    /// Final times tried with reduced solves (1 when the predicted tf worked).
+    pub tf_attempts: usize,
+    /// Size of the last reduced problem solved.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reduced_size: Option<ProblemSize>,
+    /// Size of the full fixed-tf problem.
+    pub full_size: ProblemSize,
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// The keep mask of a strategy: its tight bits plus the always-kept thrust-norm cones.
+pub fn keep_mask(cat: &Catalogue, strategy: &Strategy) -> Vec<bool> {
+    let mut keep = strategy.tight.clone();
+    for k in 0..Family::ThrustNorm.count(cat.nodes()) {
+        keep[cat.index(Family::ThrustNorm, k)] = true;
+    }
+    keep
+}
+
+/// Checks a reduced solution: the dropped entries it violates, and whether the full-problem
+/// checker passed.
+fn guard(sol: &Solution, keep: &[bool], tol: f64) -> (Vec<usize>, bool) {
+    let violated = sol
+        .slacks
+        .iter()
+        .enumerate()
+        .filter(|&(i, &s)| !keep[i] && s < -tol)
+        .map(|(i, _)| i)
+        .collect();
+    (violated, sol.guard.passed)
+}
+
+struct Run<'a> {
+    problem: &'a Problem,
+    deadline: Option<Instant>,
+    timings: Timings,
+    solves: usize,
+}
+
+impl Run<'_> {
+    fn time_limit(&self) -> f64 {
+        let limit = self.problem.config.solver.time_limit_s;
+        match self.deadline {
+            Some(d) => limit.min(d.saturating_duration_since(Instant::now()).as_secs_f64()),
+            None => limit,
+        }
+    }
+
+    fn expired(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    /// One reduced solve plus guard. Returns the solution when it passed, or the outcome.
+    fn reduced(&mut self, tf: f64, keep: &[bool], first: bool) -> Reduced {
+        let t = Instant::now();
+        let out = solve_fixed_tf_kept(self.problem, tf, Some(keep), self.time_limit());
+        self.solves += 1;
+        let elapsed = ms(t);
+        match out {
+            FixedOutcome::Optimal(sol) => {
+                let tg = Instant::now();
+                let (violated, passed) =
+                    guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol);
+                let guard_ms = ms(tg) + sol.check_time_ms;
+                self.timings.guard += guard_ms;
+                let solve_ms = elapsed - sol.check_time_ms;
+                if first {
+                    self.timings.reduced_solve += solve_ms;
+                } else {
+                    self.timings.repair += solve_ms;
+                }
+                if violated.is_empty() && passed {
+                    Reduced::Passed(sol)
+                } else {
+                    Reduced::Violated(violated)
+                }
+            }
+            FixedOutcome::Infeasible { .. } | FixedOutcome::Failed { .. } => {
+                if first {
+                    self.timings.reduced_solve += elapsed;
+                } else {
+                    self.timings.repair += elapsed;
+                }
+                Reduced::NoSolution
+            }
+        }
+    }
+
+    /// Golden-section refinement of tf around `sol` with reduced solves; keeps the best
+    /// verified solution.
+    fn refine(&mut self, mut best: Box<Solution>, keep: &[bool]) -> Box<Solution> {
+        const INV_PHI: f64 = 0.618_033_988_749_894_8;
+        let cfg = &self.problem.config.tpdg;
+        let (lo, hi) = self.problem.tf_bounds();
+        let tf0 = best.tf_s;
+        let (mut a, mut b) = (
+            (tf0 * (1.0 - cfg.refine_width_rel)).max(lo),
+            (tf0 * (1.0 + cfg.refine_width_rel)).min(hi),
+        );
+        let budget = cfg.refine_max_solves;
+        let t = Instant::now();
+        let eval = |run: &mut Self, tf: f64, best: &mut Box<Solution>| -> f64 {
+            match run.reduced(tf, keep, false) {
+                Reduced::Passed(sol) => {
+                    let f = sol.fuel_kg;
+                    if f < best.fuel_kg {
+                        *best = sol;
+                    }
+                    f
+                }
+                _ => f64::INFINITY,
+            }
+        };
+        let repair_before = self.timings.repair;
+        let mut c = b - INV_PHI * (b - a);
+        let mut d = a + INV_PHI * (b - a);
+        let mut fc = eval(self, c, &mut best);
+        let mut fd = eval(self, d, &mut best);
+        let mut used = 2;
+        while used < budget && !self.expired() {
+            if fc < fd {
+                b = d;
+                (d, fd) = (c, fc);
+                c = b - INV_PHI * (b - a);
+                fc = eval(self, c, &mut best);
+            } else {
+                a = c;
+                (c, fc) = (d, fd);
+                d = a + INV_PHI * (b - a);
+                fd = eval(self, d, &mut best);
+            }
+            used += 1;
+        }
+        // Refinement solves are accounted as refine, not repair.
+        self.timings.repair = repair_before;
+        self.timings.refine += ms(t);
+        best
+    }
+}
+
+enum Reduced {
+    Passed(Box<Solution>),
+    Violated(Vec<usize>),
+    NoSolution,
+}
+
+/// Runs the T-PDG pipeline on `problem` with `predictor`, within `deadline` if given.
+pub fn solve_tpdg(
+    problem: &Problem,
+    predictor: &dyn StrategyPredictor,
+    deadline: Option<Instant>,
+) -> SolveResponse {
+    let start = Instant::now();
+    let cat = problem.catalogue();
+    let mut run = Run {
+        problem,
+        deadline,
+        timings: Timings::default(),
+        solves: 0,
+    };
+    let full_size = problem_size(problem.n, None);
+    let mut report = PipelineReport {
+        predictor: predictor.name().to_string(),
+        repair_rounds: 0,
+        tf_attempts: 0,
+        reduced_size: None,
+        full_size,
+    };
+
+    let tp = Instant::now();
+    let predicted = predictor.predict(problem).and_then(|s| match s {
+        Some(s) if s.fingerprint != cat.fingerprint(&problem.config) => Err(PredictError::Layout {
+            expected: cat.fingerprint(&problem.config),
+            got: s.fingerprint,
+        }),
+        Some(s) if s.tight.len() != cat.len() => Err(PredictError::Failed(format!(
+            "strategy has {} bits, the catalogue {}",
+            s.tight.len(),
+            cat.len()
+        ))),
+        Some(s) if !(s.tf_s.is_finite() && s.tf_s > 0.0) => Err(PredictError::Failed(format!(
+            "predicted tf {} is not a positive time",
+            s.tf_s
+        ))),
+        other => Ok(other),
+    });
+    run.timings.predict = ms(tp);
+
+    let strategy = match predicted {
+        Ok(Some(s)) => s,
+        Ok(None) => return fallback(run, report, start, Path::Full, None, None),
+        Err(e) => {
+            let note = format!("prediction unusable ({e}); full search used");
+            return fallback(run, report, start, Path::Fallback, Some(note), None);
+        }
+    };
+
+    let cfg = &problem.config.tpdg;
+    let (lo, hi) = problem.tf_bounds();
+    let mut keep = keep_mask(&cat, &strategy);
+    let mut candidates: Vec<f64> = Vec::with_capacity(1 + cfg.tf_schedule_rel.len());
+    for rel in std::iter::once(0.0).chain(cfg.tf_schedule_rel.iter().copied()) {
+        let tf = (strategy.tf_s * (1.0 + rel)).clamp(lo, hi);
+        if !candidates.iter().any(|&c| (c - tf).abs() < 1e-9) {
+            candidates.push(tf);
+        }
+    }
+
+    let mut accepted: Option<Box<Solution>> = None;
+    'tf: for &tf in &candidates {
+        if run.expired() {
+            break;
+        }
+        report.tf_attempts += 1;
+        for round in 0..=cfg.max_repair_rounds {
+            if run.expired() {
+                break 'tf;
+            }
+            match run.reduced(tf, &keep, round == 0) {
+                Reduced::Passed(sol) => {
+                    accepted = Some(sol);
+                    break 'tf;
+                }
+                // Certified infeasible (so is the full problem at this tf) or no verdict.
+                Reduced::NoSolution => continue 'tf,
+                // Convex constraints all hold but the checker failed: the relaxation is not
+                // lossless at this tf; another tf (or the full search) may be.
+                Reduced::Violated(v) if v.is_empty() => continue 'tf,
+                Reduced::Violated(v) => {
+                    if round == cfg.max_repair_rounds {
+                        continue 'tf;
+                    }
+                    for i in v {
+                        keep[i] = true;
+                    }
+                    report.repair_rounds += 1;
+                }
+            }
+        }
+    }
+    report.reduced_size = Some(problem_size(problem.n, Some(&keep)));
+
+    let predicted_tight = strategy.tight_indices();
+    match accepted {
+        Some(mut sol) => {
+            let path = if report.tf_attempts == 1 && report.repair_rounds == 0 {
+                Path::Reduced
+            } else {
+                Path::Repaired
+            };
+            if cfg.refine && !run.expired() {
+                sol = run.refine(sol, &keep);
+            }
+            sol.strategy.predicted_tf_s = Some(strategy.tf_s);
+            sol.strategy.predicted_tight = Some(predicted_tight);
+            let mut r = SolveResponse::from_solution(sol, path, run.solves);
+            r.timings_ms = run.timings;
+            r.pipeline = Some(report);
+            r.finish(start)
+        }
+        None => {
+            let note = "reduced solves did not pass the guard; full search used".to_string();
+            fallback(
+                run,
+                report,
+                start,
+                Path::Fallback,
+                Some(note),
+                Some(&strategy),
+            )
+        }
+    }
+}
+
+/// Answers with the full search, keeping the pipeline's accounting.
+fn fallback(
+    mut run: Run<'_>,
+    report: PipelineReport,
+    start: Instant,
+    path: Path,
+    note: Option<String>,
+    strategy: Option<&Strategy>,
+) -> SolveResponse {
+    let t = Instant::now();
+    let res = solve_free_tf(run.problem, run.deadline);
+    run.timings.fallback = ms(t);
+    let searched = res.solves;
+    let mut r = SolveResponse::from_search(res, path);
+    r.solves += run.solves;
+    debug_assert!(r.solves >= searched);
+    if let (Some(sol), Some(s)) = (r.solution.as_mut(), strategy) {
+        sol.strategy.predicted_tf_s = Some(s.tf_s);
+        sol.strategy.predicted_tight = Some(s.tight_indices());
+    }
+    if r.reason.is_none() {
+        r.reason = note;
+    }
+    r.timings_ms = run.timings;
+    r.pipeline = Some(report);
+    r.finish(start)
+}

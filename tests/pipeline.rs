@@ -1,0 +1,171 @@
+//! The T-PDG pipeline: an oracle strategy takes the reduced path at full-search fuel; corrupted
+//! strategies are repaired or fall back, and never produce an unverified trajectory.
+
+use tpdg::dataset::ThetaSampler;
+use tpdg::predict::{FixedPredictor, NoPredictor, OraclePredictor, PerturbPredictor, Strategy};
+use tpdg::solve::{Path, SearchOutcome, Status, solve_free_tf, solve_tpdg};
+use tpdg::{Config, Problem, Theta};
+
+fn problem(theta: &Theta) -> Problem {
+    let cfg = Config::default();
+    Problem::new(&cfg, &theta.validate(&cfg.limits).expect("valid theta"))
+}
+
+/// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
+fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
+    let sampler = ThetaSampler::paper(seed);
+    let mut out = Vec::new();
+    let mut i = 0;
+    while out.len() < count {
+        let p = problem(&sampler.draw(i));
+        i += 1;
+        if let SearchOutcome::Optimal {
+            solution,
+            fuel_bound_kg,
+            ..
+        } = solve_free_tf(&p, None).outcome
+        {
+            // Skip the rare draws whose relaxation is not lossless at tf*: their answer is
+            // the best verified probe, not the relaxation optimum an oracle strategy encodes.
+            if solution.fuel_kg > fuel_bound_kg + 1e-9 {
+                continue;
+            }
+            let s = Strategy {
+                fingerprint: p.catalogue().fingerprint(&p.config),
+                tight: solution.tight_bits(),
+                tf_s: solution.tf_s,
+                probabilities: None,
+            };
+            out.push((p, solution.fuel_kg, s));
+        }
+    }
+    out
+}
+
+#[test]
+fn oracle_strategy_takes_the_reduced_path_at_full_fuel() {
+    for (p, fuel, strategy) in feasible_cases(31, 24) {
+        let r = solve_tpdg(&p, &FixedPredictor(strategy.clone()), None);
+        assert_eq!(r.status, Status::Optimal);
+        assert_eq!(r.path, Path::Reduced, "{:?}", p.theta);
+        let pipe = r.pipeline.as_ref().unwrap();
+        assert_eq!(pipe.repair_rounds, 0);
+        assert_eq!(r.solves, 1);
+        let sol = r.solution.as_ref().unwrap();
+        assert!(
+            ((sol.fuel_kg - fuel) / fuel).abs() <= 1e-6,
+            "fuel {} vs full {fuel}",
+            sol.fuel_kg
+        );
+        assert!(sol.guard.passed);
+        assert_eq!(sol.strategy.predicted_tf_s, Some(strategy.tf_s));
+        // The reduced problem is genuinely smaller than the full one.
+        let (red, full) = (pipe.reduced_size.unwrap(), pipe.full_size);
+        assert!(
+            red.rows < full.rows && red.cones < full.cones,
+            "{red:?} vs {full:?}"
+        );
+    }
+}
+
+#[test]
+fn corrupted_strategies_never_return_unverified_trajectories() {
+    let cases = feasible_cases(47, 50);
+    let mut paths = std::collections::BTreeMap::<String, usize>::new();
+    for (ci, (p, fuel, strategy)) in cases.iter().enumerate() {
+        for (j, flips) in [1usize, 5, 20, 100].into_iter().enumerate() {
+            // tf shifted deterministically across -10 % .. +10 %.
+            let shift = -0.10 + 0.20 * (((ci * 4 + j) * 37) % 101) as f64 / 100.0;
+            let pred = PerturbPredictor {
+                inner: FixedPredictor(strategy.clone()),
+                flips,
+                tf_shift_rel: shift,
+                seed: (ci * 4 + j) as u64,
+            };
+            let r = solve_tpdg(p, &pred, None);
+            *paths
+                .entry(format!("{flips} flips: {:?}", r.path))
+                .or_default() += 1;
+            // Every case is feasible (the full search found an optimum), so the answer must be
+            // a verified trajectory, never infeasible.
+            assert_eq!(
+                r.status,
+                Status::Optimal,
+                "{:?} flips {flips} shift {shift}: {:?}",
+                p.theta,
+                r.reason
+            );
+            let sol = r.solution.as_ref().unwrap();
+            assert!(sol.guard.passed);
+            let check = tpdg::solve::check(p, &sol.trajectory).unwrap();
+            assert!(check.passed, "independent re-check failed: {check:?}");
+            // A relaxation of the same problem cannot beat the full optimum by more than
+            // solver accuracy, and the tf error costs fuel only in one direction.
+            assert!(
+                sol.fuel_kg >= fuel * (1.0 - 1e-6),
+                "fuel {} below the optimum {fuel}",
+                sol.fuel_kg
+            );
+        }
+    }
+    eprintln!("paths taken: {paths:#?}");
+    let count = |path: &str| {
+        paths
+            .iter()
+            .filter(|(k, _)| k.ends_with(path))
+            .map(|(_, v)| v)
+            .sum::<usize>()
+    };
+    // Corruption must actually exercise repair and fallback, not only the easy path.
+    assert!(count("Repaired") > 0, "{paths:?}");
+}
+
+#[test]
+fn infeasible_theta_is_reported_infeasible_by_the_fallback() {
+    let theta = Theta {
+        r0: vec![100.0, 100.0, 300.0],
+        v0: vec![0.0, 0.0, -130.0],
+        ..Theta::nominal()
+    };
+    let p = problem(&theta);
+    for r in [
+        solve_tpdg(&p, &OraclePredictor, None),
+        solve_tpdg(&p, &NoPredictor, None),
+    ] {
+        assert_eq!(r.status, Status::Infeasible);
+        assert_eq!(
+            r.path,
+            Path::Full,
+            "no strategy to read off: the full search answers"
+        );
+        assert!(r.reason.as_deref().unwrap_or("").contains("infeasible"));
+        assert!(r.solution.is_none());
+    }
+    // A strategy (e.g. from a model) for an infeasible theta: reduced solves fail, the full
+    // search confirms infeasibility.
+    let nominal = problem(&Theta::nominal());
+    let s = OraclePredictor::strategy(&nominal).unwrap();
+    let r = solve_tpdg(&p, &FixedPredictor(s), None);
+    assert_eq!(r.status, Status::Infeasible);
+    assert_eq!(r.path, Path::Fallback);
+    assert!(r.timings_ms.fallback > 0.0);
+}
+
+#[test]
+fn wrong_layout_strategy_falls_back_with_a_reason() {
+    let p = problem(&Theta::nominal());
+    let mut s = OraclePredictor::strategy(&p).unwrap();
+    s.fingerprint = "0123456789abcdef".into();
+    let r = solve_tpdg(&p, &FixedPredictor(s), None);
+    assert_eq!(r.status, Status::Optimal);
+    assert_eq!(r.path, Path::Fallback);
+    assert!(r.reason.unwrap().contains("layout"));
+}
+
+#[test]
+fn no_predictor_is_the_full_search() {
+    let p = problem(&Theta::nominal());
+    let r = solve_tpdg(&p, &NoPredictor, None);
+    assert_eq!(r.path, Path::Full);
+    assert!((r.solution.unwrap().tf_s - 46.585).abs() < 0.01);
+}
