@@ -26,6 +26,72 @@ struct Cli {
 enum Command {
     /// Solve one landing problem and print the result as JSON on stdout.
     Solve(SolveArgs),
+    /// Build training data: draw theta, label each with the full search, store .npz chunks.
+    Sample(SampleArgs),
+    /// Inspect or combine datasets.
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
+}
+
+#[derive(clap::Args)]
+struct SampleArgs {
+    /// Draws in the whole logical run (feasible ones are kept).
+    #[arg(long = "n", value_name = "COUNT")]
+    count: u64,
+    /// Seed of the run.
+    #[arg(long)]
+    seed: u64,
+    /// Output dataset directory (created; an existing one of the same run is resumed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Sampling region around the nominal theta.
+    #[arg(long, value_enum, default_value = "box")]
+    sampler: SamplerArg,
+    /// Box full widths ANGLE_DEG/POSITION_M/VELOCITY_MPS, repeatable (each draw picks one);
+    /// default: the paper's 20/500/200, 20/1000/100 and 10/100/10.
+    #[arg(long, value_name = "A/P/V")]
+    widths: Vec<String>,
+    /// Compute only shard I of K (chunks are dealt round-robin); join with `dataset merge`.
+    #[arg(long, value_name = "I/K", default_value = "0/1")]
+    shard: tpdg::dataset::Shard,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Draws per chunk (the unit of resumption).
+    #[arg(long, default_value_t = 500)]
+    chunk_size: u64,
+    /// Mission configuration (TOML); defaults to the shipped config/default.toml.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SamplerArg {
+    /// Uniform in the box.
+    Box,
+    /// Uniform in the ellipsoid inscribed in the box (the paper's Algorithm 2).
+    Sphere,
+}
+
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Join the shards of one run into one dataset (refuses shards of different runs).
+    Merge {
+        /// Output dataset directory (must be new or empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Shard dataset directories.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
+    /// Sample count, feasible fraction, tf histogram and tight frequency per family and node.
+    Stats {
+        /// Dataset directory.
+        dir: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -143,9 +209,116 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
     })
 }
 
+fn parse_widths(w: &str) -> Result<tpdg::dataset::BoxWidths> {
+    let parts: Vec<f64> = w
+        .split('/')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| {
+            format!("invalid --widths {w}: expected ANGLE_DEG/POSITION_M/VELOCITY_MPS")
+        })?;
+    match parts[..] {
+        [a, p, v] if [a, p, v].iter().all(|x| x.is_finite() && *x >= 0.0) => {
+            Ok(tpdg::dataset::BoxWidths {
+                angle_deg: a,
+                position_m: p,
+                velocity_mps: v,
+            })
+        }
+        _ => {
+            anyhow::bail!("invalid --widths {w}: expected three finite non-negative numbers A/P/V")
+        }
+    }
+}
+
+fn run_sample(args: &SampleArgs) -> Result<ExitCode> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let mut sampler = tpdg::dataset::ThetaSampler::paper(args.seed);
+    sampler.kind = match args.sampler {
+        SamplerArg::Box => tpdg::dataset::SamplerKind::Box,
+        SamplerArg::Sphere => tpdg::dataset::SamplerKind::Sphere,
+    };
+    if !args.widths.is_empty() {
+        sampler.boxes = args
+            .widths
+            .iter()
+            .map(|w| parse_widths(w))
+            .collect::<Result<_>>()?;
+    }
+    let opts = tpdg::dataset::SampleOptions {
+        count: args.count,
+        sampler,
+        chunk_size: args.chunk_size,
+        shard: args.shard,
+        threads: args.threads,
+        progress: true,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping: finished chunks are kept; run the same command to resume (Ctrl-C again to quit now)");
+    })
+    .context("installing the Ctrl-C handler")?;
+    let m = tpdg::dataset::sample(&config, &opts, &args.out, &stop)?;
+    println!("{}", serde_json::to_string_pretty(&m)?);
+    Ok(if m.complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(130)
+    })
+}
+
+fn run_dataset(cmd: &DatasetCommand) -> Result<ExitCode> {
+    match cmd {
+        DatasetCommand::Merge { out, shards } => {
+            let inputs: Vec<&std::path::Path> = shards.iter().map(|p| p.as_path()).collect();
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let m = tpdg::dataset::merge(&inputs, out, &command)?;
+            println!("{}", serde_json::to_string_pretty(&m)?);
+        }
+        DatasetCommand::Stats { dir, json } => {
+            let (m, s) = tpdg::dataset::store::load(dir)?;
+            let st = tpdg::dataset::stats::stats(&m, &s);
+            let text = if *json {
+                serde_json::to_string_pretty(&st)? + "\n"
+            } else {
+                st.to_string()
+            };
+            emit(&text)?;
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes to stdout; a closed pipe (`tpdg ... | head`) is not an error.
+fn emit(text: &str) -> Result<()> {
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let other = |r: Result<ExitCode>| {
+        r.unwrap_or_else(|e| {
+            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::from(2)
+        })
+    };
     match cli.command {
+        Command::Sample(args) => other(run_sample(&args)),
+        Command::Dataset(cmd) => other(run_dataset(&cmd)),
         Command::Solve(args) => match solve(&args) {
             Ok(resp) => {
                 match serde_json::to_string_pretty(&resp) {

@@ -1,0 +1,344 @@
+//! `tpdg sample` and `tpdg dataset merge`: labelled data from full solves, in parallel,
+//! sharded and resumable.
+//!
+//! A logical run is (config, sampler, seed, count, chunk size). Draw `i` is a pure function of
+//! the seed and `i` ([`ThetaSampler::draw`]), so results do not depend on threads. Draws are
+//! grouped in chunks of `chunk_size`; chunk `j` belongs to shard `j mod K`. A chunk is solved
+//! in parallel (rayon), then written atomically; a run that is stopped (Ctrl-C sets the stop
+//! flag, the current chunk is abandoned) or killed leaves its finished chunks and a manifest,
+//! and the same command continues with the chunks still missing.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use sha2::{Digest, Sha256};
+
+use super::sampler::ThetaSampler;
+use super::store::{
+    self, Counts, FORMAT, Manifest, Samples, Shard, StoreError, THETA_COLUMNS, chunk_ids,
+    chunk_path, theta_row,
+};
+use crate::config::Config;
+use crate::problem::Problem;
+use crate::solve::{SearchOutcome, solve_free_tf};
+
+/// Parameters of one sampling run.
+#[derive(Debug, Clone)]
+pub struct SampleOptions {
+    /// Draws in the whole logical run.
+    pub count: u64,
+    /// The sampler (kind, centre, boxes, seed).
+    pub sampler: ThetaSampler,
+    /// Draws per chunk.
+    pub chunk_size: u64,
+    /// Which shard to compute.
+    pub shard: Shard,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// The command line, recorded in the manifest.
+    pub command: String,
+}
+
+/// Hash of the configuration sections that decide the labels: planet, vehicle,
+/// discretisation, solver, search, tightness and checker (which verified probe is returned).
+/// Service-only settings (pipeline, limits, and later server sections) are left out, so
+/// changing them neither invalidates a dataset nor blocks resuming a run.
+pub fn config_hash(config: &Config) -> String {
+    let labels = (
+        &config.planet,
+        &config.vehicle,
+        &config.discretisation,
+        &config.solver,
+        &config.search,
+        &config.tightness,
+        &config.checker,
+    );
+    let json = serde_json::to_string(&labels).expect("config serialises");
+    let d = Sha256::digest(json.as_bytes());
+    d.iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+/// One labelled draw.
+enum Labelled {
+    Feasible {
+        theta: [f64; 9],
+        bits: Vec<u8>,
+        tf: f64,
+        fuel: f64,
+        bound: f64,
+        solves: u32,
+        ms: f64,
+    },
+    Infeasible,
+    Failed,
+}
+
+fn label(config: &Config, sampler: &ThetaSampler, index: u64) -> Labelled {
+    let theta = sampler.draw(index);
+    let Ok(si) = theta.validate(&config.limits) else {
+        return Labelled::Failed;
+    };
+    let problem = Problem::new(config, &si);
+    let t = Instant::now();
+    let res = solve_free_tf(&problem, None);
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    match res.outcome {
+        SearchOutcome::Optimal {
+            solution,
+            fuel_bound_kg,
+            ..
+        } => Labelled::Feasible {
+            theta: theta_row(&theta),
+            bits: solution.tight_bits().into_iter().map(u8::from).collect(),
+            tf: solution.tf_s,
+            fuel: solution.fuel_kg,
+            bound: fuel_bound_kg,
+            solves: res.solves as u32,
+            ms,
+        },
+        SearchOutcome::Infeasible { .. } => Labelled::Infeasible,
+        SearchOutcome::Failed { .. } => Labelled::Failed,
+    }
+}
+
+fn manifest_for(config: &Config, opts: &SampleOptions) -> Manifest {
+    let n = config.discretisation.nodes;
+    let chunks_total = opts.count.div_ceil(opts.chunk_size);
+    Manifest {
+        format: FORMAT.to_string(),
+        tool_version: env!("CARGO_PKG_VERSION").to_string(),
+        layout_fingerprint: crate::problem::Catalogue::new(n).fingerprint(config),
+        config_hash: config_hash(config),
+        nodes: n,
+        strategy_len: 8 * n - 3,
+        theta_columns: THETA_COLUMNS.iter().map(|s| s.to_string()).collect(),
+        sampler: opts.sampler.clone(),
+        count: opts.count,
+        chunk_size: opts.chunk_size,
+        shard: opts.shard,
+        chunks_expected: (0..chunks_total).filter(|&j| opts.shard.owns(j)).count() as u64,
+        chunks_done: 0,
+        complete: false,
+        counts: Counts::default(),
+        command: opts.command.clone(),
+    }
+}
+
+/// Runs (or resumes) a sampling run into `dir`. Stops early, keeping finished chunks, when
+/// `stop` becomes true. Returns the final manifest.
+pub fn sample(
+    config: &Config,
+    opts: &SampleOptions,
+    dir: &Path,
+    stop: &AtomicBool,
+) -> Result<Manifest, StoreError> {
+    if opts.count == 0 || opts.chunk_size == 0 {
+        return Err(StoreError::Mismatch(
+            "count and chunk size must be >= 1".into(),
+        ));
+    }
+    let manifest = manifest_for(config, opts);
+    std::fs::create_dir_all(dir.join("chunks")).map_err(|source| StoreError::Io {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    if dir.join("manifest.json").exists() {
+        let old = Manifest::load(dir)?;
+        old.same_run(&manifest).map_err(|e| {
+            StoreError::Mismatch(format!(
+                "{} holds a different run ({e}); choose another --out",
+                dir.display()
+            ))
+        })?;
+        if old.shard != manifest.shard {
+            return Err(StoreError::Mismatch(format!(
+                "{} holds shard {}/{}, not {}/{}",
+                dir.display(),
+                old.shard.index,
+                old.shard.count,
+                opts.shard.index,
+                opts.shard.count
+            )));
+        }
+    }
+    manifest.save(dir)?;
+
+    let done: std::collections::BTreeSet<u64> = chunk_ids(dir)?.into_iter().collect();
+    let chunks_total = opts.count.div_ceil(opts.chunk_size);
+    let pending: Vec<u64> = (0..chunks_total)
+        .filter(|&j| opts.shard.owns(j) && !done.contains(&j))
+        .collect();
+    let pending_draws: u64 = pending
+        .iter()
+        .map(|&j| (opts.count - j * opts.chunk_size).min(opts.chunk_size))
+        .sum();
+
+    let bar = if opts.progress {
+        ProgressBar::new(pending_draws)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} draws  {per_sec}  ETA {eta}  {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()
+        .map_err(|e| StoreError::Mismatch(format!("thread pool: {e}")))?;
+    let (feasible_seen, drawn_seen) = (AtomicU64::new(0), AtomicU64::new(0));
+    let strategy_len = manifest.strategy_len;
+
+    for &j in &pending {
+        if stop.load(Ordering::SeqCst) {
+            break;
+        }
+        let start = j * opts.chunk_size;
+        let end = (start + opts.chunk_size).min(opts.count);
+        let results: Vec<Option<Labelled>> = pool.install(|| {
+            (start..end)
+                .into_par_iter()
+                .map(|i| {
+                    if stop.load(Ordering::SeqCst) {
+                        return None;
+                    }
+                    let l = label(config, &opts.sampler, i);
+                    if matches!(l, Labelled::Feasible { .. }) {
+                        feasible_seen.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let d = drawn_seen.fetch_add(1, Ordering::Relaxed) + 1;
+                    let f = feasible_seen.load(Ordering::Relaxed);
+                    bar.inc(1);
+                    bar.set_message(format!("feasible {:.1} %", 100.0 * f as f64 / d as f64));
+                    Some(l)
+                })
+                .collect()
+        });
+        if results.iter().any(Option::is_none) {
+            break; // stopped mid-chunk: abandon it, it is redone on resume
+        }
+        let mut s = Samples::new(strategy_len);
+        let mut c = Counts {
+            drawn: end - start,
+            ..Counts::default()
+        };
+        for (i, l) in (start..end).zip(results.into_iter().flatten()) {
+            match l {
+                Labelled::Feasible {
+                    theta,
+                    bits,
+                    tf,
+                    fuel,
+                    bound,
+                    solves,
+                    ms,
+                } => {
+                    c.feasible += 1;
+                    s.index.push(i);
+                    s.theta.push(theta);
+                    s.strategy.extend(bits);
+                    s.tf_s.push(tf);
+                    s.fuel_kg.push(fuel);
+                    s.fuel_bound_kg.push(bound);
+                    s.solves.push(solves);
+                    s.solve_time_ms.push(ms);
+                }
+                Labelled::Infeasible => c.infeasible += 1,
+                Labelled::Failed => c.failed += 1,
+            }
+        }
+        store::write_npz(&chunk_path(dir, j), &s, &c)?;
+    }
+    bar.finish_and_clear();
+    finalise(dir, manifest)
+}
+
+/// Consolidates the chunks present and writes the manifest with counts and completeness.
+fn finalise(dir: &Path, mut manifest: Manifest) -> Result<Manifest, StoreError> {
+    let ids: Vec<u64> = chunk_ids(dir)?
+        .into_iter()
+        .filter(|&j| manifest.shard.owns(j))
+        .collect();
+    let (_, counts) = store::consolidate(dir, manifest.strategy_len)?;
+    manifest.counts = counts;
+    manifest.chunks_done = ids.len() as u64;
+    manifest.complete = manifest.chunks_done == manifest.chunks_expected;
+    manifest.save(dir)?;
+    Ok(manifest)
+}
+
+/// Joins the shards in `inputs` into one dataset at `out`. They must come from the same
+/// logical run, be complete, and together hold every shard exactly once.
+pub fn merge(inputs: &[&Path], out: &Path, command: &str) -> Result<Manifest, StoreError> {
+    let manifests: Vec<Manifest> = inputs
+        .iter()
+        .map(|d| Manifest::load(d))
+        .collect::<Result<_, _>>()?;
+    let first = manifests
+        .first()
+        .ok_or_else(|| StoreError::Mismatch("nothing to merge".into()))?;
+    let mut seen = vec![false; first.shard.count as usize];
+    for (m, dir) in manifests.iter().zip(inputs) {
+        first.same_run(m).map_err(|e| {
+            StoreError::Mismatch(format!(
+                "{} does not belong with {}: {e}",
+                dir.display(),
+                inputs[0].display()
+            ))
+        })?;
+        if !m.complete {
+            return Err(StoreError::Mismatch(format!(
+                "{} is incomplete ({} of {} chunks); finish it with the same sample command first",
+                dir.display(),
+                m.chunks_done,
+                m.chunks_expected
+            )));
+        }
+        let slot = &mut seen[m.shard.index as usize];
+        if *slot {
+            return Err(StoreError::Mismatch(format!(
+                "shard {}/{} given twice",
+                m.shard.index, m.shard.count
+            )));
+        }
+        *slot = true;
+    }
+    if let Some(missing) = seen.iter().position(|s| !s) {
+        return Err(StoreError::Mismatch(format!(
+            "shard {missing}/{} is missing",
+            first.shard.count
+        )));
+    }
+    std::fs::create_dir_all(out.join("chunks")).map_err(|source| StoreError::Io {
+        path: out.display().to_string(),
+        source,
+    })?;
+    if !chunk_ids(out)?.is_empty() || out.join("manifest.json").exists() {
+        return Err(StoreError::Mismatch(format!(
+            "{} is not empty",
+            out.display()
+        )));
+    }
+    for (m, dir) in manifests.iter().zip(inputs) {
+        for id in chunk_ids(dir)?.into_iter().filter(|&j| m.shard.owns(j)) {
+            let (from, to) = (chunk_path(dir, id), chunk_path(out, id));
+            std::fs::copy(&from, &to).map_err(|source| StoreError::Io {
+                path: from.display().to_string(),
+                source,
+            })?;
+        }
+    }
+    let mut merged = first.clone();
+    merged.shard = Shard::WHOLE;
+    merged.chunks_expected = first.count.div_ceil(first.chunk_size);
+    merged.command = command.to_string();
+    finalise(out, merged)
+}
