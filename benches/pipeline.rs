@@ -16,7 +16,7 @@ fn benches(c: &mut Criterion) {
         &Theta::nominal().validate(&cfg.limits).expect("nominal"),
     );
     let strategy = OraclePredictor::strategy(&p).expect("nominal is feasible");
-    let keep = keep_mask(&p.catalogue(), &strategy);
+    let keep = keep_mask(&p.catalogue(), &strategy, 0);
     let tf = strategy.tf_s;
     let oracle = FixedPredictor(strategy);
     assert_eq!(solve_tpdg(&p, &oracle, None).path, Path::Reduced);

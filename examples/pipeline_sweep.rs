@@ -1,9 +1,9 @@
 //! T-PDG pipeline under corrupted strategies, with and without tf refinement:
-//! `cargo run --release --example pipeline_sweep -- COUNT SEED`.
+//! `cargo run --release --example pipeline_sweep -- COUNT SEED [MAX_SHIFT] [FLIPS,...] [DILATE]`.
 //!
 //! For COUNT feasible draws of the paper's sampler, the oracle strategy (from the full search)
-//! is corrupted by flipping 0, 1, 5, 20 and 100 bits and shifting tf by a deterministic amount
-//! in -10 % .. +10 %; prints how often each path was taken, the fuel gap to the full optimum
+//! is corrupted by flipping 0, 1, 5, 20 and 100 bits (or FLIPS) and shifting tf by a
+//! deterministic amount in -MAX_SHIFT .. +MAX_SHIFT (default 0.10); prints how often each path was taken, the fuel gap to the full optimum
 //! and the mean pipeline time per case, refinement off and on.
 
 use std::collections::BTreeMap;
@@ -18,8 +18,14 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let count: usize = args.next().map_or(50, |s| s.parse().expect("COUNT"));
     let seed: u64 = args.next().map_or(47, |s| s.parse().expect("SEED"));
+    let max_shift: f64 = args.next().map_or(0.10, |s| s.parse().expect("MAX_SHIFT"));
+    let flip_levels: Vec<usize> = args.next().map_or(vec![0, 1, 5, 20, 100], |s| {
+        s.split(',').map(|x| x.parse().expect("FLIPS")).collect()
+    });
     let sampler = ThetaSampler::paper(seed);
-    let base = Config::default();
+    let dilate: usize = args.next().map_or(0, |s| s.parse().expect("DILATE"));
+    let mut base = Config::default();
+    base.tpdg.dilate_nodes = dilate;
     let mut cases = Vec::new();
     let mut full_ms = 0.0;
     let mut i = 0;
@@ -47,12 +53,12 @@ fn main() {
         let mut cfg = base.clone();
         cfg.tpdg.refine = refine;
         println!("\nrefine = {refine}");
-        for flips in [0usize, 1, 5, 20, 100] {
+        for &flips in &flip_levels {
             let mut paths = BTreeMap::<String, usize>::new();
             let (mut gaps, mut total_ms, mut solves) = (Vec::new(), 0.0, 0);
             for (ci, (theta, fuel, s)) in cases.iter().enumerate() {
                 let p = Problem::new(&cfg, &theta.validate(&cfg.limits).expect("valid"));
-                let shift = -0.10 + 0.20 * ((ci * 37) % 101) as f64 / 100.0;
+                let shift = max_shift * (-1.0 + 2.0 * ((ci * 37) % 101) as f64 / 100.0);
                 let pred = PerturbPredictor {
                     inner: FixedPredictor(s.clone()),
                     flips,

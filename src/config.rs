@@ -51,6 +51,8 @@ pub struct Config {
     pub solver: SolverConfig,
     /// Free-final-time search.
     pub search: SearchConfig,
+    /// The trained strategy models.
+    pub models: ModelsConfig,
     /// The online T-PDG pipeline.
     pub tpdg: TpdgConfig,
     /// Tight-constraint extraction.
@@ -139,12 +141,22 @@ pub struct SearchConfig {
     pub max_solves: usize,
 }
 
+/// Where the trained strategy models live.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelsConfig {
+    /// Model directory (manifest.json, constraints.onnx, tf.onnx).
+    pub dir: std::path::PathBuf,
+}
+
 /// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TpdgConfig {
     /// Repair rounds after the first reduced solve.
     pub max_repair_rounds: usize,
+    /// Also keep this many neighbouring nodes of every predicted-tight entry (same family).
+    pub dilate_nodes: usize,
     /// Normalised slack below `-guard_slack_tol` marks a dropped constraint as violated.
     pub guard_slack_tol: f64,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.

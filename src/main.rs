@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use tpdg::predict::{NoPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor};
+use tpdg::predict::{NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor};
 use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_full, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
@@ -31,6 +31,23 @@ enum Command {
     /// Inspect or combine datasets.
     #[command(subcommand)]
     Dataset(DatasetCommand),
+    /// Inspect the trained models.
+    #[command(subcommand)]
+    Model(ModelCommand),
+}
+
+#[derive(Subcommand)]
+enum ModelCommand {
+    /// Load the models (fingerprint, ONNX graphs, self-check) and compare their outputs with
+    /// the training script's `fixture.json` when present; prints a JSON report.
+    Check {
+        /// Model directory (default: `models.dir` of the config).
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// Mission configuration (TOML); defaults to the shipped config/default.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
 }
 
 #[derive(clap::Args)]
@@ -104,6 +121,8 @@ enum Mode {
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum PredictorKind {
+    /// The trained models (`models.dir` of the config, or --models).
+    Onnx,
     /// Strategy read off a full search (costs a full search; for tests and evaluation).
     Oracle,
     /// No prediction: always the full search.
@@ -122,8 +141,11 @@ struct SolveArgs {
     #[arg(long, value_name = "SECONDS")]
     tf: Option<f64>,
     /// Strategy predictor for `--mode tpdg` (the ONNX models will become the default).
-    #[arg(long, value_enum, default_value = "oracle")]
+    #[arg(long, value_enum, default_value = "onnx")]
     predictor: PredictorKind,
+    /// Model directory for `--predictor onnx` (default: `models.dir` of the config).
+    #[arg(long)]
+    models: Option<PathBuf>,
     /// Corrupt the prediction: flip this many random strategy bits (robustness testing).
     #[arg(long, default_value_t = 0)]
     flip_bits: usize,
@@ -190,6 +212,10 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
         (Mode::Full, None) => solve_full(&problem, None),
         (Mode::Tpdg, _) => {
             let base: Box<dyn StrategyPredictor> = match args.predictor {
+                PredictorKind::Onnx => {
+                    let dir = args.models.clone().unwrap_or_else(|| config.models.dir.clone());
+                    Box::new(OnnxPredictor::load(&dir, &config).map_err(|e| InputError(e.into()))?)
+                }
                 PredictorKind::Oracle => Box::new(OraclePredictor),
                 PredictorKind::None => Box::new(NoPredictor),
             };
@@ -308,6 +334,48 @@ fn emit(text: &str) -> Result<()> {
     }
 }
 
+fn run_model(cmd: &ModelCommand) -> Result<ExitCode> {
+    let ModelCommand::Check { models, config } = cmd;
+    let config = match config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let dir = models.clone().unwrap_or_else(|| config.models.dir.clone());
+    let p = OnnxPredictor::load(&dir, &config)?;
+    let mut report = serde_json::json!({ "models": dir, "loaded": true, "threshold": p.threshold() });
+    let fixture = dir.join("fixture.json");
+    let mut ok = true;
+    if fixture.exists() {
+        #[derive(serde::Deserialize)]
+        struct Fixture {
+            theta: Vec<[f32; 9]>,
+            tight_prob: Vec<Vec<f32>>,
+            tf_s: Vec<f32>,
+        }
+        let f: Fixture = serde_json::from_str(&std::fs::read_to_string(&fixture)?)
+            .with_context(|| format!("reading {}", fixture.display()))?;
+        let (mut dp, mut dt) = (0.0f32, 0.0f32);
+        // Batch B and batch 1 must both reproduce PyTorch.
+        let batch = p.predict_rows(&f.theta)?;
+        for (i, row) in f.theta.iter().enumerate() {
+            let single = p.predict_rows(std::slice::from_ref(row))?.remove(0);
+            for got in [&batch[i], &single] {
+                for (a, b) in got.tight_prob.iter().zip(&f.tight_prob[i]) {
+                    dp = dp.max((a - b).abs());
+                }
+                dt = dt.max((got.tf_s - f.tf_s[i]).abs());
+            }
+        }
+        ok = dp <= 1e-4 && dt <= 1e-4;
+        report["fixture_rows"] = f.theta.len().into();
+        report["max_abs_diff_prob"] = f64::from(dp).into();
+        report["max_abs_diff_tf_s"] = f64::from(dt).into();
+    }
+    report["matches_pytorch"] = ok.into();
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let other = |r: Result<ExitCode>| {
@@ -319,6 +387,7 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Sample(args) => other(run_sample(&args)),
         Command::Dataset(cmd) => other(run_dataset(&cmd)),
+        Command::Model(cmd) => other(run_model(&cmd)),
         Command::Solve(args) => match solve(&args) {
             Ok(resp) => {
                 match serde_json::to_string_pretty(&resp) {

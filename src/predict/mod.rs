@@ -6,9 +6,14 @@
 //! [`OraclePredictor`] reads the strategy off a full solve (tests, evaluation),
 //! [`FixedPredictor`] replays a stored strategy (benchmarks: an oracle whose cost was paid
 //! beforehand), [`PerturbPredictor`] corrupts another predictor's answer (robustness), and
-//! [`NoPredictor`] always declines, which sends every request to the full search.
+//! [`NoPredictor`] always declines, which sends every request to the full search, and
+//! [`OnnxPredictor`] runs the trained transformer models (`models/`).
 
 use rand::SeedableRng;
+pub mod onnx;
+
+pub use onnx::{ModelError, OnnxPredictor};
+
 use rand::seq::index::sample;
 use serde::{Deserialize, Serialize};
 

@@ -55,9 +55,25 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
-/// The keep mask of a strategy: its tight bits plus the always-kept thrust-norm cones.
-pub fn keep_mask(cat: &Catalogue, strategy: &Strategy) -> Vec<bool> {
+/// The keep mask of a strategy: its tight bits, each widened to `dilate` neighbouring nodes of
+/// the same family, plus the always-kept thrust-norm cones.
+///
+/// Widening is for final-time error: at a tf slightly off tf*, switching times (as fractions
+/// of tf) land on a neighbouring node, so the constraints tight there are the neighbours of
+/// the predicted ones. Keeping them costs a few rows; missing them costs a repair round.
+pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<bool> {
     let mut keep = strategy.tight.clone();
+    if dilate > 0 {
+        for family in Family::ORDER {
+            let (off, count) = (cat.offset(family), family.count(cat.nodes()));
+            let bits = &strategy.tight[off..off + count];
+            for (k, _) in bits.iter().enumerate().filter(|(_, b)| **b) {
+                for j in k.saturating_sub(dilate)..(k + dilate + 1).min(count) {
+                    keep[off + j] = true;
+                }
+            }
+        }
+    }
     for k in 0..Family::ThrustNorm.count(cat.nodes()) {
         keep[cat.index(Family::ThrustNorm, k)] = true;
     }
@@ -244,7 +260,7 @@ pub fn solve_tpdg(
 
     let cfg = &problem.config.tpdg;
     let (lo, hi) = problem.tf_bounds();
-    let mut keep = keep_mask(&cat, &strategy);
+    let mut keep = keep_mask(&cat, &strategy, cfg.dilate_nodes);
     let mut candidates: Vec<f64> = Vec::with_capacity(1 + cfg.tf_schedule_rel.len());
     for rel in std::iter::once(0.0).chain(cfg.tf_schedule_rel.iter().copied()) {
         let tf = (strategy.tf_s * (1.0 + rel)).clamp(lo, hi);

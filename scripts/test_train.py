@@ -1,0 +1,66 @@
+#!/usr/bin/env python3
+"""Smoke test of scripts/train.py: a tiny model, two epochs, on the committed fixture dataset.
+Checks the exported files and manifest, then has the Rust loader (`tpdg model check`) load the
+ONNX graphs and reproduce PyTorch's outputs on the fixture inputs within 1e-4.
+
+Run: `$(scripts/venv.sh) scripts/test_train.py` (TPDG_BIN: the tpdg binary; default: the
+release build under CARGO_TARGET_DIR or target/)."""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def tpdg_bin():
+    if os.environ.get("TPDG_BIN"):
+        return os.environ["TPDG_BIN"]
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    return str(target / "release" / "tpdg")
+
+
+class TrainSmoke(unittest.TestCase):
+    def test_smoke_training_exports_models_the_rust_loader_runs(self):
+        with tempfile.TemporaryDirectory() as out:
+            cmd = [sys.executable, str(ROOT / "scripts/train.py"), "--data",
+                   str(ROOT / "tests/data/fixture-dataset"), "--out", out, "--smoke", "--threads", "1"]
+            subprocess.run(cmd, check=True, capture_output=True)
+            for f in ["constraints.onnx", "tf.onnx", "manifest.json", "fixture.json"]:
+                self.assertTrue((Path(out) / f).is_file(), f)
+            m = json.loads((Path(out) / "manifest.json").read_text())
+            data = json.loads((ROOT / "tests/data/fixture-dataset/manifest.json").read_text())
+            self.assertEqual(m["format"], "tpdg-models-v1")
+            self.assertEqual(m["layout_fingerprint"], data["layout_fingerprint"])
+            self.assertEqual(m["strategy_len"], 397)
+            self.assertEqual(m["inputs"]["columns"], data["theta_columns"])
+            self.assertTrue(0 < m["constraints"]["threshold"] < 1)
+            split = m["dataset"]["split"]
+            self.assertEqual(split["train"] + split["validation"] + split["test"], m["dataset"]["samples"])
+            r = subprocess.run([tpdg_bin(), "model", "check", "--models", out], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr + r.stdout)
+            report = json.loads(r.stdout)
+            self.assertLessEqual(report["max_abs_diff_prob"], 1e-4)
+            self.assertLessEqual(report["max_abs_diff_tf_s"], 1e-4)
+
+    def test_split_is_disjoint_and_deterministic(self):
+        sys.path.insert(0, str(ROOT / "scripts"))
+        import train  # noqa: E402
+        a = train.split(1000, 0)
+        b = train.split(1000, 0)
+        for x, y in zip(a, b):
+            self.assertEqual(list(x), list(y))
+        tr, va, te = map(set, a)
+        self.assertFalse(tr & va or tr & te or va & te)
+        self.assertEqual(len(tr | va | te), 1000)
+
+
+if __name__ == "__main__":
+    result = unittest.main(exit=False, verbosity=2).result
+    failed = len(result.failures) + len(result.errors)
+    print(f"{result.testsRun - failed} passed, {failed} failed")
+    sys.exit(1 if failed else 0)

@@ -1,0 +1,257 @@
+//! The trained strategy models (ONNX, run with tract): the predictor the service ships with.
+//!
+//! A model directory holds `manifest.json` (written by `scripts/train.py`), `constraints.onnx`
+//! (theta [B, 9] -> per-entry tight probability [B, 8N-3]) and `tf.onnx` (theta [B, 9] ->
+//! tf* in seconds [B, 1]). theta is fed raw, in the dataset's column order and units
+//! (`dataset::store::THETA_COLUMNS`): the standardisation is inside the graphs.
+//!
+//! Loading refuses, with the reason, a manifest of another format, a model trained for another
+//! constraint layout (fingerprint), a file that is not a loadable ONNX graph, and a graph whose
+//! outputs do not have the promised shape. Each graph is optimised twice: once with the batch
+//! fixed to 1 (the online path) and once with a symbolic batch (batch prediction).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::Deserialize;
+use tract_onnx::prelude::*;
+
+use super::{PredictError, Strategy, StrategyPredictor};
+use crate::config::Config;
+use crate::dataset::store::{THETA_COLUMNS, theta_row};
+use crate::problem::{Catalogue, Problem, Theta};
+
+/// Format tag of a model manifest.
+pub const MODEL_FORMAT: &str = "tpdg-models-v1";
+
+/// Why a model directory could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The manifest is missing, unreadable or malformed.
+    #[error("model manifest {path}: {message}")]
+    Manifest {
+        /// Path of the manifest.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The models were trained for another constraint layout.
+    #[error(
+        "models in {dir} were trained for constraint layout {model}, but this problem's catalogue is {expected} \
+         (different nodes or vehicle constants): retrain them for this configuration"
+    )]
+    Fingerprint {
+        /// Model directory.
+        dir: String,
+        /// Fingerprint in the manifest.
+        model: String,
+        /// Fingerprint of the configured problem.
+        expected: String,
+    },
+    /// An ONNX file could not be loaded or optimised (missing, corrupt, unsupported).
+    #[error("model file {path}: {message}")]
+    Onnx {
+        /// Path of the ONNX file.
+        path: String,
+        /// tract's error.
+        message: String,
+    },
+    /// Inference failed or produced outputs of the wrong shape.
+    #[error("model inference: {0}")]
+    Inference(String),
+}
+
+/// What the service needs from `manifest.json` (the file holds more: training details and
+/// metrics, kept verbatim in [`OnnxPredictor::manifest_json`]).
+#[derive(Debug, Clone, Deserialize)]
+pub struct ModelManifest {
+    /// Always [`MODEL_FORMAT`].
+    pub format: String,
+    /// Catalogue fingerprint the models were trained for.
+    pub layout_fingerprint: String,
+    /// Number of strategy entries.
+    pub strategy_len: usize,
+    /// Input description.
+    pub inputs: InputSpec,
+    /// Constraint model.
+    pub constraints: ConstraintSpec,
+    /// Final-time model.
+    pub tf: FileSpec,
+}
+
+/// The input tensor.
+#[derive(Debug, Clone, Deserialize)]
+pub struct InputSpec {
+    /// Column names, which carry the units.
+    pub columns: Vec<String>,
+}
+
+/// The constraint model's file and decision threshold.
+#[derive(Debug, Clone, Deserialize)]
+pub struct ConstraintSpec {
+    /// ONNX file name in the model directory.
+    pub file: String,
+    /// Probability at or above which an entry is predicted tight.
+    pub threshold: f32,
+}
+
+/// A model file.
+#[derive(Debug, Clone, Deserialize)]
+pub struct FileSpec {
+    /// ONNX file name in the model directory.
+    pub file: String,
+}
+
+struct Graph {
+    single: Arc<TypedRunnableModel>,
+    batch: Arc<TypedRunnableModel>,
+}
+
+impl Graph {
+    fn load(path: &Path) -> Result<Self, ModelError> {
+        let err = |e: TractError| ModelError::Onnx { path: path.display().to_string(), message: format!("{e:#}") };
+        let typed = tract_onnx::onnx().model_for_path(path).map_err(err)?.into_typed().map_err(err)?;
+        let sym = typed.sym("batch");
+        let single = typed
+            .set_symbols(&HashMap::from([(sym, TDim::from(1))]))
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(err)?;
+        let batch = typed.into_optimized().and_then(|m| m.into_runnable()).map_err(err)?;
+        Ok(Graph { single, batch })
+    }
+
+    /// Runs theta rows [B, 9] and returns the output as rows of `width` values.
+    fn run(&self, rows: &[[f32; 9]], width: usize) -> Result<Vec<Vec<f32>>, ModelError> {
+        let b = rows.len();
+        let input = tract_ndarray::Array2::from_shape_vec((b, 9), rows.iter().flatten().copied().collect())
+            .map_err(|e| ModelError::Inference(e.to_string()))?;
+        let plan = if b == 1 { &self.single } else { &self.batch };
+        let out = plan
+            .run(tvec!(Tensor::from(input).into()))
+            .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+        let view = out[0].to_plain_array_view::<f32>().map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+        if view.shape() != [b, width] {
+            return Err(ModelError::Inference(format!("output shape {:?}, expected [{b}, {width}]", view.shape())));
+        }
+        Ok(view.outer_iter().map(|r| r.iter().copied().collect()).collect())
+    }
+}
+
+/// Predictions of both models for one theta.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Tight probability per catalogue entry.
+    pub tight_prob: Vec<f32>,
+    /// Predicted tf*, s.
+    pub tf_s: f32,
+}
+
+/// The trained predictor: both ONNX graphs and their manifest.
+pub struct OnnxPredictor {
+    dir: PathBuf,
+    manifest: ModelManifest,
+    manifest_json: serde_json::Value,
+    fingerprint: String,
+    constraints: Graph,
+    tf: Graph,
+}
+
+impl std::fmt::Debug for OnnxPredictor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxPredictor").field("dir", &self.dir).field("manifest", &self.manifest).finish()
+    }
+}
+
+impl OnnxPredictor {
+    /// Loads and checks the models in `dir` for the problem layout of `config`.
+    pub fn load(dir: &Path, config: &Config) -> Result<Self, ModelError> {
+        let mpath = dir.join("manifest.json");
+        let bad = |message: String| ModelError::Manifest { path: mpath.display().to_string(), message };
+        let text = std::fs::read_to_string(&mpath).map_err(|e| bad(e.to_string()))?;
+        let manifest_json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let manifest: ModelManifest =
+            serde_json::from_value(manifest_json.clone()).map_err(|e| bad(e.to_string()))?;
+        if manifest.format != MODEL_FORMAT {
+            return Err(bad(format!("format {} is not {MODEL_FORMAT}", manifest.format)));
+        }
+        let n = config.discretisation.nodes;
+        let expected = Catalogue::new(n).fingerprint(config);
+        if manifest.layout_fingerprint != expected {
+            return Err(ModelError::Fingerprint {
+                dir: dir.display().to_string(),
+                model: manifest.layout_fingerprint.clone(),
+                expected,
+            });
+        }
+        if manifest.strategy_len != 8 * n - 3 {
+            return Err(bad(format!("strategy_len {} is not 8N-3 = {}", manifest.strategy_len, 8 * n - 3)));
+        }
+        if manifest.inputs.columns != THETA_COLUMNS {
+            return Err(bad(format!("input columns {:?} are not {THETA_COLUMNS:?}", manifest.inputs.columns)));
+        }
+        if !(manifest.constraints.threshold > 0.0 && manifest.constraints.threshold < 1.0) {
+            return Err(bad(format!("threshold {} is not in (0, 1)", manifest.constraints.threshold)));
+        }
+        let constraints = Graph::load(&dir.join(&manifest.constraints.file))?;
+        let tf = Graph::load(&dir.join(&manifest.tf.file))?;
+        let p = OnnxPredictor { dir: dir.to_path_buf(), manifest, manifest_json, fingerprint: expected, constraints, tf };
+        // Self-check on the nominal theta: shapes and finiteness, at batch 1 and 2.
+        let row = theta_row_f32(&Theta::nominal());
+        for got in [p.predict_rows(&[row])?, p.predict_rows(&[row, row])?] {
+            if got.iter().any(|q| !q.tf_s.is_finite() || q.tight_prob.iter().any(|x| !x.is_finite())) {
+                return Err(ModelError::Inference("non-finite output on the nominal theta".into()));
+            }
+        }
+        Ok(p)
+    }
+
+    /// The manifest as written by the training script (served by `/v1/model`).
+    pub fn manifest_json(&self) -> &serde_json::Value {
+        &self.manifest_json
+    }
+
+    /// The decision threshold.
+    pub fn threshold(&self) -> f32 {
+        self.manifest.constraints.threshold
+    }
+
+    /// Runs both models on theta rows (raw units, [`THETA_COLUMNS`] order).
+    pub fn predict_rows(&self, rows: &[[f32; 9]]) -> Result<Vec<Prediction>, ModelError> {
+        if rows.is_empty() {
+            return Ok(Vec::new());
+        }
+        let probs = self.constraints.run(rows, self.manifest.strategy_len)?;
+        let tfs = self.tf.run(rows, 1)?;
+        Ok(probs.into_iter().zip(tfs).map(|(tight_prob, tf)| Prediction { tight_prob, tf_s: tf[0] }).collect())
+    }
+
+    /// Strategy from a prediction.
+    pub fn strategy(&self, p: Prediction) -> Strategy {
+        let thr = self.threshold();
+        Strategy {
+            fingerprint: self.fingerprint.clone(),
+            tight: p.tight_prob.iter().map(|&x| x >= thr).collect(),
+            tf_s: f64::from(p.tf_s),
+            probabilities: Some(p.tight_prob),
+        }
+    }
+}
+
+/// theta as an f32 model input row.
+pub fn theta_row_f32(t: &Theta) -> [f32; 9] {
+    theta_row(t).map(|x| x as f32)
+}
+
+impl StrategyPredictor for OnnxPredictor {
+    fn name(&self) -> &str {
+        "onnx"
+    }
+
+    fn predict(&self, problem: &Problem) -> Result<Option<Strategy>, PredictError> {
+        let row = theta_row_f32(&Theta::from_si(&problem.theta));
+        let mut p = self.predict_rows(&[row]).map_err(|e| PredictError::Failed(e.to_string()))?;
+        Ok(p.pop().map(|p| self.strategy(p)))
+    }
+}
