@@ -324,6 +324,9 @@ def main():
             "tf_s": tf_model(fx).numpy()[:, 0].astype(float).tolist(),
         }
     (args.out / "fixture.json").write_text(json.dumps(fixture))
+    # The held-out draws, by draw number, for `tpdg eval` (never used in training or selection).
+    index = np.load(args.data / "dataset.npz")["index"]
+    (args.out / "test_split.json").write_text(json.dumps({"index": [int(i) for i in index[te]]}))
 
     def arch(which):
         if args.arch == "mlp":
@@ -352,7 +355,7 @@ def main():
         "test_metrics": metrics,
     }
     (args.out / "manifest.json").write_text(json.dumps(out_manifest, indent=2) + "\n")
-    log(f"wrote {args.out}/constraints.onnx, tf.onnx, manifest.json, fixture.json")
+    log(f"wrote {args.out}/constraints.onnx, tf.onnx, manifest.json, fixture.json, test_split.json")
 
 
 if __name__ == "__main__":

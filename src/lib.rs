@@ -6,12 +6,15 @@
 //! - [`solve`]: the fixed-final-time solve, the free-final-time search, the T-PDG pipeline,
 //!   the full-problem checker and tightness extraction.
 //! - [`dataset`]: drawing theta around the nominal case.
-//! - [`predict`]: the strategy type and the predictors the pipeline consults.
+//! - [`predict`]: the strategy type and the predictors the pipeline consults, including the
+//!   trained ONNX models.
+//! - [`eval`]: the paper's results table on the held-out test split.
 
 #![warn(missing_docs)]
 
 pub mod config;
 pub mod dataset;
+pub mod eval;
 pub mod predict;
 pub mod problem;
 pub mod solve;

@@ -7,7 +7,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use tpdg::predict::{NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor};
+use tpdg::predict::{
+    NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor,
+};
 use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_full, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
@@ -34,6 +36,27 @@ enum Command {
     /// Inspect the trained models.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// The paper's results table on the held-out test split, with the trained models.
+    Eval {
+        /// Dataset directory the models were trained on.
+        #[arg(long)]
+        data: PathBuf,
+        /// Model directory (default: `models.dir` of the config).
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// Evaluate at most this many test theta.
+        #[arg(long)]
+        limit: Option<usize>,
+        /// Time the full LCvx search on this many of them (same run).
+        #[arg(long, default_value_t = 300)]
+        full_samples: usize,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Mission configuration (TOML); defaults to the shipped config/default.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
 }
 
 #[derive(Subcommand)]
@@ -213,7 +236,10 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
         (Mode::Tpdg, _) => {
             let base: Box<dyn StrategyPredictor> = match args.predictor {
                 PredictorKind::Onnx => {
-                    let dir = args.models.clone().unwrap_or_else(|| config.models.dir.clone());
+                    let dir = args
+                        .models
+                        .clone()
+                        .unwrap_or_else(|| config.models.dir.clone());
                     Box::new(OnnxPredictor::load(&dir, &config).map_err(|e| InputError(e.into()))?)
                 }
                 PredictorKind::Oracle => Box::new(OraclePredictor),
@@ -342,7 +368,8 @@ fn run_model(cmd: &ModelCommand) -> Result<ExitCode> {
     };
     let dir = models.clone().unwrap_or_else(|| config.models.dir.clone());
     let p = OnnxPredictor::load(&dir, &config)?;
-    let mut report = serde_json::json!({ "models": dir, "loaded": true, "threshold": p.threshold() });
+    let mut report =
+        serde_json::json!({ "models": dir, "loaded": true, "threshold": p.threshold() });
     let fixture = dir.join("fixture.json");
     let mut ok = true;
     if fixture.exists() {
@@ -373,7 +400,11 @@ fn run_model(cmd: &ModelCommand) -> Result<ExitCode> {
     }
     report["matches_pytorch"] = ok.into();
     println!("{}", serde_json::to_string_pretty(&report)?);
-    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn main() -> ExitCode {
@@ -388,6 +419,28 @@ fn main() -> ExitCode {
         Command::Sample(args) => other(run_sample(&args)),
         Command::Dataset(cmd) => other(run_dataset(&cmd)),
         Command::Model(cmd) => other(run_model(&cmd)),
+        Command::Eval {
+            data,
+            models,
+            limit,
+            full_samples,
+            json,
+            config,
+        } => other((|| {
+            let config = match config {
+                Some(p) => Config::load(&p)?,
+                None => Config::default(),
+            };
+            let dir = models.unwrap_or_else(|| config.models.dir.clone());
+            let r = tpdg::eval::evaluate(&config, &data, &dir, limit, full_samples)?;
+            let text = if json {
+                serde_json::to_string_pretty(&r)? + "\n"
+            } else {
+                r.to_string()
+            };
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        })()),
         Command::Solve(args) => match solve(&args) {
             Ok(resp) => {
                 match serde_json::to_string_pretty(&resp) {

@@ -110,32 +110,51 @@ struct Graph {
 
 impl Graph {
     fn load(path: &Path) -> Result<Self, ModelError> {
-        let err = |e: TractError| ModelError::Onnx { path: path.display().to_string(), message: format!("{e:#}") };
-        let typed = tract_onnx::onnx().model_for_path(path).map_err(err)?.into_typed().map_err(err)?;
+        let err = |e: TractError| ModelError::Onnx {
+            path: path.display().to_string(),
+            message: format!("{e:#}"),
+        };
+        let typed = tract_onnx::onnx()
+            .model_for_path(path)
+            .map_err(err)?
+            .into_typed()
+            .map_err(err)?;
         let sym = typed.sym("batch");
         let single = typed
             .set_symbols(&HashMap::from([(sym, TDim::from(1))]))
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(err)?;
-        let batch = typed.into_optimized().and_then(|m| m.into_runnable()).map_err(err)?;
+        let batch = typed
+            .into_optimized()
+            .and_then(|m| m.into_runnable())
+            .map_err(err)?;
         Ok(Graph { single, batch })
     }
 
     /// Runs theta rows [B, 9] and returns the output as rows of `width` values.
     fn run(&self, rows: &[[f32; 9]], width: usize) -> Result<Vec<Vec<f32>>, ModelError> {
         let b = rows.len();
-        let input = tract_ndarray::Array2::from_shape_vec((b, 9), rows.iter().flatten().copied().collect())
-            .map_err(|e| ModelError::Inference(e.to_string()))?;
+        let input =
+            tract_ndarray::Array2::from_shape_vec((b, 9), rows.iter().flatten().copied().collect())
+                .map_err(|e| ModelError::Inference(e.to_string()))?;
         let plan = if b == 1 { &self.single } else { &self.batch };
         let out = plan
             .run(tvec!(Tensor::from(input).into()))
             .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
-        let view = out[0].to_plain_array_view::<f32>().map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+        let view = out[0]
+            .to_plain_array_view::<f32>()
+            .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
         if view.shape() != [b, width] {
-            return Err(ModelError::Inference(format!("output shape {:?}, expected [{b}, {width}]", view.shape())));
+            return Err(ModelError::Inference(format!(
+                "output shape {:?}, expected [{b}, {width}]",
+                view.shape()
+            )));
         }
-        Ok(view.outer_iter().map(|r| r.iter().copied().collect()).collect())
+        Ok(view
+            .outer_iter()
+            .map(|r| r.iter().copied().collect())
+            .collect())
     }
 }
 
@@ -160,7 +179,10 @@ pub struct OnnxPredictor {
 
 impl std::fmt::Debug for OnnxPredictor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OnnxPredictor").field("dir", &self.dir).field("manifest", &self.manifest).finish()
+        f.debug_struct("OnnxPredictor")
+            .field("dir", &self.dir)
+            .field("manifest", &self.manifest)
+            .finish()
     }
 }
 
@@ -168,13 +190,20 @@ impl OnnxPredictor {
     /// Loads and checks the models in `dir` for the problem layout of `config`.
     pub fn load(dir: &Path, config: &Config) -> Result<Self, ModelError> {
         let mpath = dir.join("manifest.json");
-        let bad = |message: String| ModelError::Manifest { path: mpath.display().to_string(), message };
+        let bad = |message: String| ModelError::Manifest {
+            path: mpath.display().to_string(),
+            message,
+        };
         let text = std::fs::read_to_string(&mpath).map_err(|e| bad(e.to_string()))?;
-        let manifest_json: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let manifest_json: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
         let manifest: ModelManifest =
             serde_json::from_value(manifest_json.clone()).map_err(|e| bad(e.to_string()))?;
         if manifest.format != MODEL_FORMAT {
-            return Err(bad(format!("format {} is not {MODEL_FORMAT}", manifest.format)));
+            return Err(bad(format!(
+                "format {} is not {MODEL_FORMAT}",
+                manifest.format
+            )));
         }
         let n = config.discretisation.nodes;
         let expected = Catalogue::new(n).fingerprint(config);
@@ -186,22 +215,44 @@ impl OnnxPredictor {
             });
         }
         if manifest.strategy_len != 8 * n - 3 {
-            return Err(bad(format!("strategy_len {} is not 8N-3 = {}", manifest.strategy_len, 8 * n - 3)));
+            return Err(bad(format!(
+                "strategy_len {} is not 8N-3 = {}",
+                manifest.strategy_len,
+                8 * n - 3
+            )));
         }
         if manifest.inputs.columns != THETA_COLUMNS {
-            return Err(bad(format!("input columns {:?} are not {THETA_COLUMNS:?}", manifest.inputs.columns)));
+            return Err(bad(format!(
+                "input columns {:?} are not {THETA_COLUMNS:?}",
+                manifest.inputs.columns
+            )));
         }
         if !(manifest.constraints.threshold > 0.0 && manifest.constraints.threshold < 1.0) {
-            return Err(bad(format!("threshold {} is not in (0, 1)", manifest.constraints.threshold)));
+            return Err(bad(format!(
+                "threshold {} is not in (0, 1)",
+                manifest.constraints.threshold
+            )));
         }
         let constraints = Graph::load(&dir.join(&manifest.constraints.file))?;
         let tf = Graph::load(&dir.join(&manifest.tf.file))?;
-        let p = OnnxPredictor { dir: dir.to_path_buf(), manifest, manifest_json, fingerprint: expected, constraints, tf };
+        let p = OnnxPredictor {
+            dir: dir.to_path_buf(),
+            manifest,
+            manifest_json,
+            fingerprint: expected,
+            constraints,
+            tf,
+        };
         // Self-check on the nominal theta: shapes and finiteness, at batch 1 and 2.
         let row = theta_row_f32(&Theta::nominal());
         for got in [p.predict_rows(&[row])?, p.predict_rows(&[row, row])?] {
-            if got.iter().any(|q| !q.tf_s.is_finite() || q.tight_prob.iter().any(|x| !x.is_finite())) {
-                return Err(ModelError::Inference("non-finite output on the nominal theta".into()));
+            if got
+                .iter()
+                .any(|q| !q.tf_s.is_finite() || q.tight_prob.iter().any(|x| !x.is_finite()))
+            {
+                return Err(ModelError::Inference(
+                    "non-finite output on the nominal theta".into(),
+                ));
             }
         }
         Ok(p)
@@ -224,7 +275,14 @@ impl OnnxPredictor {
         }
         let probs = self.constraints.run(rows, self.manifest.strategy_len)?;
         let tfs = self.tf.run(rows, 1)?;
-        Ok(probs.into_iter().zip(tfs).map(|(tight_prob, tf)| Prediction { tight_prob, tf_s: tf[0] }).collect())
+        Ok(probs
+            .into_iter()
+            .zip(tfs)
+            .map(|(tight_prob, tf)| Prediction {
+                tight_prob,
+                tf_s: tf[0],
+            })
+            .collect())
     }
 
     /// Strategy from a prediction.
@@ -251,7 +309,9 @@ impl StrategyPredictor for OnnxPredictor {
 
     fn predict(&self, problem: &Problem) -> Result<Option<Strategy>, PredictError> {
         let row = theta_row_f32(&Theta::from_si(&problem.theta));
-        let mut p = self.predict_rows(&[row]).map_err(|e| PredictError::Failed(e.to_string()))?;
+        let mut p = self
+            .predict_rows(&[row])
+            .map_err(|e| PredictError::Failed(e.to_string()))?;
         Ok(p.pop().map(|p| self.strategy(p)))
     }
 }

@@ -1,0 +1,20 @@
+//! Inference cost of the shipped models in Rust (tract): both models at batch 1 (the online
+//! path) and at batch 64. Run pinned to one core for the acceptance figure:
+//! `taskset -c 0 cargo bench --bench inference`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use tpdg::predict::OnnxPredictor;
+use tpdg::predict::onnx::theta_row_f32;
+use tpdg::{Config, Theta};
+
+fn benches(c: &mut Criterion) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let p = OnnxPredictor::load(&dir, &Config::default()).expect("shipped models");
+    let row = theta_row_f32(&Theta::nominal());
+    c.bench_function("models_both_batch1", |b| b.iter(|| p.predict_rows(&[row]).expect("predict")));
+    let rows = vec![row; 64];
+    c.bench_function("models_both_batch64", |b| b.iter(|| p.predict_rows(&rows).expect("predict")));
+}
+
+criterion_group!(inference, benches);
+criterion_main!(inference);
