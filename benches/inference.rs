@@ -11,9 +11,13 @@ fn benches(c: &mut Criterion) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let p = OnnxPredictor::load(&dir, &Config::default()).expect("shipped models");
     let row = theta_row_f32(&Theta::nominal());
-    c.bench_function("models_both_batch1", |b| b.iter(|| p.predict_rows(&[row]).expect("predict")));
+    c.bench_function("models_both_batch1", |b| {
+        b.iter(|| p.predict_rows(&[row]).expect("predict"))
+    });
     let rows = vec![row; 64];
-    c.bench_function("models_both_batch64", |b| b.iter(|| p.predict_rows(&rows).expect("predict")));
+    c.bench_function("models_both_batch64", |b| {
+        b.iter(|| p.predict_rows(&rows).expect("predict"))
+    });
 }
 
 criterion_group!(inference, benches);

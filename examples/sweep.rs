@@ -39,7 +39,7 @@ fn main() {
                 0
             }
             SearchOutcome::Infeasible { .. } => 1,
-            SearchOutcome::Failed { reason } => {
+            SearchOutcome::Failed { reason } | SearchOutcome::Deadline { reason } => {
                 eprintln!("failed: {theta:?}: {reason}");
                 2
             }

@@ -51,6 +51,8 @@ pub struct Config {
     pub solver: SolverConfig,
     /// Free-final-time search.
     pub search: SearchConfig,
+    /// The HTTP service.
+    pub server: ServerConfig,
     /// The trained strategy models.
     pub models: ModelsConfig,
     /// The online T-PDG pipeline.
@@ -139,6 +141,32 @@ pub struct SearchConfig {
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search.
     pub max_solves: usize,
+}
+
+/// `tpdg serve` settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Listen address of the API.
+    pub listen: String,
+    /// Separate address for `/metrics` (empty: the main port).
+    pub admin_listen: String,
+    /// Solver worker threads (0 = one per core).
+    pub workers: usize,
+    /// Requests allowed to wait for a worker; beyond that, 503.
+    pub queue: usize,
+    /// Per-request deadline, ms.
+    pub deadline_ms: u64,
+    /// Guidance budget for the over-budget counter, ms.
+    pub budget_ms: u64,
+    /// Largest accepted request body, bytes.
+    pub max_body_bytes: usize,
+    /// Most theta in one `/solve/batch` request.
+    pub batch_max: usize,
+    /// `text` or `json`.
+    pub log_format: String,
+    /// Start without usable models (full search only).
+    pub degraded_ok: bool,
 }
 
 /// Where the trained strategy models live.
@@ -248,6 +276,30 @@ impl Config {
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
         let cfg: Config =
             toml::from_str(text).map_err(|e| ConfigError::Parse(one_line(text, &e)))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Layers the shipped defaults, an optional TOML file and `TPDG__SECTION__KEY` environment
+    /// variables (figment), then validates. A key in the file or environment that the schema
+    /// does not know is an error naming it.
+    pub fn load_layered(path: Option<&Path>) -> Result<Self, ConfigError> {
+        use figment::Figment;
+        use figment::providers::{Env, Format, Toml};
+        let mut fig = Figment::from(Toml::string(DEFAULT_TOML));
+        if let Some(p) = path {
+            if !p.exists() {
+                return Err(ConfigError::Io {
+                    path: p.display().to_string(),
+                    source: std::io::Error::from(std::io::ErrorKind::NotFound),
+                });
+            }
+            fig = fig.merge(Toml::file(p));
+        }
+        let fig = fig.merge(Env::prefixed("TPDG__").split("__"));
+        let cfg: Config = fig
+            .extract()
+            .map_err(|e| ConfigError::Parse(e.to_string().replace('\n', " ")))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -402,6 +454,49 @@ impl Config {
             ("checker.dynamics_mass_kg", c.dynamics_mass_kg),
         ] {
             positive(key, val)?;
+        }
+
+        let sv = &self.server;
+        for (key, addr) in [
+            ("server.listen", &sv.listen),
+            ("server.admin_listen", &sv.admin_listen),
+        ] {
+            if !(addr.is_empty() && key == "server.admin_listen")
+                && addr.parse::<std::net::SocketAddr>().is_err()
+            {
+                return Err(ConfigError::Invalid {
+                    key,
+                    rule: format!("must be an IP:port address (got {addr:?})"),
+                });
+            }
+        }
+        if sv.deadline_ms == 0 || sv.budget_ms == 0 {
+            return Err(ConfigError::Invalid {
+                key: if sv.deadline_ms == 0 {
+                    "server.deadline_ms"
+                } else {
+                    "server.budget_ms"
+                },
+                rule: "must be >= 1".into(),
+            });
+        }
+        if sv.max_body_bytes < 256 {
+            return Err(ConfigError::Invalid {
+                key: "server.max_body_bytes",
+                rule: "must be >= 256".into(),
+            });
+        }
+        if sv.batch_max == 0 {
+            return Err(ConfigError::Invalid {
+                key: "server.batch_max",
+                rule: "must be >= 1".into(),
+            });
+        }
+        if sv.log_format != "text" && sv.log_format != "json" {
+            return Err(ConfigError::Invalid {
+                key: "server.log_format",
+                rule: format!("must be \"text\" or \"json\" (got {:?})", sv.log_format),
+            });
         }
 
         positive("limits.r0_max_m", self.limits.r0_max_m)?;

@@ -9,6 +9,7 @@
 //! - [`predict`]: the strategy type and the predictors the pipeline consults, including the
 //!   trained ONNX models.
 //! - [`eval`]: the paper's results table on the held-out test split.
+//! - [`server`]: `tpdg serve`, the HTTP/JSON guidance service.
 
 #![warn(missing_docs)]
 
@@ -17,6 +18,7 @@ pub mod dataset;
 pub mod eval;
 pub mod predict;
 pub mod problem;
+pub mod server;
 pub mod solve;
 
 pub use config::{Config, ConfigError};

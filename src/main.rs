@@ -36,6 +36,16 @@ enum Command {
     /// Inspect the trained models.
     #[command(subcommand)]
     Model(ModelCommand),
+    /// Run the guidance service (HTTP/JSON): POST /solve, /solve/batch, /metrics, ...
+    Serve {
+        /// Configuration file layered over the shipped defaults (then TPDG__SECTION__KEY
+        /// environment variables).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Listen address, overriding server.listen (e.g. 127.0.0.1:0 for any free port).
+        #[arg(long)]
+        listen: Option<String>,
+    },
     /// The paper's results table on the held-out test split, with the trained models.
     Eval {
         /// Dataset directory the models were trained on.
@@ -407,6 +417,57 @@ fn run_model(cmd: &ModelCommand) -> Result<ExitCode> {
     })
 }
 
+fn run_serve(config: Option<PathBuf>, listen: Option<String>) -> Result<ExitCode> {
+    let mut config = Config::load_layered(config.as_deref())?;
+    if let Some(l) = listen {
+        config.server.listen = l;
+        config.validate()?;
+    }
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let fmt = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    if config.server.log_format == "json" {
+        fmt.json().init();
+    } else {
+        fmt.init();
+    }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let state = tpdg::server::AppState::new(config.clone())?;
+        let listener = tokio::net::TcpListener::bind(&config.server.listen)
+            .await
+            .with_context(|| format!("binding {}", config.server.listen))?;
+        let admin = if config.server.admin_listen.is_empty() {
+            None
+        } else {
+            Some(
+                tokio::net::TcpListener::bind(&config.server.admin_listen)
+                    .await
+                    .with_context(|| format!("binding {}", config.server.admin_listen))?,
+            )
+        };
+        let addr = listener.local_addr()?;
+        if let Some(reason) = &state.degraded_reason {
+            tracing::warn!(%reason, "DEGRADED: serving the full search only");
+        }
+        tracing::info!(%addr, workers = state.pool.size(), queue = config.server.queue, "listening");
+        println!("tpdg listening on http://{addr}");
+        if let Some(a) = &admin {
+            println!("tpdg metrics on http://{}/metrics", a.local_addr()?);
+        }
+        use std::io::Write;
+        std::io::stdout().flush()?;
+        tpdg::server::serve(state, listener, admin, tpdg::server::shutdown_signal()).await?;
+        tracing::info!("drained, exiting");
+        Ok::<_, anyhow::Error>(())
+    })?;
+    Ok(ExitCode::SUCCESS)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let other = |r: Result<ExitCode>| {
@@ -419,6 +480,7 @@ fn main() -> ExitCode {
         Command::Sample(args) => other(run_sample(&args)),
         Command::Dataset(cmd) => other(run_dataset(&cmd)),
         Command::Model(cmd) => other(run_model(&cmd)),
+        Command::Serve { config, listen } => other(run_serve(config, listen)),
         Command::Eval {
             data,
             models,

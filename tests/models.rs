@@ -35,7 +35,8 @@ struct Fixture {
 fn tract_matches_pytorch_on_fixture_inputs() {
     let p = OnnxPredictor::load(&shipped(), &Config::default()).expect("shipped models load");
     let f: Fixture =
-        serde_json::from_str(&std::fs::read_to_string(shipped().join("fixture.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(shipped().join("fixture.json")).unwrap())
+            .unwrap();
     assert!(f.theta.len() >= 4);
     let batch = p.predict_rows(&f.theta).unwrap();
     for (i, row) in f.theta.iter().enumerate() {
@@ -45,7 +46,12 @@ fn tract_matches_pytorch_on_fixture_inputs() {
             for (a, b) in got.tight_prob.iter().zip(&f.tight_prob[i]) {
                 assert!((a - b).abs() <= 1e-4, "row {i}: prob {a} vs PyTorch {b}");
             }
-            assert!((got.tf_s - f.tf_s[i]).abs() <= 1e-4, "row {i}: tf {} vs {}", got.tf_s, f.tf_s[i]);
+            assert!(
+                (got.tf_s - f.tf_s[i]).abs() <= 1e-4,
+                "row {i}: tf {} vs {}",
+                got.tf_s,
+                f.tf_s[i]
+            );
         }
     }
 }
@@ -71,12 +77,16 @@ fn models_predict_and_drive_the_pipeline_on_nominal() {
 fn loader_refuses_wrong_fingerprint() {
     let dir = copy_models("fingerprint");
     let path = dir.join("manifest.json");
-    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     m["layout_fingerprint"] = "00000000deadbeef".into();
     std::fs::write(&path, m.to_string()).unwrap();
     let e = OnnxPredictor::load(&dir, &Config::default()).unwrap_err();
     assert!(matches!(e, ModelError::Fingerprint { .. }), "{e}");
-    assert!(e.to_string().contains("00000000deadbeef") && e.to_string().contains("retrain"), "{e}");
+    assert!(
+        e.to_string().contains("00000000deadbeef") && e.to_string().contains("retrain"),
+        "{e}"
+    );
     // The same models under another layout (N = 40) are refused too.
     let mut cfg = Config::default();
     cfg.discretisation.nodes = 40;

@@ -40,7 +40,9 @@ fn searches_across_the_box_never_fail() {
                     "{reason}"
                 );
             }
-            SearchOutcome::Failed { reason } => panic!("{theta:?}: search failed: {reason}"),
+            SearchOutcome::Failed { reason } | SearchOutcome::Deadline { reason } => {
+                panic!("{theta:?}: search failed: {reason}")
+            }
         }
     }
     // About 85 % of draws are feasible (measured over 600 draws: 506).

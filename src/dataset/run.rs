@@ -102,7 +102,7 @@ fn label(config: &Config, sampler: &ThetaSampler, index: u64) -> Labelled {
             ms,
         },
         SearchOutcome::Infeasible { .. } => Labelled::Infeasible,
-        SearchOutcome::Failed { .. } => Labelled::Failed,
+        SearchOutcome::Failed { .. } | SearchOutcome::Deadline { .. } => Labelled::Failed,
     }
 }
 

@@ -109,7 +109,7 @@ impl Socp {
 }
 
 /// Rows and cones of an assembled problem.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 pub struct ProblemSize {
     /// Constraint rows.
     pub rows: usize,

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::LimitsConfig;
 
 /// Request parameters, in the units of the field names (degrees, metres, m/s).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Theta {
     /// Engine cant angle phi, degrees; thrust bounds and mass flow scale with cos(phi).

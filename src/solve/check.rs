@@ -16,7 +16,7 @@ use crate::config::CheckerConfig;
 use crate::problem::{Discretisation, Problem};
 
 /// Worst violation per constraint family, physical units (0 = satisfied).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct MaxViolation {
     /// rho_min - |T_k|, N.
     pub thrust_lower_n: f64,
@@ -45,7 +45,7 @@ pub struct MaxViolation {
 }
 
 /// Outcome of checking one trajectory.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct CheckReport {
     /// Worst violation per family.
     pub max_violation: MaxViolation,

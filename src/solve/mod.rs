@@ -18,7 +18,7 @@ pub use solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use serde::Serialize;
 
 /// Top-level verdict of a request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// A verified optimal trajectory is attached.
@@ -27,10 +27,12 @@ pub enum Status {
     Infeasible,
     /// The solver could not decide; `reason` says why. No trajectory is attached.
     Failed,
+    /// The caller's deadline passed before a verified answer was ready. No trajectory.
+    DeadlineExceeded,
 }
 
 /// Which algorithm produced the answer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Path {
     /// T-PDG: the first reduced solve at the predicted tf passed the guard.
@@ -44,7 +46,7 @@ pub enum Path {
 }
 
 /// Phase timings, ms. Phases that did not run are 0.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Timings {
     /// Strategy prediction.
     pub predict: f64,
@@ -63,7 +65,7 @@ pub struct Timings {
 }
 
 /// What `tpdg solve` prints: the verdict, how it was reached, and the solution fields.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct SolveResponse {
     /// Verdict.
     pub status: Status,
@@ -143,6 +145,9 @@ impl SolveResponse {
             }
             SearchOutcome::Infeasible { reason } => {
                 Self::without_solution(Status::Infeasible, path, reason, res.solves)
+            }
+            SearchOutcome::Deadline { reason } => {
+                Self::without_solution(Status::DeadlineExceeded, path, reason, res.solves)
             }
             SearchOutcome::Failed { reason } => {
                 Self::without_solution(Status::Failed, path, reason, res.solves)

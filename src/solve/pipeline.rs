@@ -36,7 +36,7 @@ use crate::problem::assemble::{ProblemSize, problem_size};
 use crate::problem::{Catalogue, Family, Problem};
 
 /// What the pipeline did, for the response.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct PipelineReport {
     /// Predictor name.
     pub predictor: String,

@@ -77,8 +77,13 @@ pub enum SearchOutcome {
         /// Why, in words.
         reason: String,
     },
-    /// The search could not decide (solver failures or the deadline).
+    /// The search could not decide (solver failures).
     Failed {
+        /// Why, in words.
+        reason: String,
+    },
+    /// The caller's deadline passed before any feasible final time was found.
+    Deadline {
         /// Why, in words.
         reason: String,
     },
@@ -288,7 +293,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
     if !found {
         let n = s.probes.len();
         let outcome = if s.stop == Some(SearchStop::Deadline) {
-            SearchOutcome::Failed {
+            SearchOutcome::Deadline {
                 reason: format!("deadline passed after {n} probes without a feasible tf"),
             }
         } else if s.failures > 0 {

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::check::CheckReport;
 
 /// A trajectory at the N nodes, physical units.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Trajectory {
     /// Node times, s (N).
     pub t_s: Vec<f64>,
@@ -21,7 +21,7 @@ pub struct Trajectory {
 }
 
 /// Clarabel's verdict on an accepted solution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum SolverStatus {
     /// Converged to full accuracy.
@@ -31,7 +31,7 @@ pub enum SolverStatus {
 }
 
 /// The strategy of a solution: which catalogue entries are tight.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct StrategyReport {
     /// Strategy indices (catalogue order) of the constraints tight at the returned solution.
     pub tight: Vec<usize>,
@@ -43,7 +43,7 @@ pub struct StrategyReport {
 }
 
 /// An accepted fixed-final-time solution.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Solution {
     /// Solver verdict.
     pub solver_status: SolverStatus,

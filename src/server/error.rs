@@ -1,0 +1,82 @@
+//! The one error shape of the API: `{"error": {"code", "message", "field"}}`.
+//!
+//! Bad input is always a 4xx naming the rule (and the field when there is one); a 5xx only
+//! means the service itself could not answer (overload, deadline, an internal fault).
+
+use axum::Json;
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+/// Error body.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// The error.
+    pub error: ErrorDetail,
+}
+
+/// Error details.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable code, e.g. `invalid_theta`, `malformed_json`, `overloaded`.
+    pub code: &'static str,
+    /// Human-readable message with the rule that was broken.
+    pub message: String,
+    /// The request field at fault, when there is one (e.g. `theta.r0`).
+    pub field: Option<String>,
+}
+
+/// An API error: HTTP status plus the body.
+#[derive(Debug, Clone)]
+pub struct ApiError {
+    /// HTTP status.
+    pub status: StatusCode,
+    /// Body.
+    pub detail: ErrorDetail,
+    /// Seconds for `Retry-After` (overload only).
+    pub retry_after_s: Option<u32>,
+}
+
+impl ApiError {
+    /// An error without a field.
+    pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
+        ApiError {
+            status,
+            detail: ErrorDetail {
+                code,
+                message: message.into(),
+                field: None,
+            },
+            retry_after_s: None,
+        }
+    }
+
+    /// The same error, naming a field.
+    pub fn field(mut self, field: impl Into<String>) -> Self {
+        self.detail.field = Some(field.into());
+        self
+    }
+
+    /// 503 with `Retry-After: 1`.
+    pub fn overloaded() -> Self {
+        let mut e = ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "overloaded",
+            "all solver workers are busy and the queue is full; retry shortly",
+        );
+        e.retry_after_s = Some(1);
+        e
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let mut r = (self.status, Json(ErrorBody { error: self.detail })).into_response();
+        if let Some(s) = self.retry_after_s {
+            r.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        r
+    }
+}

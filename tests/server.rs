@@ -1,0 +1,437 @@
+//! The real service on 127.0.0.1:0, over HTTP: solves, batch, every error case, overload,
+//! deadline, metrics, degraded mode, the OpenAPI snapshot, random bodies, and SIGTERM drain.
+
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use serde_json::{Value, json};
+use tpdg::server::{AppState, serve};
+use tpdg::solve::{Trajectory, check};
+use tpdg::{Config, Problem, Theta};
+
+struct TestServer {
+    addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    state: Arc<AppState>,
+}
+
+impl TestServer {
+    fn start(cfg: Config) -> Self {
+        let state = AppState::new(cfg).expect("server state");
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let (atx, arx) = std::sync::mpsc::channel();
+        let st = state.clone();
+        let thread = std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .unwrap();
+            rt.block_on(async move {
+                let l = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+                atx.send(l.local_addr().unwrap()).unwrap();
+                serve(st, l, None, async move {
+                    let _ = rx.await;
+                })
+                .await
+                .unwrap();
+            });
+        });
+        let addr = arx.recv().unwrap();
+        TestServer {
+            addr,
+            stop: Some(stop),
+            thread: Some(thread),
+            state,
+        }
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into()
+}
+
+/// POST with a content type; returns (status, body text, retry-after).
+fn post(url: &str, ctype: &str, body: &[u8]) -> (u16, String, Option<String>) {
+    let mut r = agent()
+        .post(url)
+        .header("Content-Type", ctype)
+        .send(body)
+        .expect("http");
+    let ra = r
+        .headers()
+        .get("retry-after")
+        .map(|v| v.to_str().unwrap().to_string());
+    (
+        r.status().as_u16(),
+        r.body_mut().read_to_string().unwrap_or_default(),
+        ra,
+    )
+}
+
+fn post_json(url: &str, v: &Value) -> (u16, Value) {
+    let (s, text, _) = post(url, "application/json", v.to_string().as_bytes());
+    (s, serde_json::from_str(&text).unwrap_or(Value::Null))
+}
+
+fn get(url: &str) -> (u16, String) {
+    let mut r = agent().get(url).call().expect("http");
+    (
+        r.status().as_u16(),
+        r.body_mut().read_to_string().unwrap_or_default(),
+    )
+}
+
+fn nominal_json() -> Value {
+    serde_json::to_value(Theta::nominal()).unwrap()
+}
+
+fn assert_verified(v: &Value) {
+    assert_eq!(v["status"], "optimal", "{v}");
+    let traj: Trajectory = serde_json::from_value(v["trajectory"].clone()).unwrap();
+    let cfg = Config::default();
+    let p = Problem::new(&cfg, &Theta::nominal().validate(&cfg.limits).unwrap());
+    assert!(check(&p, &traj).unwrap().passed);
+}
+
+#[test]
+fn nominal_solve_and_batch() {
+    let s = TestServer::start(Config::default());
+    let (code, v) = post_json(&s.url("/solve"), &json!({ "theta": nominal_json() }));
+    assert_eq!(code, 200, "{v}");
+    assert_ne!(v["path"], "fallback", "{v}");
+    assert!((v["tf_s"].as_f64().unwrap() - 46.585).abs() < 1.0);
+    assert_verified(&v);
+    let (code, v) = post_json(
+        &s.url("/solve"),
+        &json!({ "theta": nominal_json(), "mode": "full", "include_trajectory": false }),
+    );
+    assert_eq!(code, 200);
+    assert_eq!(v["path"], "full");
+    assert!(v.get("trajectory").is_none());
+
+    let mut bad = nominal_json();
+    bad["engine_angle_deg"] = json!(95);
+    let (code, v) = post_json(
+        &s.url("/solve/batch"),
+        &json!({ "thetas": [nominal_json(), bad, nominal_json()] }),
+    );
+    assert_eq!(code, 200, "{v}");
+    let r = v["results"].as_array().unwrap();
+    assert_eq!(r.len(), 3);
+    assert_verified(&r[0]);
+    assert_verified(&r[2]);
+    assert_eq!(r[1]["error"]["code"], "invalid_theta");
+    assert_eq!(r[1]["error"]["field"], "thetas[1].engine_angle_deg");
+    let many: Vec<Value> = (0..Config::default().server.batch_max + 1)
+        .map(|_| nominal_json())
+        .collect();
+    let (code, v) = post_json(&s.url("/solve/batch"), &json!({ "thetas": many }));
+    assert_eq!(code, 422);
+    assert_eq!(v["error"]["field"], "thetas");
+}
+
+#[test]
+fn every_error_case_has_its_status_and_code() {
+    let s = TestServer::start(Config::default());
+    let err = |code: u16, text: &str| -> Value {
+        let v: Value = serde_json::from_str(text).unwrap_or_else(|_| panic!("not JSON: {text}"));
+        assert!(v["error"]["message"].is_string(), "{v}");
+        assert!(code >= 400);
+        v
+    };
+    let (c, t, _) = post(&s.url("/solve"), "application/json", b"{\"theta\": ");
+    assert_eq!(c, 400);
+    assert_eq!(err(c, &t)["error"]["code"], "malformed_json");
+
+    let big = vec![b' '; Config::default().server.max_body_bytes + 10];
+    let (c, t, _) = post(&s.url("/solve"), "application/json", &big);
+    assert_eq!(c, 413);
+    assert_eq!(err(c, &t)["error"]["code"], "payload_too_large");
+
+    let (c, t, _) = post(
+        &s.url("/solve"),
+        "text/plain",
+        json!({ "theta": nominal_json() }).to_string().as_bytes(),
+    );
+    assert_eq!(c, 415);
+    assert_eq!(err(c, &t)["error"]["code"], "unsupported_media_type");
+
+    let mut bad = nominal_json();
+    bad["r0"] = json!([1, 2]);
+    let (c, v) = post_json(&s.url("/solve"), &json!({ "theta": bad }));
+    assert_eq!(c, 422);
+    assert_eq!(v["error"]["code"], "invalid_theta");
+    assert_eq!(v["error"]["field"], "theta.r0");
+
+    let (c, v) = post_json(
+        &s.url("/solve"),
+        &json!({ "theta": nominal_json(), "turbo": true }),
+    );
+    assert_eq!(c, 422);
+    assert_eq!(v["error"]["code"], "invalid_request");
+    assert_eq!(v["error"]["field"], "turbo");
+
+    let (c, v) = post_json(
+        &s.url("/solve"),
+        &json!({ "theta": nominal_json(), "mode": "fast" }),
+    );
+    assert_eq!(c, 422, "{v}");
+
+    let (c, t) = get(&s.url("/nowhere"));
+    assert_eq!(c, 404);
+    assert_eq!(err(c, &t)["error"]["code"], "not_found");
+    let (c, t) = get(&s.url("/solve"));
+    assert_eq!(c, 405);
+    assert_eq!(err(c, &t)["error"]["code"], "method_not_allowed");
+
+    // An infeasible theta is an answer, not an error.
+    let mut inf = nominal_json();
+    inf["r0"] = json!([100, 100, 300]);
+    inf["v0"] = json!([0, 0, -130]);
+    let (c, v) = post_json(&s.url("/solve"), &json!({ "theta": inf }));
+    assert_eq!(c, 200);
+    assert_eq!(v["status"], "infeasible");
+    assert!(v["reason"].is_string());
+}
+
+#[test]
+fn overload_gives_503_with_retry_after_and_no_crash() {
+    let mut cfg = Config::default();
+    cfg.server.workers = 1;
+    cfg.server.queue = 1;
+    let s = TestServer::start(cfg);
+    let url = s.url("/solve");
+    let body =
+        json!({ "theta": nominal_json(), "mode": "full", "include_trajectory": false }).to_string();
+    let handles: Vec<_> = (0..8)
+        .map(|_| {
+            let (url, body) = (url.clone(), body.clone());
+            std::thread::spawn(move || post(&url, "application/json", body.as_bytes()))
+        })
+        .collect();
+    let results: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    let ok = results.iter().filter(|r| r.0 == 200).count();
+    let busy: Vec<_> = results.iter().filter(|r| r.0 == 503).collect();
+    assert!(
+        ok >= 1 && !busy.is_empty(),
+        "{:?}",
+        results.iter().map(|r| r.0).collect::<Vec<_>>()
+    );
+    assert_eq!(ok + busy.len(), 8, "only 200 and 503 expected");
+    for b in busy {
+        assert_eq!(b.2.as_deref(), Some("1"));
+        assert!(b.1.contains("overloaded"));
+    }
+    let (c, _) = get(&s.url("/livez"));
+    assert_eq!(c, 200);
+    let (c, v) = post_json(&url, &json!({ "theta": nominal_json(), "mode": "full" }));
+    assert_eq!(c, 200, "{v}");
+}
+
+#[test]
+fn deadline_cuts_the_full_search_off() {
+    let mut cfg = Config::default();
+    cfg.server.deadline_ms = 3;
+    let s = TestServer::start(cfg);
+    let (c, v) = post_json(
+        &s.url("/solve"),
+        &json!({ "theta": nominal_json(), "mode": "full" }),
+    );
+    assert_eq!(c, 504, "{v}");
+    assert_eq!(v["error"]["code"], "deadline_exceeded");
+}
+
+fn metric(text: &str, name: &str) -> f64 {
+    text.lines()
+        .filter(|l| l.starts_with(name))
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
+}
+
+#[test]
+fn metrics_parse_and_move_with_requests() {
+    let s = TestServer::start(Config::default());
+    let (c, before) = get(&s.url("/metrics"));
+    assert_eq!(c, 200);
+    let (c, _) = post_json(&s.url("/solve"), &json!({ "theta": nominal_json() }));
+    assert_eq!(c, 200);
+    let _ = get(&s.url("/nowhere"));
+    let (_, after) = get(&s.url("/metrics"));
+    // Text exposition format: comments or `name{labels} value`.
+    for line in after
+        .lines()
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+    {
+        let (name, value) = line
+            .rsplit_once(' ')
+            .unwrap_or_else(|| panic!("bad line {line}"));
+        assert!(name.starts_with("tpdg_"), "{line}");
+        assert!(value.parse::<f64>().is_ok(), "{line}");
+    }
+    assert_eq!(
+        metric(&after, "tpdg_requests_total") - metric(&before, "tpdg_requests_total"),
+        1.0
+    );
+    assert!(metric(&after, "tpdg_phase_seconds_count{phase=\"total\"}") >= 1.0);
+    assert_eq!(
+        metric(&after, "tpdg_http_errors_total{code=\"not_found\"}"),
+        1.0
+    );
+    assert!(
+        after.contains("tpdg_in_flight")
+            && after.contains("tpdg_queue_depth")
+            && after.contains("tpdg_over_budget_total")
+    );
+    assert_eq!(metric(&after, "tpdg_degraded"), 0.0);
+    assert!(s.state.predictor.is_some());
+}
+
+#[test]
+fn degraded_mode_serves_the_full_search_and_says_so() {
+    let mut cfg = Config::default();
+    cfg.models.dir = "/nonexistent/models".into();
+    let e = AppState::new(cfg.clone())
+        .err()
+        .expect("refuses to start without models");
+    assert!(e.to_string().contains("degraded_ok"), "{e}");
+    cfg.server.degraded_ok = true;
+    let s = TestServer::start(cfg);
+    let (c, t) = get(&s.url("/readyz"));
+    assert_eq!(c, 200);
+    let v: Value = serde_json::from_str(&t).unwrap();
+    assert_eq!(v["status"], "degraded");
+    assert_eq!(v["models_loaded"], false);
+    let (_, t) = get(&s.url("/v1/model"));
+    assert!(t.contains("\"degraded\":true"), "{t}");
+    let (_, m) = get(&s.url("/metrics"));
+    assert_eq!(metric(&m, "tpdg_degraded"), 1.0);
+    let (c, v) = post_json(&s.url("/solve"), &json!({ "theta": nominal_json() }));
+    assert_eq!(c, 200);
+    assert_eq!(v["path"], "full");
+    assert_verified(&v);
+}
+
+#[test]
+fn openapi_matches_snapshot() {
+    let doc = serde_json::to_string_pretty(&tpdg::server::openapi()).unwrap() + "\n";
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/openapi.json");
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
+        std::fs::write(&path, &doc).unwrap();
+    }
+    let want = std::fs::read_to_string(&path).expect("snapshot (UPDATE_SNAPSHOTS=1 writes it)");
+    assert_eq!(
+        doc, want,
+        "OpenAPI changed: review, then UPDATE_SNAPSHOTS=1 cargo test --test server"
+    );
+    let v: Value = serde_json::from_str(&doc).unwrap();
+    for route in [
+        "/solve",
+        "/solve/batch",
+        "/livez",
+        "/readyz",
+        "/v1/model",
+        "/metrics",
+    ] {
+        assert!(v["paths"][route].is_object(), "{route} missing");
+    }
+    let s = TestServer::start(Config::default());
+    let (c, served) = get(&s.url("/openapi.json"));
+    assert_eq!(c, 200);
+    assert_eq!(serde_json::from_str::<Value>(&served).unwrap(), v);
+}
+
+#[test]
+fn random_and_malformed_bodies_never_500() {
+    let s = TestServer::start(Config::default());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let valid = json!({ "theta": nominal_json(), "include_trajectory": false })
+        .to_string()
+        .into_bytes();
+    let samples: [&[u8]; 6] = [
+        b"null",
+        b"[]",
+        b"{}",
+        b"{\"theta\": null}",
+        b"\"x\"",
+        b"{\"theta\": {\"r0\": \"a\"}}",
+    ];
+    for i in 0..200 {
+        let body: Vec<u8> = match i % 4 {
+            0 => (0..rng.random_range(0..64)).map(|_| rng.random()).collect(),
+            1 => samples[i % samples.len()].to_vec(),
+            // Mutate one byte of a valid body.
+            2 => {
+                let mut b = valid.clone();
+                let k = rng.random_range(0..b.len());
+                b[k] = rng.random_range(32..127);
+                b
+            }
+            _ => {
+                let mut b = valid.clone();
+                b.truncate(rng.random_range(0..b.len()));
+                b
+            }
+        };
+        let (c, t, _) = post(&s.url("/solve"), "application/json", &body);
+        assert!(
+            c < 500 || c == 503 || c == 504,
+            "status {c} for {:?}: {t}",
+            String::from_utf8_lossy(&body)
+        );
+    }
+    assert_eq!(get(&s.url("/livez")).0, 200);
+}
+
+#[test]
+fn sigterm_drains_in_flight_requests_and_exits_0() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+    // A batch of full searches takes a few hundred ms on this machine.
+    let body =
+        json!({ "thetas": vec![nominal_json(); 6], "mode": "full", "include_trajectory": false })
+            .to_string();
+    let url = format!("http://{addr}/solve/batch");
+    let inflight = std::thread::spawn(move || post(&url, "application/json", body.as_bytes()));
+    std::thread::sleep(std::time::Duration::from_millis(60));
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let (code, text, _) = inflight.join().unwrap();
+    assert_eq!(code, 200, "{text}");
+    let v: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["results"].as_array().unwrap().len(), 6);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0));
+}
