@@ -1,14 +1,25 @@
-# tpdg service image: build the release binary, ship it with the config and models.
+# tpdg guidance service. Multi-stage: build the release binary, ship it on a slim runtime
+# with the shipped models and default config, as a non-root user.
 FROM rust:1-bookworm AS build
 WORKDIR /src
-COPY . .
-RUN cargo build --release --locked
+COPY Cargo.toml Cargo.lock ./
+COPY src ./src
+COPY benches ./benches
+COPY config ./config
+RUN cargo build --release --locked --bin tpdg
 
 FROM debian:bookworm-slim
+RUN apt-get update && apt-get install -y --no-install-recommends curl ca-certificates \
+    && rm -rf /var/lib/apt/lists/* \
+    && useradd --system --uid 10001 --home /opt/tpdg tpdg
 WORKDIR /opt/tpdg
 COPY --from=build /src/target/release/tpdg /usr/local/bin/tpdg
 COPY config ./config
 COPY models ./models
-COPY examples ./examples
-ENTRYPOINT ["tpdg"]
-CMD ["solve", "--mode", "full", "examples/nominal.json"]
+COPY examples/nominal.json ./examples/nominal.json
+USER tpdg
+ENV TPDG__SERVER__LISTEN=0.0.0.0:8080
+EXPOSE 8080
+HEALTHCHECK --interval=10s --timeout=2s --start-period=5s --retries=3 \
+    CMD curl -fsS http://127.0.0.1:8080/livez || exit 1
+ENTRYPOINT ["tpdg", "serve"]

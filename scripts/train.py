@@ -168,28 +168,38 @@ def build(kind, mean, std, out, args, which):
 
 
 def train(model, loss_fn, x_tr, y_tr, x_va, y_va, epochs, lr, batch, budget_s, log):
+    """AdamW with warm-up and cosine decay over whichever ends first, the epochs or the time
+    budget (progress = max(step fraction, time fraction)), so a budget-limited run still
+    anneals. Keeps the weights of the best validation epoch."""
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * max(1, math.ceil(len(x_tr) / batch))
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.1)
-    best, best_state, t0 = float("inf"), None, time.time()
+    best, best_state, t0, step = float("inf"), None, time.time(), 0
     g = torch.Generator().manual_seed(0)
+    done = False
     for ep in range(epochs):
         model.train()
         perm = torch.randperm(len(x_tr), generator=g)
         for i in range(0, len(x_tr), batch):
+            progress = max(step / steps, (time.time() - t0) / budget_s)
+            if progress >= 1.0:
+                done = True
+                break
+            warm = min(1.0, progress / 0.05)
+            for group in opt.param_groups:
+                group["lr"] = lr * warm * 0.5 * (1.0 + math.cos(math.pi * progress))
             idx = perm[i:i + batch]
             opt.zero_grad(set_to_none=True)
             loss = loss_fn(model(x_tr[idx]), y_tr[idx])
             loss.backward()
             opt.step()
-            sched.step()
+            step += 1
         model.eval()
         with torch.no_grad():
             va = float(loss_fn(model(x_va), y_va))
         if va < best:
             best, best_state = va, {k: v.clone() for k, v in model.state_dict().items()}
         log(f"  epoch {ep + 1}/{epochs}: validation loss {va:.6f} ({time.time() - t0:.0f} s)")
-        if time.time() - t0 > budget_s:
+        if done:
             log(f"  time budget reached after {ep + 1} epochs")
             break
     model.load_state_dict(best_state)
@@ -200,12 +210,12 @@ def train(model, loss_fn, x_tr, y_tr, x_va, y_va, epochs, lr, batch, budget_s, l
 def choose_threshold(p_val, y_val, target_recall):
     """Largest threshold whose validation recall of tight bits reaches the target (the
     pipeline prefers keeping a constraint: a missed one costs a repair round)."""
-    for t in [0.5, 0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.02, 0.01]:
+    for t in [round(x, 3) for x in np.arange(0.5, 0.049, -0.025)] + [0.04, 0.03, 0.02, 0.01, 0.005]:
         pred = p_val >= t
         tp = (pred & (y_val > 0.5)).sum()
         if tp / max(1, (y_val > 0.5).sum()) >= target_recall:
             return t
-    return 0.01
+    return 0.005
 
 
 def bit_metrics(p, y, thr):
@@ -238,7 +248,7 @@ def main():
     ap.add_argument("--arch", choices=["transformer", "mlp"], default="transformer")
     ap.add_argument("--d-model", type=int, default=64)
     ap.add_argument("--heads", type=int, default=4)
-    ap.add_argument("--layers", type=int, default=3)
+    ap.add_argument("--layers", type=int, default=2)
     ap.add_argument("--ffn", type=int, default=128)
     ap.add_argument("--tf-d-model", type=int, default=64)
     ap.add_argument("--tf-heads", type=int, default=4)
@@ -246,12 +256,12 @@ def main():
     ap.add_argument("--tf-ffn", type=int, default=128)
     ap.add_argument("--mlp-width", type=int, default=256)
     ap.add_argument("--mlp-depth", type=int, default=3)
-    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--epochs", type=int, default=150)
     ap.add_argument("--tf-epochs", type=int, default=None, help="default: --epochs")
-    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--batch", type=int, default=512)
     ap.add_argument("--lr", type=float, default=2e-3)
-    ap.add_argument("--minutes", type=float, default=25.0, help="time budget per model")
-    ap.add_argument("--target-recall", type=float, default=0.999)
+    ap.add_argument("--minutes", type=float, default=14.0, help="time budget per model")
+    ap.add_argument("--target-recall", type=float, default=0.997)
     ap.add_argument("--split-seed", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)

@@ -526,9 +526,9 @@ async fn solve_batch(
 }
 
 /// Runs futures concurrently and collects their outputs in order.
-async fn futures_join_all<F: Future>(futs: impl Iterator<Item = F>) -> Vec<F::Output>
+async fn futures_join_all<F>(futs: impl Iterator<Item = F>) -> Vec<F::Output>
 where
-    F: Send + 'static,
+    F: Future + Send + 'static,
     F::Output: Send + 'static,
 {
     let handles: Vec<_> = futs.map(tokio::spawn).collect();

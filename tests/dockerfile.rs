@@ -1,0 +1,38 @@
+//! No Docker engine runs here, so the Dockerfile is checked statically: every path it
+//! copies from the build context exists, and the runtime stage is the service, non-root,
+//! with a health check on /livez.
+
+use std::path::Path;
+
+#[test]
+fn dockerfile_copies_existing_files_and_runs_the_service() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("Dockerfile")).unwrap();
+    let mut copies = 0;
+    for line in text
+        .lines()
+        .map(str::trim)
+        .filter(|l| l.starts_with("COPY ") && !l.contains("--from="))
+    {
+        let parts: Vec<&str> = line.split_whitespace().collect();
+        for src in &parts[1..parts.len() - 1] {
+            assert!(root.join(src).exists(), "Dockerfile copies missing {src}");
+            copies += 1;
+        }
+    }
+    assert!(copies >= 6);
+    for f in [
+        "models/manifest.json",
+        "models/constraints.onnx",
+        "models/tf.onnx",
+        "config/default.toml",
+    ] {
+        assert!(root.join(f).is_file(), "{f} must ship in the image");
+    }
+    assert!(text.contains("ENTRYPOINT [\"tpdg\", \"serve\"]"));
+    assert!(text.contains("HEALTHCHECK") && text.contains("/livez"));
+    assert!(
+        text.lines()
+            .any(|l| l.trim().starts_with("USER ") && !l.contains("root"))
+    );
+}
