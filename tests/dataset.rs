@@ -231,3 +231,17 @@ fn fixture_labels_reproduce_their_full_solves() {
         assert_eq!(res.solves as u32, s.solves[i]);
     }
 }
+
+#[test]
+fn a_finished_run_grows_with_a_larger_count() {
+    let (grown, direct) = (tmp("grown"), tmp("direct"));
+    run(&grown, &opts(8, 12, 2, Shard::WHOLE));
+    let m = run(&grown, &opts(8, 18, 2, Shard::WHOLE));
+    assert!(m.complete);
+    assert_eq!(m.counts.drawn, 18);
+    run(&direct, &opts(8, 18, 2, Shard::WHOLE));
+    assert_same_samples(&load(&grown).unwrap().1, &load(&direct).unwrap().1);
+    for d in [grown, direct] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

@@ -149,7 +149,13 @@ pub fn sample(
     })?;
     if dir.join("manifest.json").exists() {
         let old = Manifest::load(dir)?;
-        old.same_run(&manifest).map_err(|e| {
+        // Growing a finished run: a larger --n keeps every chunk of the old one when its last
+        // chunk was full (draws are per-index, so the old chunks are a prefix of the new run).
+        let mut same = old.clone();
+        if manifest.count > old.count && old.count % old.chunk_size == 0 {
+            same.count = manifest.count;
+        }
+        same.same_run(&manifest).map_err(|e| {
             StoreError::Mismatch(format!(
                 "{} holds a different run ({e}); choose another --out",
                 dir.display()
