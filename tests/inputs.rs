@@ -352,3 +352,26 @@ fn cli_tpdg_mode_infeasible_is_exit_0() {
     assert_eq!(code, 2);
     assert!(err.contains("--mode full"), "{err}");
 }
+
+#[test]
+fn serve_config_is_layered_with_environment_and_validated() {
+    let run = |env: &[(&str, &str)]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+            .args(["serve", "--listen", "127.0.0.1:0"])
+            .envs(env.iter().copied())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (code, err) = run(&[("TPDG__SERVER__LOG_FORMAT", "xml")]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("server.log_format"), "{err}");
+    let (code, err) = run(&[("TPDG__SERVER__TURBO", "1")]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("turbo"), "{err}");
+    let (code, err) = run(&[("TPDG__MODELS__DIR", "/nonexistent")]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("degraded_ok"), "{err}");
+}
