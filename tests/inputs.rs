@@ -363,7 +363,10 @@ fn serve_config_is_layered_with_environment_and_validated() {
             .stderr(Stdio::piped())
             .output()
             .unwrap();
-        (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
     };
     let (code, err) = run(&[("TPDG__SERVER__LOG_FORMAT", "xml")]);
     assert_eq!(code, Some(2));

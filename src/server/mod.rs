@@ -165,7 +165,15 @@ impl AppState {
         title = "tpdg",
         description = "Powered descent guidance: LCvx with transformer-predicted strategies"
     ),
-    paths(solve, solve_batch, livez, readyz, model_info, metrics_text),
+    paths(
+        solve,
+        solve_batch,
+        livez,
+        readyz,
+        model_info,
+        openapi_json,
+        metrics_text
+    ),
     components(schemas(
         SolveRequest,
         BatchRequest,
@@ -191,7 +199,7 @@ pub fn router(state: Arc<AppState>, with_metrics: bool) -> Router {
         .route("/livez", get(livez))
         .route("/readyz", get(readyz))
         .route("/v1/model", get(model_info))
-        .route("/openapi.json", get(|| async { axum::Json(openapi()) }));
+        .route("/openapi.json", get(openapi_json));
     if with_metrics {
         r = r.route("/metrics", get(metrics_text));
     }
@@ -583,6 +591,12 @@ async fn model_info(State(st): State<Arc<AppState>>) -> axum::Json<serde_json::V
             serde_json::json!({ "loaded": false, "degraded": true, "reason": st.degraded_reason })
         }
     })
+}
+
+/// This document.
+#[utoipa::path(get, path = "/openapi.json", responses((status = 200, description = "OpenAPI 3 document", body = Object)))]
+async fn openapi_json() -> axum::Json<utoipa::openapi::OpenApi> {
+    axum::Json(openapi())
 }
 
 /// Prometheus metrics, text format.
