@@ -167,9 +167,9 @@ struct SolveArgs {
     /// Mission configuration (TOML); defaults to the shipped config/default.toml.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Algorithm.
-    #[arg(long, value_enum, default_value = "full")]
-    mode: Mode,
+    /// Algorithm; default `tpdg` (the shipped models), or `full` when --tf is given.
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
     /// Solve at this fixed final time instead of searching it, s (`--mode full` only).
     #[arg(long, value_name = "SECONDS")]
     tf: Option<f64>,
@@ -226,7 +226,7 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
         if !(tf.is_finite() && tf > 0.0) {
             return bad(format!("invalid --tf: must be finite and > 0 s (got {tf})"));
         }
-        if args.mode != Mode::Full {
+        if args.mode == Some(Mode::Tpdg) {
             return bad("invalid --tf: a fixed final time applies to --mode full only".into());
         }
     }
@@ -237,7 +237,12 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
         ));
     }
     let problem = Problem::new(&config, &theta_si);
-    Ok(match (args.mode, args.tf) {
+    let mode = args.mode.unwrap_or(if args.tf.is_some() {
+        Mode::Full
+    } else {
+        Mode::Tpdg
+    });
+    Ok(match (mode, args.tf) {
         (Mode::Full, Some(tf)) => {
             let out = solve_fixed_tf(&problem, tf, config.solver.time_limit_s);
             SolveResponse::from_fixed(out).finish(start)

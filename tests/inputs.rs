@@ -378,3 +378,15 @@ fn serve_config_is_layered_with_environment_and_validated() {
     assert_eq!(code, Some(2));
     assert!(err.contains("degraded_ok"), "{err}");
 }
+
+#[test]
+fn cli_default_mode_is_tpdg_with_the_shipped_models() {
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let (code, out, err) = tpdg(&["solve", "-"], &theta);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_ne!(v["path"], "full");
+    assert_eq!(v["pipeline"]["predictor"], "onnx");
+    assert_eq!(v["guard"]["passed"], true);
+}
