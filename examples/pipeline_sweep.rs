@@ -36,12 +36,7 @@ fn main() {
         let t = Instant::now();
         if let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome {
             full_ms += t.elapsed().as_secs_f64() * 1e3;
-            let s = Strategy {
-                fingerprint: p.catalogue().fingerprint(&p.config),
-                tight: solution.tight_bits(),
-                tf_s: solution.tf_s,
-                probabilities: None,
-            };
+            let s = Strategy::of_solution(&p, &solution);
             cases.push((theta, solution.fuel_kg, s));
         }
     }

@@ -30,12 +30,7 @@ fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
             if solution.fuel_kg > fuel_bound_kg + 1e-9 {
                 continue;
             }
-            let s = Strategy {
-                fingerprint: p.catalogue().fingerprint(&p.config),
-                tight: solution.tight_bits(),
-                tf_s: solution.tf_s,
-                probabilities: None,
-            };
+            let s = Strategy::of_solution(&p, &solution);
             out.push((p, solution.fuel_kg, s));
         }
     }

@@ -34,6 +34,16 @@ pub struct Strategy {
 }
 
 impl Strategy {
+    /// The strategy a solution realises: its tight set and its final time.
+    pub fn of_solution(problem: &Problem, solution: &crate::solve::Solution) -> Self {
+        Strategy {
+            fingerprint: problem.catalogue().fingerprint(&problem.config),
+            tight: solution.tight_bits(),
+            tf_s: solution.tf_s,
+            probabilities: None,
+        }
+    }
+
     /// Indices of the predicted-tight entries.
     pub fn tight_indices(&self) -> Vec<usize> {
         self.tight
@@ -79,12 +89,9 @@ impl OraclePredictor {
     /// The oracle strategy of `problem`, or `None` when the full search finds no optimum.
     pub fn strategy(problem: &Problem) -> Option<Strategy> {
         match solve_free_tf(problem, None).outcome {
-            SearchOutcome::Optimal { solution, .. } => Some(Strategy {
-                fingerprint: problem.catalogue().fingerprint(&problem.config),
-                tight: solution.tight_bits(),
-                tf_s: solution.tf_s,
-                probabilities: None,
-            }),
+            SearchOutcome::Optimal { solution, .. } => {
+                Some(Strategy::of_solution(problem, &solution))
+            }
             _ => None,
         }
     }

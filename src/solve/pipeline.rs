@@ -174,7 +174,7 @@ impl Run<'_> {
                 _ => f64::INFINITY,
             }
         };
-        let repair_before = self.timings.repair;
+        let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
         let mut c = b - INV_PHI * (b - a);
         let mut d = a + INV_PHI * (b - a);
         let mut fc = eval(self, c, &mut best);
@@ -194,8 +194,9 @@ impl Run<'_> {
             }
             used += 1;
         }
-        // Refinement solves are accounted as refine, not repair.
+        // Refinement solves and their guards are accounted as refine only.
         self.timings.repair = repair_before;
+        self.timings.guard = guard_before;
         self.timings.refine += ms(t);
         best
     }
