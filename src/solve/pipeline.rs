@@ -348,10 +348,8 @@ fn fallback(
     let t = Instant::now();
     let res = solve_free_tf(run.problem, run.deadline);
     run.timings.fallback = ms(t);
-    let searched = res.solves;
     let mut r = SolveResponse::from_search(res, path);
     r.solves += run.solves;
-    debug_assert!(r.solves >= searched);
     if let (Some(sol), Some(s)) = (r.solution.as_mut(), strategy) {
         sol.strategy.predicted_tf_s = Some(s.tf_s);
         sol.strategy.predicted_tight = Some(s.tight_indices());
