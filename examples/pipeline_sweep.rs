@@ -61,9 +61,7 @@ fn main() {
                     seed: ci as u64,
                 };
                 let r = solve_tpdg(&p, &pred, None);
-                *paths
-                    .entry(format!("{:?}", r.path).to_lowercase())
-                    .or_default() += 1;
+                *paths.entry(r.path.as_str().to_string()).or_default() += 1;
                 total_ms += r.timings_ms.total;
                 solves += r.solves;
                 if r.status == Status::Optimal {

@@ -193,14 +193,19 @@ struct SolveArgs {
     theta: String,
 }
 
+/// The configuration file if one is given, else the shipped defaults.
+fn load_config(path: Option<&std::path::Path>) -> Result<Config> {
+    Ok(match path {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    })
+}
+
 /// Invalid input or configuration: exit code 2 with a one-line message.
 struct InputError(anyhow::Error);
 
 fn load_inputs(args: &SolveArgs) -> Result<(Config, Theta)> {
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = load_config(args.config.as_deref())?;
     let text = if args.theta == "-" {
         let mut s = String::new();
         std::io::stdin()
@@ -301,10 +306,7 @@ fn parse_widths(w: &str) -> Result<tpdg::dataset::BoxWidths> {
 fn run_sample(args: &SampleArgs) -> Result<ExitCode> {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
-    let config = match &args.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = load_config(args.config.as_deref())?;
     let mut sampler = tpdg::dataset::ThetaSampler::paper(args.seed);
     sampler.kind = match args.sampler {
         SamplerArg::Box => tpdg::dataset::SamplerKind::Box,
@@ -377,10 +379,7 @@ fn emit(text: &str) -> Result<()> {
 
 fn run_model(cmd: &ModelCommand) -> Result<ExitCode> {
     let ModelCommand::Check { models, config } = cmd;
-    let config = match config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let config = load_config(config.as_deref())?;
     let dir = models.clone().unwrap_or_else(|| config.models.dir.clone());
     let p = OnnxPredictor::load(&dir, &config)?;
     let mut report =
@@ -497,10 +496,7 @@ fn main() -> ExitCode {
             json,
             config,
         } => other((|| {
-            let config = match config {
-                Some(p) => Config::load(&p)?,
-                None => Config::default(),
-            };
+            let config = load_config(config.as_deref())?;
             let dir = models.unwrap_or_else(|| config.models.dir.clone());
             let r = tpdg::eval::evaluate(&config, &data, &dir, limit, full_samples)?;
             let text = if json {

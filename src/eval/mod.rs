@@ -61,12 +61,11 @@ impl Summary {
         let n = v.len() as f64;
         let mean = v.iter().sum::<f64>() / n;
         let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
-        let pct = |p: f64| v[((p * (n - 1.0)).round() as usize).min(v.len() - 1)];
         Summary {
             mean,
             sd,
-            p50: pct(0.5),
-            p99: pct(0.99),
+            p50: percentile(&v, 0.5),
+            p99: percentile(&v, 0.99),
             max: v[v.len() - 1],
         }
     }
@@ -126,6 +125,7 @@ pub struct EvalReport {
     pub accuracy: Accuracy,
 }
 
+/// Nearest-rank percentile of an ascending slice (NaN when empty).
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
@@ -222,9 +222,7 @@ pub fn evaluate(
     for &r in &rows {
         let problem = problem_of(config, &samples, r);
         let resp = solve_tpdg(&problem, &predictor, None);
-        *paths
-            .entry(format!("{:?}", resp.path).to_lowercase())
-            .or_default() += 1;
+        *paths.entry(resp.path.as_str().to_string()).or_default() += 1;
         first_pass += usize::from(resp.path == SolvePath::Reduced);
         t_pred.push(resp.timings_ms.predict);
         t_red.push(resp.timings_ms.reduced_solve);

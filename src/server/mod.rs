@@ -352,16 +352,12 @@ async fn run_one(
             "the solver failed on this request",
         )
     })?;
-    let path = serde_json::to_value(resp.path)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default();
-    let status = serde_json::to_value(resp.status)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default();
-    st.metrics
-        .record(&path, &status, &resp.timings_ms, st.config.server.budget_ms);
+    st.metrics.record(
+        resp.path.as_str(),
+        resp.status.as_str(),
+        &resp.timings_ms,
+        st.config.server.budget_ms,
+    );
     Ok(resp)
 }
 

@@ -31,6 +31,18 @@ pub enum Status {
     DeadlineExceeded,
 }
 
+impl Status {
+    /// The JSON name (`optimal`, `infeasible`, ...), for metric labels and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Optimal => "optimal",
+            Status::Infeasible => "infeasible",
+            Status::Failed => "failed",
+            Status::DeadlineExceeded => "deadline_exceeded",
+        }
+    }
+}
+
 /// Which algorithm produced the answer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -43,6 +55,18 @@ pub enum Path {
     Fallback,
     /// The full LCvx search (or one full fixed-tf solve) was asked for directly.
     Full,
+}
+
+impl Path {
+    /// The JSON name (`reduced`, `repaired`, `fallback`, `full`), for labels and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Path::Reduced => "reduced",
+            Path::Repaired => "repaired",
+            Path::Fallback => "fallback",
+            Path::Full => "full",
+        }
+    }
 }
 
 /// Phase timings, ms. Phases that did not run are 0.
