@@ -22,7 +22,8 @@ fn benches(c: &mut Criterion) {
     assert_eq!(solve_tpdg(&p, &oracle, None).path, Path::Reduced);
 
     c.bench_function("reduced_solve_nominal", |b| {
-        b.iter(|| solve_fixed_tf_kept(&p, tf, Some(&keep), 1.0))
+        let solver = cfg.reduced_solver();
+        b.iter(|| solve_fixed_tf_kept(&p, tf, Some(&keep), &solver, 1.0))
     });
     c.bench_function("full_fixed_tf_solve_nominal", |b| {
         b.iter(|| solve_fixed_tf(&p, tf, 1.0))

@@ -195,6 +195,26 @@ pub struct TpdgConfig {
     pub refine_width_rel: f64,
     /// Reduced solves the refinement may spend.
     pub refine_max_solves: usize,
+    /// Clarabel's gap and feasibility tolerances for reduced solves. Looser than the full
+    /// search's: a reduced answer is only a candidate (the guard re-checks it against the full
+    /// problem), while the search compares fuels of nearby final times and needs them exact.
+    pub reduced_tol: f64,
+    /// Clarabel's Ruiz equilibration for reduced solves.
+    pub reduced_equilibrate: bool,
+}
+
+impl Config {
+    /// Solver settings of a reduced T-PDG solve: the `[solver]` section with the `[tpdg]`
+    /// reduced-solve overrides.
+    pub fn reduced_solver(&self) -> SolverConfig {
+        SolverConfig {
+            tol_gap_abs: self.tpdg.reduced_tol,
+            tol_gap_rel: self.tpdg.reduced_tol,
+            tol_feas: self.tpdg.reduced_tol,
+            equilibrate: self.tpdg.reduced_equilibrate,
+            ..self.solver.clone()
+        }
+    }
 }
 
 /// Tight-constraint extraction settings.
@@ -430,6 +450,7 @@ impl Config {
                 rule: format!("must be within (0, 1) (got {})", t.refine_width_rel),
             });
         }
+        positive("tpdg.reduced_tol", t.reduced_tol)?;
         if t.refine && t.refine_max_solves < 2 {
             return Err(ConfigError::Invalid {
                 key: "tpdg.refine_max_solves",

@@ -11,6 +11,16 @@
 //! z0_k = ln(m_wet - alpha rho_max t_k), so every unknown is O(1) across the parameter box.
 //! Every row is divided by its own physical scale as well; Clarabel's Ruiz equilibration then
 //! only has to correct small residual imbalances.
+//!
+//! **Two formulations.** The full problem keeps positions and velocities as variables tied by
+//! the dynamics rows: glideslope and speed constraints at every node then stay sparse. A
+//! reduced T-PDG problem usually keeps no state constraint at all, and then the states are
+//! pure bookkeeping: [`Formulation::Condensed`] eliminates them (r_k, v_k are affine in the
+//! earlier u_j through the time-invariant transition, x_k = A^k x_0 + sum A^(k-1-j) (B u_j + p)),
+//! leaving only log-mass, u and xi. That removes 6 (N - 1) + 6 equality rows and 6 N columns;
+//! the terminal conditions and any kept state constraint become dense rows in u. The states
+//! are rebuilt from u by the same recursion after the solve, so the trajectory satisfies the
+//! discrete dynamics to rounding and the guard checks it against the full problem as always.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
@@ -64,6 +74,56 @@ impl VarLayout {
     }
 }
 
+/// How the states enter the SOCP (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Formulation {
+    /// Positions and velocities are variables, tied by sparse dynamics rows.
+    Sparse,
+    /// Positions and velocities are eliminated through the dynamics.
+    Condensed,
+}
+
+/// Most kept state-constraint entries (glideslope, velocity) for which a reduced problem is
+/// condensed: each is a dense row block in u after elimination, so a repair that re-adds many
+/// of them is better served by the sparse form (the full problem has 2 N of them).
+/// `cargo run --release --example reduced_profile` measures both forms.
+pub const CONDENSE_MAX_STATE_ENTRIES: usize = 8;
+
+impl Formulation {
+    /// The formulation [`assemble`] uses for `keep`: sparse for the full problem, condensed for
+    /// a reduced problem with at most [`CONDENSE_MAX_STATE_ENTRIES`] state constraints.
+    pub fn for_keep(n: usize, keep: Option<&[bool]>) -> Self {
+        let Some(keep) = keep else {
+            return Formulation::Sparse;
+        };
+        let state_entries = Catalogue::new(n)
+            .entries()
+            .zip(keep)
+            .filter(|(e, k)| **k && matches!(e.family, Family::Glideslope | Family::Velocity))
+            .count();
+        if state_entries <= CONDENSE_MAX_STATE_ENTRIES {
+            Formulation::Condensed
+        } else {
+            Formulation::Sparse
+        }
+    }
+}
+
+/// The scaled discrete dynamics x~_{k+1} = A~ x~_k + B~ u~_k + p~ of (r, v), kept by a
+/// condensed problem to rebuild the eliminated states from the solved u.
+#[derive(Debug, Clone)]
+pub struct StateRecursion {
+    /// Scaled transition A~.
+    pub a: nalgebra::Matrix6<f64>,
+    /// Scaled input matrix B~.
+    pub b: nalgebra::Matrix6x3<f64>,
+    /// Scaled constant term p~.
+    pub p: nalgebra::Vector6<f64>,
+    /// Scaled initial state x~_0.
+    pub x0: nalgebra::Vector6<f64>,
+}
+
 /// An assembled fixed-final-time SOCP, ready for Clarabel.
 #[derive(Debug, Clone)]
 pub struct Socp {
@@ -87,9 +147,49 @@ pub struct Socp {
     pub z0: Vec<f64>,
     /// Which catalogue entries are included (all for the full problem).
     pub kept: Vec<bool>,
+    /// How the states enter.
+    pub formulation: Formulation,
+    /// For a condensed problem, the recursion that rebuilds the eliminated states.
+    pub states: Option<StateRecursion>,
 }
 
 impl Socp {
+    /// Number of decision variables Clarabel sees.
+    pub fn columns(&self) -> usize {
+        self.a.n
+    }
+
+    /// The decision vector in the full [`VarLayout`] (states rebuilt for a condensed
+    /// problem), given Clarabel's `x`.
+    pub fn full_x(&self, x: &[f64]) -> Vec<f64> {
+        let l = &self.layout;
+        let Some(rec) = &self.states else {
+            return x.to_vec();
+        };
+        let n = l.n;
+        let mut full = vec![0.0; l.len()];
+        for k in 0..n {
+            full[l.dz(k)] = x[condensed_col(n, l.dz(k))];
+        }
+        for k in 0..n - 1 {
+            for i in 0..3 {
+                full[l.u(k, i)] = x[condensed_col(n, l.u(k, i))];
+            }
+            full[l.xi(k)] = x[condensed_col(n, l.xi(k))];
+        }
+        let mut s = rec.x0;
+        for k in 0..n {
+            for i in 0..6 {
+                full[7 * k + i] = s[i];
+            }
+            if k + 1 < n {
+                let u = nalgebra::Vector3::new(full[l.u(k, 0)], full[l.u(k, 1)], full[l.u(k, 2)]);
+                s = rec.a * s + rec.b * u + rec.p;
+            }
+        }
+        full
+    }
+
     /// Number of constraint rows.
     pub fn rows(&self) -> usize {
         self.b.len()
@@ -117,10 +217,11 @@ pub struct ProblemSize {
     pub cones: usize,
 }
 
-/// Size of the fixed-tf problem for N nodes with `keep` (all entries when `None`), counted
-/// from the catalogue without assembling anything (sizes do not depend on tf or theta).
+/// Size of the fixed-tf problem for N nodes with `keep` (all entries when `None`), in the
+/// formulation [`assemble`] picks, counted from the catalogue without assembling anything
+/// (sizes do not depend on tf or theta).
 pub fn problem_size(n: usize, keep: Option<&[bool]>) -> ProblemSize {
-    let eq = equality_rows(n);
+    let eq = equality_rows(n, Formulation::for_keep(n, keep));
     let (mut rows, mut cones) = (eq, eq);
     for (i, e) in Catalogue::new(n).entries().enumerate() {
         if keep.is_none_or(|k| k[i]) {
@@ -132,9 +233,117 @@ pub fn problem_size(n: usize, keep: Option<&[bool]>) -> ProblemSize {
     ProblemSize { rows, cones }
 }
 
-/// Equality rows for N nodes: 7 per interval (dynamics) and 13 boundary conditions.
-pub fn equality_rows(n: usize) -> usize {
-    7 * (n - 1) + 13
+/// Equality rows for N nodes: sparse, 7 per interval (dynamics) and 13 boundary conditions;
+/// condensed, the N - 1 log-mass dynamics rows, the initial log-mass and the 6 terminal
+/// position and velocity conditions.
+pub fn equality_rows(n: usize, formulation: Formulation) -> usize {
+    match formulation {
+        Formulation::Sparse => 7 * (n - 1) + 13,
+        Formulation::Condensed => (n - 1) + 7,
+    }
+}
+
+/// Column of a non-state variable of the full layout in the condensed decision vector:
+/// dz_0..dz_{N-1}, then (u_k, xi_k) per interval.
+fn condensed_col(n: usize, full: usize) -> usize {
+    if full < 7 * n {
+        debug_assert_eq!(full % 7, 6, "states have no condensed column");
+        full / 7
+    } else {
+        n + (full - 7 * n)
+    }
+}
+
+/// Rewrites rows of the full layout into the condensed one: every state column becomes its
+/// affine expression in the earlier u (the constant moves to the right-hand side).
+struct Condenser {
+    n: usize,
+    /// phi[m] = A~^m B~: the effect of u~_j on x~_{j+1+m}.
+    phi: Vec<nalgebra::Matrix6x3<f64>>,
+    /// c[k]: x~_k when every u is zero.
+    c: Vec<nalgebra::Vector6<f64>>,
+    /// Dense scratch row over the condensed columns, and the columns it touches.
+    scratch: Vec<f64>,
+    marked: Vec<bool>,
+    touched: Vec<usize>,
+}
+
+impl Condenser {
+    fn new(n: usize, rec: &StateRecursion) -> Self {
+        let mut phi = Vec::with_capacity(n - 1);
+        let mut m = rec.b;
+        for _ in 0..n - 1 {
+            phi.push(m);
+            m = rec.a * m;
+        }
+        let mut c = Vec::with_capacity(n);
+        let mut s = rec.x0;
+        for _ in 0..n {
+            c.push(s);
+            s = rec.a * s + rec.p;
+        }
+        let ncols = n + 4 * (n - 1);
+        Condenser {
+            n,
+            phi,
+            c,
+            scratch: vec![0.0; ncols],
+            marked: vec![false; ncols],
+            touched: Vec::new(),
+        }
+    }
+
+    fn add(&mut self, col: usize, val: f64) {
+        if !self.marked[col] {
+            self.marked[col] = true;
+            self.touched.push(col);
+        }
+        self.scratch[col] += val;
+    }
+
+    /// Pushes the rewritten row onto `rows`.
+    fn push(&mut self, rows: &mut Rows, entries: &[(usize, f64)], rhs: f64) {
+        let n = self.n;
+        let mut rhs = rhs;
+        for &(col, val) in entries {
+            if col < 7 * n && col % 7 < 6 {
+                let (k, i) = (col / 7, col % 7);
+                rhs -= val * self.c[k][i];
+                for j in 0..k {
+                    let g = self.phi[k - 1 - j];
+                    for l in 0..3 {
+                        self.add(n + 4 * j + l, val * g[(i, l)]);
+                    }
+                }
+            } else {
+                self.add(condensed_col(n, col), val);
+            }
+        }
+        self.touched.sort_unstable();
+        let row: Vec<(usize, f64)> = self
+            .touched
+            .drain(..)
+            .map(|c| {
+                self.marked[c] = false;
+                (c, std::mem::take(&mut self.scratch[c]))
+            })
+            .collect();
+        rows.push(&row, rhs);
+    }
+}
+
+/// Row sink of one assembly: straight into the full layout, or through the condenser.
+struct Sink<'a> {
+    condenser: Option<&'a mut Condenser>,
+}
+
+impl Sink<'_> {
+    fn push(&mut self, rows: &mut Rows, entries: &[(usize, f64)], rhs: f64) {
+        match self.condenser.as_deref_mut() {
+            Some(c) => c.push(rows, entries, rhs),
+            None => rows.push(entries, rhs),
+        }
+    }
 }
 
 /// Rows and cones one catalogue entry of `family` adds (a nonnegative row counts as a cone).
@@ -178,7 +387,18 @@ impl Rows {
 ///
 /// `keep` selects catalogue entries (strategy order); `None` keeps all of them (the full
 /// problem). Dynamics and boundary conditions are always included.
+/// Uses [`Formulation::for_keep`]; [`assemble_as`] forces a formulation.
 pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
+    assemble_as(problem, tf, keep, Formulation::for_keep(problem.n, keep))
+}
+
+/// [`assemble`] in the given formulation (both describe the same convex problem).
+pub fn assemble_as(
+    problem: &Problem,
+    tf: f64,
+    keep: Option<&[bool]>,
+    formulation: Formulation,
+) -> Socp {
     let n = problem.n;
     let cat = Catalogue::new(n);
     let kept: Vec<bool> = match keep {
@@ -207,12 +427,38 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     let (r_s, v_s, z_s, a_s) = (lay.r_s, lay.v_s, lay.z_s, lay.a_s);
     let state_scale = |i: usize| if i < 3 { r_s } else { v_s };
     let state_col = |k: usize, j: usize| if j < 3 { lay.r(k, j) } else { lay.v(k, j - 3) };
+    let states = (formulation == Formulation::Condensed).then(|| {
+        let mut rec = StateRecursion {
+            a: nalgebra::Matrix6::zeros(),
+            b: nalgebra::Matrix6x3::zeros(),
+            p: nalgebra::Vector6::zeros(),
+            x0: nalgebra::Vector6::zeros(),
+        };
+        for i in 0..6 {
+            let si = state_scale(i);
+            for j in 0..6 {
+                rec.a[(i, j)] = disc.ad[(i, j)] * state_scale(j) / si;
+            }
+            for l in 0..3 {
+                rec.b[(i, l)] = disc.bd[(i, l)] * a_s / si;
+            }
+            rec.p[i] = disc.pd[i] / si;
+            rec.x0[i] = if i < 3 { r0[i] } else { v0[i - 3] } / si;
+        }
+        rec
+    });
+    let mut condenser = states.as_ref().map(|rec| Condenser::new(n, rec));
+    let mut sink = Sink {
+        condenser: condenser.as_mut(),
+    };
+    let condensed = states.is_some();
 
     // Zero cone: dynamics and boundary conditions.
     let mut eq = Rows::default();
     let mut entries: Vec<(usize, f64)> = Vec::with_capacity(10);
     for k in 0..n - 1 {
-        for i in 0..6 {
+        // Condensed: the (r, v) dynamics hold by construction.
+        for i in (0..6).filter(|_| !condensed) {
             let si = state_scale(i);
             entries.clear();
             entries.push((state_col(k + 1, i), 1.0));
@@ -224,7 +470,8 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
             }
             eq.push(&entries, disc.pd[i] / si);
         }
-        eq.push(
+        sink.push(
+            &mut eq,
             &[
                 (lay.dz(k + 1), 1.0),
                 (lay.dz(k), -1.0),
@@ -234,19 +481,26 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
         );
     }
     for i in 0..3 {
-        eq.push(&[(lay.r(0, i), 1.0)], r0[i] / r_s);
-        eq.push(&[(lay.v(0, i), 1.0)], v0[i] / v_s);
-        eq.push(&[(lay.r(n - 1, i), 1.0)], 0.0);
-        eq.push(&[(lay.v(n - 1, i), 1.0)], 0.0);
+        if !condensed {
+            eq.push(&[(lay.r(0, i), 1.0)], r0[i] / r_s);
+            eq.push(&[(lay.v(0, i), 1.0)], v0[i] / v_s);
+        }
+        sink.push(&mut eq, &[(lay.r(n - 1, i), 1.0)], 0.0);
+        sink.push(&mut eq, &[(lay.v(n - 1, i), 1.0)], 0.0);
     }
-    eq.push(&[(lay.dz(0), 1.0)], (problem.m_wet.ln() - z0[0]) / z_s);
+    sink.push(
+        &mut eq,
+        &[(lay.dz(0), 1.0)],
+        (problem.m_wet.ln() - z0[0]) / z_s,
+    );
 
     // Nonnegative cone: A x <= b.
     let mut nn = Rows::default();
     for k in 0..n {
         if has(Family::Glideslope, k) {
             for h in &problem.glideslope_facets {
-                nn.push(
+                sink.push(
+                    &mut nn,
                     &[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)],
                     0.0,
                 );
@@ -256,29 +510,35 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     for (k, z0k) in z0.iter().enumerate().take(n - 1) {
         if has(Family::ThrustUpper, k) {
             let mu_max = problem.rho_max * (-z0k).exp();
-            nn.push(&[(lay.xi(k), a_s / mu_max), (lay.dz(k), z_s)], 1.0);
+            sink.push(&mut nn, &[(lay.xi(k), a_s / mu_max), (lay.dz(k), z_s)], 1.0);
         }
     }
     for k in 0..n {
         if has(Family::MassLower, k) {
-            nn.push(&[(lay.dz(k), -1.0)], 0.0);
+            sink.push(&mut nn, &[(lay.dz(k), -1.0)], 0.0);
         }
     }
     for (k, &t) in times.iter().enumerate() {
         if has(Family::MassUpper, k) {
-            nn.push(&[(lay.dz(k), 1.0)], (problem.z_upper(t) - z0[k]) / z_s);
+            sink.push(
+                &mut nn,
+                &[(lay.dz(k), 1.0)],
+                (problem.z_upper(t) - z0[k]) / z_s,
+            );
         }
     }
     for k in 0..n - 1 {
         if has(Family::Pointing, k) {
-            nn.push(
+            sink.push(
+                &mut nn,
                 &[(lay.xi(k), problem.cos_pointing), (lay.u(k, 2), -1.0)],
                 0.0,
             );
         }
     }
     if has(Family::DryMass, n - 1) {
-        nn.push(
+        sink.push(
+            &mut nn,
             &[(lay.dz(n - 1), -1.0)],
             (z0[n - 1] - problem.m_dry.ln()) / z_s,
         );
@@ -289,9 +549,9 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     let mut soc_dims: Vec<usize> = Vec::new();
     for k in 0..n {
         if has(Family::Velocity, k) {
-            soc.push(&[], problem.v_max / v_s);
+            sink.push(&mut soc, &[], problem.v_max / v_s);
             for i in 0..3 {
-                soc.push(&[(lay.v(k, i), -1.0)], 0.0);
+                sink.push(&mut soc, &[(lay.v(k, i), -1.0)], 0.0);
             }
             soc_dims.push(4);
         }
@@ -302,17 +562,17 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
             // sigma = xi / mu_min - 1 + dz  <=>  ||(dz, sigma - 1/2)|| <= sigma + 1/2.
             let c = a_s / (problem.rho_min * (-z0k).exp());
             let lin = [(lay.xi(k), -c), (lay.dz(k), -z_s)];
-            soc.push(&lin, -0.5);
-            soc.push(&[(lay.dz(k), -z_s)], 0.0);
-            soc.push(&lin, -1.5);
+            sink.push(&mut soc, &lin, -0.5);
+            sink.push(&mut soc, &[(lay.dz(k), -z_s)], 0.0);
+            sink.push(&mut soc, &lin, -1.5);
             soc_dims.push(3);
         }
     }
     for k in 0..n - 1 {
         if has(Family::ThrustNorm, k) {
-            soc.push(&[(lay.xi(k), -1.0)], 0.0);
+            sink.push(&mut soc, &[(lay.xi(k), -1.0)], 0.0);
             for i in 0..3 {
-                soc.push(&[(lay.u(k, i), -1.0)], 0.0);
+                sink.push(&mut soc, &[(lay.u(k, i), -1.0)], 0.0);
             }
             soc_dims.push(4);
         }
@@ -333,7 +593,11 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     b.extend(nn.b);
     b.extend(soc.b);
 
-    let nv = lay.len();
+    let nv = if condensed {
+        n + 4 * (n - 1)
+    } else {
+        lay.len()
+    };
     let a = CscMatrix::new_from_triplets(m, nv, ii, jj, vv);
     let mut cones = vec![SupportedConeT::ZeroConeT(m_eq)];
     if m_nn > 0 {
@@ -344,7 +608,12 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
     // Objective: dt * sum xi, normalised to the mean xi in units of a_s.
     let mut q = vec![0.0; nv];
     for k in 0..n - 1 {
-        q[lay.xi(k)] = 1.0 / (n - 1) as f64;
+        let col = if condensed {
+            condensed_col(n, lay.xi(k))
+        } else {
+            lay.xi(k)
+        };
+        q[col] = 1.0 / (n - 1) as f64;
     }
 
     Socp {
@@ -358,6 +627,8 @@ pub fn assemble(problem: &Problem, tf: f64, keep: Option<&[bool]>) -> Socp {
         disc,
         z0,
         kept,
+        formulation,
+        states,
     }
 }
 
@@ -378,7 +649,75 @@ mod tests {
             assert_eq!(s.rows(), size.rows);
             assert_eq!(s.cone_count(), size.cones);
             assert_eq!(s.a.m, size.rows);
-            assert_eq!(s.a.n, s.layout.len());
+            let columns = match s.formulation {
+                Formulation::Sparse => s.layout.len(),
+                Formulation::Condensed => p.n + 4 * (p.n - 1),
+            };
+            assert_eq!(s.columns(), columns);
         }
+    }
+
+    /// The condensed rows are the sparse rows with the dynamics substituted: any decision
+    /// vector that satisfies the dynamics gives the same residual b - A x in both forms, row
+    /// for row, apart from the eliminated equality rows.
+    #[test]
+    fn condensed_rows_equal_sparse_rows_on_dynamic_trajectories() {
+        let cfg = Config::default();
+        let p = Problem::new(&cfg, &Theta::nominal().validate(&cfg.limits).unwrap());
+        let keep: Vec<bool> = (0..p.catalogue().len()).map(|i| i % 2 == 0).collect();
+        let sparse = assemble_as(&p, 48.0, Some(&keep), Formulation::Sparse);
+        let cond = assemble_as(&p, 48.0, Some(&keep), Formulation::Condensed);
+        assert_eq!(cond.formulation, Formulation::Condensed);
+        // An arbitrary condensed decision vector, and its full-layout image.
+        let xc: Vec<f64> = (0..cond.columns())
+            .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.05)
+            .collect();
+        let xf = cond.full_x(&xc);
+        let resid = |s: &Socp, x: &[f64]| {
+            let mut r = s.b.clone();
+            for (col, &xc) in x.iter().enumerate().take(s.a.n) {
+                for idx in s.a.colptr[col]..s.a.colptr[col + 1] {
+                    r[s.a.rowval[idx]] -= s.a.nzval[idx] * xc;
+                }
+            }
+            r
+        };
+        let (rs, rc) = (resid(&sparse, &xf), resid(&cond, &xc));
+        let (eq_s, eq_c) = (
+            equality_rows(p.n, Formulation::Sparse),
+            equality_rows(p.n, Formulation::Condensed),
+        );
+        // Sparse equality rows: the (r, v) dynamics and initial state hold exactly.
+        let max_dyn = (0..p.n - 1)
+            .flat_map(|k| (0..6).map(move |i| 7 * k + i))
+            .map(|row| rs[row].abs())
+            .fold(0.0, f64::max);
+        assert!(
+            max_dyn < 1e-12,
+            "rebuilt states violate the dynamics by {max_dyn}"
+        );
+        // Log-mass dynamics rows: every 7th sparse row, the first N - 1 condensed ones.
+        for k in 0..p.n - 1 {
+            assert!((rs[7 * k + 6] - rc[k]).abs() < 1e-12);
+        }
+        // Terminal r, v (sparse boundary rows come as r0_i, v0_i, rN_i, vN_i), initial
+        // log-mass, then every inequality and cone row in the same order.
+        let (bs, bc) = (7 * (p.n - 1), p.n - 1);
+        let mut pairs: Vec<(usize, usize)> = (0..3)
+            .flat_map(|i| {
+                [
+                    (bs + 4 * i + 2, bc + 2 * i),
+                    (bs + 4 * i + 3, bc + 2 * i + 1),
+                ]
+            })
+            .collect();
+        pairs.push((eq_s - 1, eq_c - 1));
+        assert_eq!(rs.len() - eq_s, rc.len() - eq_c);
+        pairs.extend((0..rs.len() - eq_s).map(|r| (eq_s + r, eq_c + r)));
+        let worst = pairs
+            .iter()
+            .map(|&(a, b)| (rs[a] - rc[b]).abs() / (1.0 + rs[a].abs()))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-10, "condensed rows differ by {worst}");
     }
 }

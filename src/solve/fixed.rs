@@ -13,6 +13,7 @@ use nalgebra::Vector3;
 use super::check::check;
 use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use super::tightness::{Primal, slacks, tight_indices};
+use crate::config::SolverConfig;
 use crate::problem::Problem;
 use crate::problem::assemble::{Socp, assemble};
 
@@ -48,15 +49,17 @@ impl FixedOutcome {
 
 /// Solves the full fixed-tf problem at `tf` seconds within `time_limit_s`.
 pub fn solve_fixed_tf(problem: &Problem, tf: f64, time_limit_s: f64) -> FixedOutcome {
-    solve_fixed_tf_kept(problem, tf, None, time_limit_s)
+    solve_fixed_tf_kept(problem, tf, None, &problem.config.solver, time_limit_s)
 }
 
 /// Solves the fixed-tf problem at `tf` keeping only the catalogue entries flagged in `keep`
-/// (all when `None`).
+/// (all when `None`) with Clarabel settings `solver` (the pipeline passes
+/// [`crate::Config::reduced_solver`]).
 pub fn solve_fixed_tf_kept(
     problem: &Problem,
     tf: f64,
     keep: Option<&[bool]>,
+    solver: &SolverConfig,
     time_limit_s: f64,
 ) -> FixedOutcome {
     let (_, tf_max) = problem.tf_bounds();
@@ -77,7 +80,7 @@ pub fn solve_fixed_tf_kept(
     }
     let start = Instant::now();
     let socp = assemble(problem, tf, keep);
-    solve_socp(problem, &socp, time_limit_s, start)
+    solve_socp(problem, &socp, solver, time_limit_s, start)
 }
 
 /// Runs Clarabel on an assembled problem and interprets its status. `start` is when the
@@ -85,10 +88,10 @@ pub fn solve_fixed_tf_kept(
 pub fn solve_socp(
     problem: &Problem,
     socp: &Socp,
+    sc: &SolverConfig,
     time_limit_s: f64,
     start: Instant,
 ) -> FixedOutcome {
-    let sc = &problem.config.solver;
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .time_limit(time_limit_s.max(1e-3))
@@ -151,6 +154,8 @@ pub fn solve_socp(
 
 /// Converts the scaled decision vector back to physical values.
 pub fn extract(socp: &Socp, x: &[f64]) -> Primal {
+    let full = socp.full_x(x);
+    let x = full.as_slice();
     let l = &socp.layout;
     let n = l.n;
     let r = (0..n)

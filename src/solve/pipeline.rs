@@ -116,7 +116,8 @@ impl Run<'_> {
     /// One reduced solve plus guard. Returns the solution when it passed, or the outcome.
     fn reduced(&mut self, tf: f64, keep: &[bool], first: bool) -> Reduced {
         let t = Instant::now();
-        let out = solve_fixed_tf_kept(self.problem, tf, Some(keep), self.time_limit());
+        let solver = self.problem.config.reduced_solver();
+        let out = solve_fixed_tf_kept(self.problem, tf, Some(keep), &solver, self.time_limit());
         self.solves += 1;
         let elapsed = ms(t);
         match out {
