@@ -158,6 +158,17 @@ def split(n, seed, val_frac=0.1, test_frac=0.1):
     return perm[n_test + n_val:], perm[n_test:n_test + n_val], perm[:n_test]
 
 
+def input_range(theta_train, margin_rel=0.02):
+    """The models' domain: each column's training range widened by margin_rel of its width on
+    both sides. The service answers theta outside it with the full search (the networks have
+    never seen such inputs; in-flight re-planning states are the usual case)."""
+    lo, hi = theta_train.min(axis=0).astype(np.float64), theta_train.max(axis=0).astype(np.float64)
+    pad = margin_rel * (hi - lo)
+    return {"min": [float(x) for x in lo - pad], "max": [float(x) for x in hi + pad],
+            "margin_rel": margin_rel,
+            "from": f"training split, each column widened by {margin_rel:g} of its range"}
+
+
 # ----------------------------------------------------------------------------- training
 def build(kind, mean, std, out, args, which):
     if kind == "mlp":
@@ -351,7 +362,8 @@ def main():
         "layout_fingerprint": manifest["layout_fingerprint"],
         "strategy_len": m,
         "inputs": {"name": "theta", "shape": ["batch", 9], "columns": manifest["theta_columns"],
-                   "dtype": "float32", "units": "raw: degrees, metres, m/s (standardisation is inside the graph)"},
+                   "dtype": "float32", "units": "raw: degrees, metres, m/s (standardisation is inside the graph)",
+                   "range": input_range(theta[tr])},
         "constraints": {"file": "constraints.onnx", "output": "per-entry probability of being tight, catalogue order",
                         "threshold": thr, "architecture": arch("c"),
                         "parameters": sum(p.numel() for p in cm.parameters()), "train_seconds": round(c_time, 1)},

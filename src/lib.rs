@@ -10,15 +10,21 @@
 //!   trained ONNX models.
 //! - [`eval`]: the paper's results table on the held-out test split.
 //! - [`server`]: `tpdg serve`, the HTTP/JSON guidance service.
+//! - [`client`]: a small async client of that service.
+//! - [`loadgen`]: `tpdg loadgen`, open- and closed-loop load against a running service.
+//! - [`sim`]: `tpdg sim`, a closed-loop 3-DoF simulator flying the service's guidance.
 
 #![warn(missing_docs)]
 
+pub mod client;
 pub mod config;
 pub mod dataset;
 pub mod eval;
+pub mod loadgen;
 pub mod predict;
 pub mod problem;
 pub mod server;
+pub mod sim;
 pub mod solve;
 
 pub use config::{Config, ConfigError};

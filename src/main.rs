@@ -46,18 +46,29 @@ enum Command {
         #[arg(long)]
         listen: Option<String>,
     },
-    /// The paper's results table on the held-out test split, with the trained models.
+    /// The paper's results table (Table 3) on held-out theta: T-PDG with the shipped models
+    /// against the full LCvx search, in the same run.
+    #[command(group(clap::ArgGroup::new("source").required(true).args(["data", "n"])))]
     Eval {
-        /// Dataset directory the models were trained on.
+        /// Dataset directory the models were trained on: evaluate on its test split.
         #[arg(long)]
-        data: PathBuf,
+        data: Option<PathBuf>,
+        /// Evaluate on this many fresh draws of the paper's sampler instead (needs --seed).
+        #[arg(long = "n", value_name = "COUNT", requires = "seed")]
+        n: Option<u64>,
+        /// Seed of the fresh draws (not the training run's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Write results.json, table.md and the plots (SVG) here.
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Model directory (default: `models.dir` of the config).
         #[arg(long)]
         models: Option<PathBuf>,
-        /// Evaluate at most this many test theta.
+        /// --data: evaluate at most this many test theta.
         #[arg(long)]
         limit: Option<usize>,
-        /// Time the full LCvx search on this many of them (same run).
+        /// --data: time the full LCvx search on this many of them (same run).
         #[arg(long, default_value_t = 300)]
         full_samples: usize,
         /// Print JSON instead of the table.
@@ -67,6 +78,103 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Load a running service: open loop at a fixed arrival rate (--rate) or closed loop at a
+    /// fixed concurrency (--concurrency); prints throughput, latency percentiles and answers
+    /// by status.
+    #[command(group(clap::ArgGroup::new("load").required(true).args(["rate", "concurrency"])))]
+    Loadgen {
+        /// Service base URL.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        url: String,
+        /// Open loop: requests per second, sent on schedule whatever the answers do.
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Closed loop: clients, each with one request in flight.
+        #[arg(long)]
+        concurrency: Option<usize>,
+        /// Seconds to send for.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// At most this many requests.
+        #[arg(long, default_value_t = 100_000)]
+        max_requests: u64,
+        /// Seed of the theta draws.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Algorithm to ask for.
+        #[arg(long, value_enum, default_value_t = ModeArg::Tpdg)]
+        mode: ModeArg,
+        /// Leave trajectories out of the answers.
+        #[arg(long)]
+        no_trajectory: bool,
+        /// Per-request client timeout, s.
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
+        /// Allow a target that is not a loopback address.
+        #[arg(long)]
+        allow_remote: bool,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fly a simulated lander (3-DoF, variable mass, planet rotation, RK4) on the guidance of
+    /// a running service, re-planning from its current state; prints touchdown errors.
+    Sim {
+        /// Service base URL.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        url: String,
+        /// Theta JSON file (default: the paper's nominal case); `-` reads stdin.
+        #[arg(long)]
+        theta: Option<String>,
+        /// Re-plan period, s (0: fly the first plan open loop).
+        #[arg(long, default_value_t = 5.0)]
+        replan_every: f64,
+        /// Largest integration step, s.
+        #[arg(long, default_value_t = 0.01)]
+        step: f64,
+        /// No re-plan in the last this many seconds of the plan.
+        #[arg(long, default_value_t = 5.0)]
+        final_hold: f64,
+        /// Constant unmodelled acceleration "x,y,z" in m/s^2 (e.g. 0.02,0,-0.01).
+        #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
+        disturbance: [f64; 3],
+        /// Algorithm to ask for.
+        #[arg(long, value_enum, default_value_t = ModeArg::Tpdg)]
+        mode: ModeArg,
+        /// Mission configuration the vehicle model is built from (must match the service's).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Algorithm asked of the service.
+#[derive(Clone, Copy, ValueEnum)]
+enum ModeArg {
+    /// The T-PDG pipeline.
+    Tpdg,
+    /// The full LCvx search.
+    Full,
+}
+
+impl From<ModeArg> for tpdg::server::Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Tpdg => tpdg::server::Mode::Tpdg,
+            ModeArg::Full => tpdg::server::Mode::Full,
+        }
+    }
+}
+
+fn parse_vec3(s: &str) -> std::result::Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| format!("expected three comma-separated numbers: {e}"))?;
+    <[f64; 3]>::try_from(v).map_err(|v| format!("expected three numbers, got {}", v.len()))
 }
 
 #[derive(Subcommand)]
@@ -490,6 +598,9 @@ fn main() -> ExitCode {
         Command::Serve { config, listen } => other(run_serve(config, listen)),
         Command::Eval {
             data,
+            n,
+            seed,
+            out,
             models,
             limit,
             full_samples,
@@ -498,11 +609,116 @@ fn main() -> ExitCode {
         } => other((|| {
             let config = load_config(config.as_deref())?;
             let dir = models.unwrap_or_else(|| config.models.dir.clone());
-            let r = tpdg::eval::evaluate(&config, &data, &dir, limit, full_samples)?;
+            let input = match (&data, n, seed) {
+                (Some(d), _, _) => tpdg::eval::EvalInput::TestSplit {
+                    data: d,
+                    limit,
+                    full_search_samples: full_samples,
+                },
+                (None, Some(n), Some(seed)) => tpdg::eval::EvalInput::Fresh { n, seed },
+                _ => anyhow::bail!("give --data DIR or --n COUNT --seed S"),
+            };
+            let (r, cases) = tpdg::eval::evaluate(&config, &dir, &input)?;
+            if let Some(out) = &out {
+                tpdg::eval::write_outputs(&r, &cases, out)?;
+            }
             let text = if json {
                 serde_json::to_string_pretty(&r)? + "\n"
             } else {
                 r.to_string()
+            };
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        })()),
+        Command::Loadgen {
+            url,
+            rate,
+            concurrency,
+            duration,
+            max_requests,
+            seed,
+            mode,
+            no_trajectory,
+            timeout,
+            allow_remote,
+            json,
+        } => other((|| {
+            use tpdg::loadgen::{Load, LoadSettings};
+            let load = match (rate, concurrency) {
+                (Some(r), _) => Load::Rate(r),
+                (None, Some(c)) => Load::Concurrency(c),
+                _ => anyhow::bail!("give --rate R or --concurrency C"),
+            };
+            anyhow::ensure!(
+                duration.is_finite() && duration > 0.0,
+                "--duration must be > 0 s"
+            );
+            anyhow::ensure!(
+                timeout.is_finite() && timeout > 0.0,
+                "--timeout must be > 0 s"
+            );
+            let settings = LoadSettings {
+                load,
+                duration: std::time::Duration::from_secs_f64(duration),
+                max_requests,
+                seed,
+                mode: mode.into(),
+                include_trajectory: !no_trajectory,
+                allow_remote,
+            };
+            let rt = tokio::runtime::Runtime::new()?;
+            let report = rt.block_on(tpdg::loadgen::run(
+                &url,
+                &settings,
+                std::time::Duration::from_secs_f64(timeout),
+            ))?;
+            let text = if json {
+                serde_json::to_string_pretty(&report)? + "\n"
+            } else {
+                report.to_string()
+            };
+            emit(&text)?;
+            Ok(ExitCode::SUCCESS)
+        })()),
+        Command::Sim {
+            url,
+            theta,
+            replan_every,
+            step,
+            final_hold,
+            disturbance,
+            mode,
+            config,
+            json,
+        } => other((|| {
+            let config = load_config(config.as_deref())?;
+            let theta: Theta = match theta.as_deref() {
+                None => Theta::nominal(),
+                Some(src) => {
+                    let text = if src == "-" {
+                        let mut s = String::new();
+                        std::io::stdin().read_to_string(&mut s)?;
+                        s
+                    } else {
+                        std::fs::read_to_string(src).with_context(|| format!("reading {src}"))?
+                    };
+                    serde_json::from_str(&text).context("theta JSON")?
+                }
+            };
+            let settings = tpdg::sim::SimSettings {
+                replan_every_s: replan_every,
+                step_s: step,
+                final_hold_s: final_hold,
+                disturbance_mps2: disturbance,
+                mode: mode.into(),
+            };
+            let client = tpdg::client::HttpClient::new(&url, tpdg::sim::CLIENT_TIMEOUT)?;
+            let rt = tokio::runtime::Runtime::new()?;
+            let report = rt.block_on(tpdg::sim::fly(&client, &config, &theta, &settings))?;
+            let text = if json {
+                serde_json::to_string_pretty(&report)? + "\n"
+            } else {
+                report.to_string()
             };
             emit(&text)?;
             Ok(ExitCode::SUCCESS)

@@ -120,3 +120,47 @@ fn loader_refuses_corrupt_files() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+/// The models' domain (`inputs.range` in the manifest): a re-planning state far below the
+/// training box, or a vehicle that is no longer full, is not predicted but answered by the
+/// full search, with the reason; a theta inside the box is predicted as usual.
+#[test]
+fn out_of_domain_problems_fall_back_with_the_reason() {
+    use tpdg::predict::PredictError;
+    let cfg = Config::default();
+    let p = OnnxPredictor::load(&shipped(), &cfg).unwrap();
+    let low = Theta {
+        r0: vec![300.0, 200.0, 150.0],
+        v0: vec![-5.0, -4.0, -10.0],
+        ..Theta::nominal()
+    };
+    let problem = Problem::new(&cfg, &low.validate(&cfg.limits).unwrap());
+    match p.predict(&problem) {
+        Err(PredictError::OutOfDomain(m)) => assert!(m.contains("r0_x_m"), "{m}"),
+        other => panic!("expected out of domain, got {other:?}"),
+    }
+    let resp = solve_tpdg(&problem, &p, None);
+    assert_eq!(resp.status, Status::Optimal);
+    assert_eq!(resp.path, SolvePath::Fallback);
+    assert!(
+        resp.reason
+            .as_deref()
+            .unwrap_or("")
+            .contains("training range"),
+        "{:?}",
+        resp.reason
+    );
+
+    let si = Theta::nominal().validate(&cfg.limits).unwrap();
+    let lighter = Problem::with_initial_mass(&cfg, &si, 1800.0).unwrap();
+    assert!(matches!(
+        p.predict(&lighter),
+        Err(PredictError::OutOfDomain(m)) if m.contains("wet mass")
+    ));
+    assert!(p.predict(&Problem::new(&cfg, &si)).unwrap().is_some());
+    // Masses outside (dry, wet] are refused with the rule.
+    for bad in [1505.0, 1905.5, f64::NAN] {
+        let e = Problem::with_initial_mass(&cfg, &si, bad).unwrap_err();
+        assert!(e.contains("(1505, 1905]"), "{e}");
+    }
+}

@@ -2,69 +2,16 @@
 //! deadline, metrics, degraded mode, the OpenAPI snapshot, random bodies, and SIGTERM drain.
 
 use std::io::{BufRead, BufReader};
-use std::net::SocketAddr;
 use std::process::{Command, Stdio};
-use std::sync::Arc;
 
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
-use tpdg::server::{AppState, serve};
+use tpdg::server::AppState;
 use tpdg::solve::{Trajectory, check};
 use tpdg::{Config, Problem, Theta};
 
-struct TestServer {
-    addr: SocketAddr,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-    thread: Option<std::thread::JoinHandle<()>>,
-    state: Arc<AppState>,
-}
-
-impl TestServer {
-    fn start(cfg: Config) -> Self {
-        let state = AppState::new(cfg).expect("server state");
-        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-        let (atx, arx) = std::sync::mpsc::channel();
-        let st = state.clone();
-        let thread = std::thread::spawn(move || {
-            let rt = tokio::runtime::Builder::new_multi_thread()
-                .worker_threads(2)
-                .enable_all()
-                .build()
-                .unwrap();
-            rt.block_on(async move {
-                let l = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-                atx.send(l.local_addr().unwrap()).unwrap();
-                serve(st, l, None, async move {
-                    let _ = rx.await;
-                })
-                .await
-                .unwrap();
-            });
-        });
-        let addr = arx.recv().unwrap();
-        TestServer {
-            addr,
-            stop: Some(stop),
-            thread: Some(thread),
-            state,
-        }
-    }
-
-    fn url(&self, path: &str) -> String {
-        format!("http://{}{path}", self.addr)
-    }
-}
-
-impl Drop for TestServer {
-    fn drop(&mut self) {
-        if let Some(s) = self.stop.take() {
-            let _ = s.send(());
-        }
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
+mod common;
+use common::TestServer;
 
 fn agent() -> ureq::Agent {
     ureq::Agent::config_builder()
@@ -434,4 +381,29 @@ fn sigterm_drains_in_flight_requests_and_exits_0() {
     assert_eq!(v["results"].as_array().unwrap().len(), 6);
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(0));
+}
+
+/// A re-planning vehicle sends its current mass: accepted in (dry, wet], answered with the
+/// full search (the models were trained full) and a trajectory starting at that mass; anything
+/// else is a 422 naming `m0_kg`.
+#[test]
+fn current_mass_is_validated_and_used() {
+    let s = TestServer::start(Config::default());
+    let (code, v) = post_json(
+        &s.url("/solve"),
+        &json!({ "theta": nominal_json(), "m0_kg": 1850.0 }),
+    );
+    assert_eq!(code, 200, "{v}");
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["path"], "fallback");
+    let m0 = v["trajectory"]["mass_kg"][0].as_f64().unwrap();
+    assert!((m0 - 1850.0).abs() < 1e-6, "{m0}");
+    for bad in [json!(1400.0), json!(2000.0), json!("heavy")] {
+        let (code, v) = post_json(
+            &s.url("/solve"),
+            &json!({ "theta": nominal_json(), "m0_kg": bad }),
+        );
+        assert_eq!(code, 422, "{v}");
+        assert_eq!(v["error"]["field"], "m0_kg", "{v}");
+    }
 }

@@ -69,6 +69,10 @@ pub enum PredictError {
     /// The predictor itself failed (model error, no full solution for the oracle, ...).
     #[error("predictor failed: {0}")]
     Failed(String),
+    /// The problem lies outside what the predictor was trained on (e.g. an in-flight
+    /// re-planning state far from the training box); its guess would only cost repairs.
+    #[error("outside the models' domain: {0}")]
+    OutOfDomain(String),
 }
 
 /// Anything that proposes a strategy for a problem.

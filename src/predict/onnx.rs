@@ -85,6 +85,19 @@ pub struct ModelManifest {
 pub struct InputSpec {
     /// Column names, which carry the units.
     pub columns: Vec<String>,
+    /// The models' domain: theta outside it are answered with the full search. Absent in
+    /// manifests written before the field existed (then every theta is accepted).
+    #[serde(default)]
+    pub range: Option<InputRange>,
+}
+
+/// Per-column bounds of the inputs the models were trained on (widened by a margin).
+#[derive(Debug, Clone, Deserialize)]
+pub struct InputRange {
+    /// Lower bound per column.
+    pub min: Vec<f64>,
+    /// Upper bound per column.
+    pub max: Vec<f64>,
 }
 
 /// The constraint model's file and decision threshold.
@@ -227,6 +240,19 @@ impl OnnxPredictor {
                 manifest.inputs.columns
             )));
         }
+        if let Some(r) = &manifest.inputs.range {
+            if r.min.len() != 9
+                || r.max.len() != 9
+                || r.min
+                    .iter()
+                    .zip(&r.max)
+                    .any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt()))
+            {
+                return Err(bad(
+                    "inputs.range needs 9 min and 9 max values with min <= max".into(),
+                ));
+            }
+        }
         if !(manifest.constraints.threshold > 0.0 && manifest.constraints.threshold < 1.0) {
             return Err(bad(format!(
                 "threshold {} is not in (0, 1)",
@@ -297,6 +323,32 @@ impl OnnxPredictor {
     }
 }
 
+impl OnnxPredictor {
+    /// Refuses a problem the models were not trained for: a theta column outside
+    /// `inputs.range`, or an initial mass other than the configured wet mass (the mass is not
+    /// a model input; every training label starts full).
+    pub fn check_domain(&self, problem: &Problem, theta: &Theta) -> Result<(), PredictError> {
+        let wet = problem.config.vehicle.wet_mass_kg;
+        if (problem.m_wet - wet).abs() > 1e-9 * wet {
+            return Err(PredictError::OutOfDomain(format!(
+                "initial mass {:.3} kg is not the wet mass {wet} kg the models were trained at",
+                problem.m_wet
+            )));
+        }
+        if let Some(r) = &self.manifest.inputs.range {
+            for (i, x) in theta_row(theta).iter().enumerate() {
+                if !(r.min[i]..=r.max[i]).contains(x) {
+                    return Err(PredictError::OutOfDomain(format!(
+                        "{} = {x:.3} is outside the models' training range [{:.3}, {:.3}]",
+                        THETA_COLUMNS[i], r.min[i], r.max[i]
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// theta as an f32 model input row.
 pub fn theta_row_f32(t: &Theta) -> [f32; 9] {
     theta_row(t).map(|x| x as f32)
@@ -308,7 +360,9 @@ impl StrategyPredictor for OnnxPredictor {
     }
 
     fn predict(&self, problem: &Problem) -> Result<Option<Strategy>, PredictError> {
-        let row = theta_row_f32(&Theta::from_si(&problem.theta));
+        let theta = Theta::from_si(&problem.theta);
+        self.check_domain(problem, &theta)?;
+        let row = theta_row_f32(&theta);
         let mut p = self
             .predict_rows(&[row])
             .map_err(|e| PredictError::Failed(e.to_string()))?;

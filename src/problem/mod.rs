@@ -32,7 +32,7 @@ pub struct Problem {
     pub gravity: Vector3<f64>,
     /// Planet angular velocity in the landing frame, rad/s.
     pub omega: Vector3<f64>,
-    /// Wet (initial) mass, kg.
+    /// Initial mass, kg: the configured wet mass, or the current mass of a re-planning vehicle.
     pub m_wet: f64,
     /// Dry mass, kg.
     pub m_dry: f64,
@@ -80,6 +80,22 @@ impl Problem {
             ],
             cos_pointing: theta.pointing.cos(),
         }
+    }
+
+    /// The problem of a vehicle that starts this descent with mass `m0_kg` instead of the
+    /// configured wet mass (in-flight re-planning). Refuses a mass that is not finite or not
+    /// in (dry mass, wet mass], with the rule in words.
+    pub fn with_initial_mass(config: &Config, theta: &ThetaSi, m0_kg: f64) -> Result<Self, String> {
+        let v = &config.vehicle;
+        if !(m0_kg.is_finite() && m0_kg > v.dry_mass_kg && m0_kg <= v.wet_mass_kg) {
+            return Err(format!(
+                "must be in ({}, {}] kg (dry mass, wet mass; got {m0_kg})",
+                v.dry_mass_kg, v.wet_mass_kg
+            ));
+        }
+        let mut p = Problem::new(config, theta);
+        p.m_wet = m0_kg;
+        Ok(p)
     }
 
     /// The constraint catalogue of this problem's discretisation.

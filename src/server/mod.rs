@@ -62,6 +62,10 @@ pub struct SolveRequest {
     /// Include the trajectory in the answer (default true).
     #[serde(default = "yes")]
     pub include_trajectory: bool,
+    /// Mass at the start of this descent, kg (default `vehicle.wet_mass_kg`): a vehicle that
+    /// re-plans in flight sends its current mass. Must lie in (dry mass, wet mass].
+    #[serde(default)]
+    pub m0_kg: Option<f64>,
 }
 
 /// Body of `POST /solve/batch`.
@@ -277,8 +281,13 @@ fn parse<T: serde::de::DeserializeOwned>(
             ApiError::new(StatusCode::BAD_REQUEST, "bad_body", e.body_text())
         }
     })?;
-    serde_json::from_slice(&body).map_err(|e| {
+    // serde_path_to_error knows where in the body a type error sits (`m0_kg`,
+    // `theta.r0[1]`); serde_json's own message only names missing or unknown fields.
+    let de = &mut serde_json::Deserializer::from_slice(&body);
+    serde_path_to_error::deserialize(de).map_err(|pe| {
         use serde_json::error::Category;
+        let path = pe.path().to_string();
+        let e = pe.into_inner();
         match e.classify() {
             Category::Data => {
                 let msg = e.to_string();
@@ -287,8 +296,19 @@ fn parse<T: serde::de::DeserializeOwned>(
                     "invalid_request",
                     msg.clone(),
                 );
-                if let Some(f) = msg.split('`').nth(1) {
-                    err = err.field(f.to_string());
+                // A missing field is named in the message and the path is its parent; for
+                // anything else (wrong type, unknown field) the path is the field itself.
+                let named = msg.split('`').nth(1).map(|f| match path.as_str() {
+                    "." | "" => f.to_string(),
+                    p => format!("{p}.{f}"),
+                });
+                let field = if msg.contains("missing field") || matches!(path.as_str(), "." | "") {
+                    named
+                } else {
+                    Some(path)
+                };
+                if let Some(f) = field {
+                    err = err.field(f);
                 }
                 err
             }
@@ -305,6 +325,7 @@ fn parse<T: serde::de::DeserializeOwned>(
 async fn run_one(
     st: &Arc<AppState>,
     theta: &Theta,
+    m0_kg: Option<f64>,
     mode: Mode,
     deadline: Instant,
 ) -> Result<SolveResponse, ApiError> {
@@ -316,7 +337,17 @@ async fn run_one(
         )
         .field(format!("theta.{}", e.field))
     })?;
-    let problem = Problem::new(&st.config, &si);
+    let problem = match m0_kg {
+        None => Problem::new(&st.config, &si),
+        Some(m0) => Problem::with_initial_mass(&st.config, &si, m0).map_err(|rule| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_request",
+                format!("`m0_kg` {rule}"),
+            )
+            .field("m0_kg")
+        })?,
+    };
     let predictor: Option<Arc<OnnxPredictor>> = if mode == Mode::Tpdg {
         st.predictor.clone()
     } else {
@@ -417,7 +448,7 @@ async fn solve(
     let deadline = start + Duration::from_millis(st.config.server.deadline_ms);
     let result = async {
         let req: SolveRequest = parse(&headers, body)?;
-        let resp = run_one(&st, &req.theta, req.mode, deadline).await?;
+        let resp = run_one(&st, &req.theta, req.m0_kg, req.mode, deadline).await?;
         if resp.status == Status::DeadlineExceeded {
             return Err(deadline_error(&resp));
         }
@@ -481,7 +512,7 @@ async fn solve_batch(
             let theta = theta.clone();
             async move {
                 let deadline = Instant::now() + Duration::from_millis(st.config.server.deadline_ms);
-                match run_one(&st, &theta, mode, deadline).await {
+                match run_one(&st, &theta, None, mode, deadline).await {
                     Ok(resp) if resp.status == Status::DeadlineExceeded => {
                         Err(deadline_error(&resp))
                     }

@@ -51,7 +51,8 @@ pub enum Path {
     Reduced,
     /// T-PDG: passed after repair rounds or at a tf from the schedule.
     Repaired,
-    /// T-PDG: the reduced solves did not pass; the full search answered.
+    /// T-PDG: the reduced solves did not pass, or the prediction was unusable (e.g. theta
+    /// outside the models' training domain); the full search answered (`reason` says why).
     Fallback,
     /// The full LCvx search (or one full fixed-tf solve) was asked for directly.
     Full,

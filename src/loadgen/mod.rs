@@ -1,0 +1,371 @@
+//! `tpdg loadgen`: throughput and latency of a running service under load.
+//!
+//! Two ways to load it:
+//! - **open loop** (`--rate R`): request i is due at start + i / R whatever happened to the
+//!   earlier ones, and its latency is measured from that due time, not from when it was
+//!   actually sent. A slow server therefore cannot slow the generator down and hide its own
+//!   queueing (no coordinated omission): the reported percentiles are what a client with
+//!   that arrival rate would see.
+//! - **closed loop** (`--concurrency C`): C clients each send their next request as soon as
+//!   the previous one is answered; this finds the capacity.
+//!
+//! Theta come from the sampler's distribution (the paper's box around the nominal case), one
+//! per request index and seed, so two runs with the same seed send the same bodies. Every run
+//! is bounded in time and in count, and by default only loopback targets are accepted (a load
+//! generator pointed at a shared service by mistake is an outage).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::client::{ClientError, HttpClient, SolveBody};
+use crate::dataset::ThetaSampler;
+use crate::eval::percentile;
+use crate::server::Mode;
+
+/// Why a load run could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    /// A setting is out of range.
+    #[error("invalid load setting `{field}`: {rule}")]
+    Setting {
+        /// Flag name.
+        field: &'static str,
+        /// The rule it broke.
+        rule: String,
+    },
+    /// The client could not be built.
+    #[error(transparent)]
+    Client(#[from] ClientError),
+}
+
+/// Open or closed loop.
+#[derive(Debug, Clone, Copy, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Load {
+    /// Fixed arrival rate, requests per second.
+    Rate(f64),
+    /// Fixed number of clients, each with one request in flight.
+    Concurrency(usize),
+}
+
+/// A load run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoadSettings {
+    /// Open or closed loop.
+    pub load: Load,
+    /// How long to send for.
+    pub duration: Duration,
+    /// At most this many requests.
+    pub max_requests: u64,
+    /// Seed of the theta draws.
+    pub seed: u64,
+    /// Algorithm asked for.
+    pub mode: Mode,
+    /// Ask for trajectories (the realistic payload; off measures the solver more than JSON).
+    pub include_trajectory: bool,
+    /// Allow a target that is not a loopback address.
+    pub allow_remote: bool,
+}
+
+/// Latency percentiles, ms.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Latency {
+    /// Samples.
+    pub count: usize,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+impl Latency {
+    fn of(xs: &[f64]) -> Self {
+        if xs.is_empty() {
+            return Latency::default();
+        }
+        let mut v = xs.to_vec();
+        v.sort_by(f64::total_cmp);
+        Latency {
+            count: v.len(),
+            p50: percentile(&v, 0.5),
+            p90: percentile(&v, 0.9),
+            p99: percentile(&v, 0.99),
+            max: v[v.len() - 1],
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+        }
+    }
+}
+
+/// What a load run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoadReport {
+    /// Target URL.
+    pub url: String,
+    /// The settings.
+    pub settings: LoadSettings,
+    /// Requests sent.
+    pub sent: u64,
+    /// Wall time from the first due time to the last answer, s.
+    pub elapsed_s: f64,
+    /// Answers with HTTP 200 per second of `elapsed_s`.
+    pub throughput_ok_rps: f64,
+    /// Answers of any kind per second.
+    pub throughput_rps: f64,
+    /// Answers by HTTP status (`200`, `503`, ...); `transport` counts requests with no answer.
+    pub by_status: BTreeMap<String, u64>,
+    /// 200 answers by verdict (`optimal`, `infeasible`, ...) and path.
+    pub by_outcome: BTreeMap<String, u64>,
+    /// Error codes of non-200 answers (`overloaded`, `deadline_exceeded`, ...).
+    pub error_codes: BTreeMap<String, u64>,
+    /// Latency of every answered request (open loop: from its due time).
+    pub latency_ms: Latency,
+    /// Latency of the 200 answers.
+    pub latency_ok_ms: Latency,
+    /// Latency of the refused (503) answers.
+    pub latency_refused_ms: Latency,
+    /// Open loop: largest lag of a send behind its due time, ms (large = the generator itself
+    /// could not keep up, and the run says more about this machine than the server).
+    pub max_send_lag_ms: f64,
+}
+
+struct Sample {
+    status: Option<u16>,
+    outcome: Option<String>,
+    code: Option<String>,
+    latency_ms: f64,
+}
+
+fn is_loopback(host: &str) -> bool {
+    let h = host.trim_start_matches('[').trim_end_matches(']');
+    h == "localhost"
+        || h.parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+async fn one(client: &HttpClient, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
+    let theta = sampler.draw(i);
+    let body = SolveBody {
+        theta: &theta,
+        mode: s.mode,
+        include_trajectory: s.include_trajectory,
+        m0_kg: None,
+    };
+    match client.solve(&body).await {
+        Ok(a) => {
+            let b = &a.body;
+            let text = |p: &str| b.pointer(p).and_then(|v| v.as_str()).map(str::to_string);
+            Sample {
+                status: Some(a.status),
+                outcome: (a.status == 200).then(|| {
+                    format!(
+                        "{}/{}",
+                        text("/status").unwrap_or_default(),
+                        text("/path").unwrap_or_default()
+                    )
+                }),
+                code: text("/error/code"),
+                latency_ms: 0.0,
+            }
+        }
+        Err(_) => Sample {
+            status: None,
+            outcome: None,
+            code: None,
+            latency_ms: 0.0,
+        },
+    }
+}
+
+/// Runs the load against the service at `url`.
+pub async fn run(
+    url: &str,
+    settings: &LoadSettings,
+    timeout: Duration,
+) -> Result<LoadReport, LoadError> {
+    let bad = |field, rule: &str| LoadError::Setting {
+        field,
+        rule: rule.to_string(),
+    };
+    match settings.load {
+        Load::Rate(r) if !(r.is_finite() && r > 0.0 && r <= 100_000.0) => {
+            return Err(bad("rate", "must be in (0, 100000] requests/s"));
+        }
+        Load::Concurrency(c) if c == 0 || c > 10_000 => {
+            return Err(bad("concurrency", "must be in [1, 10000]"));
+        }
+        _ => {}
+    }
+    if settings.duration.is_zero() || settings.duration > Duration::from_secs(3600) {
+        return Err(bad("duration", "must be in (0, 3600] s"));
+    }
+    if settings.max_requests == 0 {
+        return Err(bad("max_requests", "must be >= 1"));
+    }
+    let client = HttpClient::new(url, timeout)?;
+    if !settings.allow_remote && !is_loopback(&client.host()) {
+        return Err(bad(
+            "url",
+            &format!(
+                "{} is not a loopback address; pass --allow-remote to load another host",
+                client.host()
+            ),
+        ));
+    }
+    let sampler = Arc::new(ThetaSampler::paper(settings.seed));
+    let settings_arc = Arc::new(settings.clone());
+    let start = Instant::now();
+    let end = start + settings.duration;
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut max_lag = 0.0f64;
+    let sent;
+    match settings.load {
+        Load::Rate(rate) => {
+            let mut tasks = tokio::task::JoinSet::new();
+            let mut i = 0u64;
+            loop {
+                let due = start + Duration::from_secs_f64(i as f64 / rate);
+                if due >= end || i >= settings.max_requests {
+                    break;
+                }
+                tokio::time::sleep_until(due.into()).await;
+                max_lag = max_lag.max(due.elapsed().as_secs_f64() * 1e3);
+                let (c, sm, st) = (client.clone(), sampler.clone(), settings_arc.clone());
+                tasks.spawn(async move {
+                    let mut s = one(&c, &sm, &st, i).await;
+                    s.latency_ms = due.elapsed().as_secs_f64() * 1e3;
+                    s
+                });
+                i += 1;
+                // Collect finished ones as we go so memory stays bounded by what is in flight.
+                while let Some(done) = tasks.try_join_next() {
+                    if let Ok(s) = done {
+                        samples.push(s);
+                    }
+                }
+            }
+            sent = i;
+            while let Some(done) = tasks.join_next().await {
+                if let Ok(s) = done {
+                    samples.push(s);
+                }
+            }
+        }
+        Load::Concurrency(c) => {
+            let next = Arc::new(AtomicU64::new(0));
+            let mut tasks = tokio::task::JoinSet::new();
+            for _ in 0..c {
+                let (cl, sm, st, next) = (
+                    client.clone(),
+                    sampler.clone(),
+                    settings_arc.clone(),
+                    next.clone(),
+                );
+                tasks.spawn(async move {
+                    let mut out = Vec::new();
+                    while Instant::now() < end {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= st.max_requests {
+                            break;
+                        }
+                        let t = Instant::now();
+                        let mut s = one(&cl, &sm, &st, i).await;
+                        s.latency_ms = t.elapsed().as_secs_f64() * 1e3;
+                        out.push(s);
+                    }
+                    out
+                });
+            }
+            while let Some(done) = tasks.join_next().await {
+                if let Ok(v) = done {
+                    samples.extend(v);
+                }
+            }
+            sent = next.load(Ordering::Relaxed).min(settings.max_requests);
+        }
+    }
+    let elapsed_s = start.elapsed().as_secs_f64();
+
+    let mut by_status = BTreeMap::new();
+    let mut by_outcome = BTreeMap::new();
+    let mut error_codes = BTreeMap::new();
+    let (mut all, mut ok, mut refused) = (Vec::new(), Vec::new(), Vec::new());
+    for s in &samples {
+        let key = s.status.map_or("transport".to_string(), |c| c.to_string());
+        *by_status.entry(key).or_insert(0u64) += 1;
+        if let Some(o) = &s.outcome {
+            *by_outcome.entry(o.clone()).or_insert(0u64) += 1;
+        }
+        if let Some(c) = &s.code {
+            *error_codes.entry(c.clone()).or_insert(0u64) += 1;
+        }
+        if s.status.is_some() {
+            all.push(s.latency_ms);
+        }
+        match s.status {
+            Some(200) => ok.push(s.latency_ms),
+            Some(503) => refused.push(s.latency_ms),
+            _ => {}
+        }
+    }
+    Ok(LoadReport {
+        url: url.to_string(),
+        settings: settings.clone(),
+        sent,
+        elapsed_s,
+        throughput_ok_rps: ok.len() as f64 / elapsed_s,
+        throughput_rps: all.len() as f64 / elapsed_s,
+        by_status,
+        by_outcome,
+        error_codes,
+        latency_ms: Latency::of(&all),
+        latency_ok_ms: Latency::of(&ok),
+        latency_refused_ms: Latency::of(&refused),
+        max_send_lag_ms: max_lag,
+    })
+}
+
+impl std::fmt::Display for LoadReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let load = match self.settings.load {
+            Load::Rate(r) => format!("open loop at {r} req/s"),
+            Load::Concurrency(c) => format!("closed loop, concurrency {c}"),
+        };
+        writeln!(
+            f,
+            "{} {load}: {} sent in {:.2} s; {:.1} answers/s, {:.1} ok/s",
+            self.url, self.sent, self.elapsed_s, self.throughput_rps, self.throughput_ok_rps
+        )?;
+        writeln!(f, "by HTTP status: {:?}", self.by_status)?;
+        writeln!(f, "200 answers: {:?}", self.by_outcome)?;
+        if !self.error_codes.is_empty() {
+            writeln!(f, "error codes: {:?}", self.error_codes)?;
+        }
+        writeln!(f, "| latency ms | count | p50 | p90 | p99 | max |")?;
+        writeln!(f, "|---|---|---|---|---|---|")?;
+        for (name, l) in [
+            ("all answers", &self.latency_ms),
+            ("200", &self.latency_ok_ms),
+            ("503", &self.latency_refused_ms),
+        ] {
+            writeln!(
+                f,
+                "| {name} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                l.count, l.p50, l.p90, l.p99, l.max
+            )?;
+        }
+        if matches!(self.settings.load, Load::Rate(_)) {
+            writeln!(f, "largest send lag {:.2} ms", self.max_send_lag_ms)?;
+        }
+        Ok(())
+    }
+}

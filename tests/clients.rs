@@ -1,0 +1,253 @@
+//! The clients against a real server on 127.0.0.1:0: `tpdg sim` lands the nominal case on the
+//! service's guidance with re-planning, and `tpdg loadgen` reports what the server did under
+//! open- and closed-loop load (only 200s and 503s when it is overloaded).
+
+mod common;
+
+use std::time::Duration;
+
+use common::TestServer;
+use tpdg::client::HttpClient;
+use tpdg::loadgen::{Load, LoadError, LoadSettings};
+use tpdg::server::Mode;
+use tpdg::sim::{SimSettings, fly};
+use tpdg::{Config, Theta};
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+fn client(s: &TestServer) -> HttpClient {
+    HttpClient::new(&s.url(""), Duration::from_secs(20)).unwrap()
+}
+
+/// The acceptance case: nominal theta, re-planning every 5 s through the service, lands
+/// within 1 m and 0.1 m/s. Without disturbance the simulated vehicle follows each plan to
+/// integration accuracy (the plans' zero-order-hold acceleration is what it commands), so the
+/// error is the plan's own terminal error plus RK4's; the fuel matches the first plan within
+/// 0.5 % because every re-plan from a state on the optimal path is that path's remainder
+/// (principle of optimality). Re-planning states are outside the models' training box, so the
+/// service answers them with the full search (path `fallback`, reason given).
+#[test]
+fn sim_lands_the_nominal_case_with_replanning() {
+    let server = TestServer::start(Config::default());
+    let cfg = Config::default();
+    let report = rt()
+        .block_on(fly(
+            &client(&server),
+            &cfg,
+            &Theta::nominal(),
+            &SimSettings::default(),
+        ))
+        .expect("simulation runs");
+    assert!(
+        report.position_error_m < 1.0,
+        "position error {} m",
+        report.position_error_m
+    );
+    assert!(
+        report.velocity_error_mps < 0.1,
+        "velocity error {} m/s",
+        report.velocity_error_mps
+    );
+    assert!(report.replans >= 5, "re-planned {} times", report.replans);
+    assert_eq!(report.replan_failures, 0);
+    let rel = (report.fuel_used_kg - report.first_plan_fuel_kg).abs() / report.first_plan_fuel_kg;
+    assert!(
+        rel < 5e-3,
+        "fuel {} kg vs plan {} kg",
+        report.fuel_used_kg,
+        report.first_plan_fuel_kg
+    );
+    assert_eq!(report.plans[0].path.as_deref(), Some("reduced"));
+    assert!(
+        report.plans[1..]
+            .iter()
+            .all(|p| p.status == "optimal" && p.path.as_deref() == Some("fallback")),
+        "{:?}",
+        report.plans
+    );
+}
+
+/// An unmodelled constant acceleration of 0.05 m/s^2 (about 1.3 % of Mars gravity): the open
+/// loop vehicle misses by tens of metres, re-planning brings it to within a few metres (what
+/// is left accumulates in the final hold, where it no longer re-plans).
+#[test]
+fn replanning_corrects_an_unmodelled_disturbance() {
+    let server = TestServer::start(Config::default());
+    let cfg = Config::default();
+    let c = client(&server);
+    let run = |replan: f64| {
+        let s = SimSettings {
+            replan_every_s: replan,
+            disturbance_mps2: [0.05, 0.0, -0.02],
+            ..SimSettings::default()
+        };
+        rt().block_on(fly(&c, &cfg, &Theta::nominal(), &s))
+            .expect("simulation runs")
+    };
+    let (open, closed) = (run(0.0), run(2.0));
+    assert_eq!(open.replans, 0);
+    assert!(
+        open.position_error_m > 20.0,
+        "open loop {}",
+        open.position_error_m
+    );
+    assert!(
+        closed.position_error_m < 0.1 * open.position_error_m,
+        "closed loop {} m vs open loop {} m",
+        closed.position_error_m,
+        open.position_error_m
+    );
+}
+
+#[test]
+fn sim_reports_an_infeasible_start_instead_of_flying() {
+    let server = TestServer::start(Config::default());
+    // Far too fast to stop with this engine before the ground.
+    let theta = Theta {
+        r0: vec![0.0, 0.0, 500.0],
+        v0: vec![0.0, 0.0, -300.0],
+        ..Theta::nominal()
+    };
+    let err = rt()
+        .block_on(fly(
+            &client(&server),
+            &Config::default(),
+            &theta,
+            &SimSettings {
+                mode: Mode::Full,
+                ..SimSettings::default()
+            },
+        ))
+        .unwrap_err();
+    assert!(err.to_string().contains("no initial plan"), "{err}");
+}
+
+/// Overload: one worker and one queue slot, open loop at far above capacity for 1.5 s. Every
+/// answer is a 200 or a 503 (`overloaded`), nothing else, and the 503s come back fast.
+#[test]
+fn loadgen_open_loop_overload_is_only_200s_and_503s() {
+    let mut cfg = Config::default();
+    cfg.server.workers = 1;
+    cfg.server.queue = 1;
+    let server = TestServer::start(cfg);
+    let settings = LoadSettings {
+        load: Load::Rate(400.0),
+        duration: Duration::from_millis(1500),
+        max_requests: 10_000,
+        seed: 3,
+        mode: Mode::Tpdg,
+        include_trajectory: false,
+        allow_remote: false,
+    };
+    let r = rt()
+        .block_on(tpdg::loadgen::run(
+            &server.url(""),
+            &settings,
+            Duration::from_secs(20),
+        ))
+        .unwrap();
+    let total: u64 = r.by_status.values().sum();
+    assert_eq!(total, r.sent, "every request answered: {:?}", r.by_status);
+    let ok = r.by_status.get("200").copied().unwrap_or(0);
+    let refused = r.by_status.get("503").copied().unwrap_or(0);
+    assert_eq!(ok + refused, total, "{:?}", r.by_status);
+    assert!(ok > 0 && refused > 0, "{:?}", r.by_status);
+    assert_eq!(
+        r.error_codes.keys().collect::<Vec<_>>(),
+        vec!["overloaded"],
+        "{:?}",
+        r.error_codes
+    );
+    assert_eq!(r.latency_ok_ms.count as u64, ok);
+}
+
+/// Closed loop at concurrency 2 against 2 workers: nothing is refused, and the same seed
+/// sends the same theta (the 200 answers' verdicts agree run to run).
+#[test]
+fn loadgen_closed_loop_within_capacity_is_all_200() {
+    let mut cfg = Config::default();
+    cfg.server.workers = 2;
+    let server = TestServer::start(cfg);
+    let settings = LoadSettings {
+        load: Load::Concurrency(2),
+        duration: Duration::from_secs(30),
+        max_requests: 40,
+        seed: 11,
+        mode: Mode::Tpdg,
+        include_trajectory: true,
+        allow_remote: false,
+    };
+    let run = || {
+        rt().block_on(tpdg::loadgen::run(
+            &server.url(""),
+            &settings,
+            Duration::from_secs(20),
+        ))
+        .unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a.sent, 40);
+    assert_eq!(a.by_status.get("200"), Some(&40), "{:?}", a.by_status);
+    let verdicts = |r: &tpdg::loadgen::LoadReport| {
+        r.by_outcome
+            .iter()
+            .filter(|(k, _)| k.starts_with("infeasible"))
+            .map(|(_, v)| *v)
+            .sum::<u64>()
+    };
+    assert_eq!(verdicts(&a), verdicts(&b));
+    assert!(a.latency_ok_ms.p50 > 0.0 && a.latency_ok_ms.p50 <= a.latency_ok_ms.max);
+}
+
+#[test]
+fn loadgen_refuses_remote_targets_and_bad_settings() {
+    let settings = LoadSettings {
+        load: Load::Rate(10.0),
+        duration: Duration::from_secs(1),
+        max_requests: 10,
+        seed: 1,
+        mode: Mode::Tpdg,
+        include_trajectory: false,
+        allow_remote: false,
+    };
+    let rt = rt();
+    let err = rt
+        .block_on(tpdg::loadgen::run(
+            "http://10.1.2.3:8080",
+            &settings,
+            Duration::from_secs(1),
+        ))
+        .unwrap_err();
+    assert!(
+        matches!(&err, LoadError::Setting { field: "url", .. }),
+        "{err}"
+    );
+    let err = rt
+        .block_on(tpdg::loadgen::run(
+            "http://127.0.0.1:1",
+            &LoadSettings {
+                load: Load::Rate(-1.0),
+                ..settings.clone()
+            },
+            Duration::from_secs(1),
+        ))
+        .unwrap_err();
+    assert!(
+        matches!(&err, LoadError::Setting { field: "rate", .. }),
+        "{err}"
+    );
+    // Nothing listening: every request is a transport failure, reported, not a panic.
+    let r = rt
+        .block_on(tpdg::loadgen::run(
+            "http://127.0.0.1:1",
+            &settings,
+            Duration::from_secs(1),
+        ))
+        .unwrap();
+    assert_eq!(r.by_status.get("transport"), Some(&r.sent));
+}
