@@ -1,4 +1,5 @@
-//! Where the time of one reduced solve goes, and how it moves with Clarabel's tolerances:
+//! Where the time of one reduced solve goes, and how it moves with the formulation (sparse or
+//! condensed) and Clarabel's settings (tolerance, equilibration, step fraction, presolve):
 //! `cargo run --release --example reduced_profile -- DATA COUNT`. Uses the dataset's own
 //! strategy (dilated as the pipeline does) at the dataset's tf*, so the prediction is not in
 //! the measurement.
@@ -21,7 +22,12 @@ fn main() {
     let (_, s) = store::load(&data).expect("dataset");
     for (form, tol, eq, step, presolve) in [
         (Formulation::Sparse, 1e-9, true, 0.99, true),
+        (Formulation::Sparse, 1e-9, false, 0.99, true),
+        (Formulation::Condensed, 1e-9, true, 0.99, true),
         (Formulation::Condensed, 1e-9, false, 0.99, true),
+        (Formulation::Condensed, 1e-8, false, 0.99, true),
+        (Formulation::Condensed, 1e-9, false, 0.999, true),
+        (Formulation::Condensed, 1e-9, false, 0.99, false),
     ] {
         let mut rows = 0;
         let (mut ta, mut ts, mut ti, mut it) = (vec![], vec![], vec![], vec![]);

@@ -36,3 +36,20 @@ fn dockerfile_copies_existing_files_and_runs_the_service() {
             .any(|l| l.trim().starts_with("USER ") && !l.contains("root"))
     );
 }
+
+/// The compose file runs the service and the simulator against it by service name, the
+/// simulator only once the service reports healthy.
+#[test]
+fn compose_runs_the_simulator_against_the_service() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("docker-compose.yml")).unwrap();
+    for needle in [
+        "  tpdg:",
+        "  sim:",
+        "build: .",
+        "condition: service_healthy",
+        "\"tpdg\", \"sim\", \"--url\", \"http://tpdg:8080\"",
+    ] {
+        assert!(text.contains(needle), "docker-compose.yml lacks {needle}");
+    }
+}

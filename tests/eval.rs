@@ -21,7 +21,8 @@ fn fresh_draws_evaluate_and_write_results_and_plots() {
     let fractions = r.first_try_pass + r.repaired + r.fallback;
     assert!((fractions - 1.0).abs() < 1e-12, "{fractions}");
     assert!(r.fuel_gap_pct_median >= -1e-6, "never below the optimum");
-    assert_eq!(r.full_search_ms.count, 16);
+    assert_eq!(r.full_search_ms.count, r.feasible);
+    assert_eq!(r.infeasible_full_search_ms.count, 16 - r.feasible);
     assert_eq!(r.accuracy.per_family.len(), 9);
     assert_eq!(r.accuracy.per_bit_accuracy.len(), 8 * 50 - 3);
     assert!(r.speedup_p50 > 1.0);

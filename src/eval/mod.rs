@@ -178,6 +178,11 @@ pub struct EvalReport {
     pub feasible: usize,
     /// Reference infeasible theta that T-PDG also reported infeasible.
     pub infeasible_agreed: usize,
+    /// Theta where the two disagree on feasibility, with what T-PDG said.
+    pub disagreements: Vec<String>,
+    /// Reference-infeasible theta for which T-PDG returned a verified trajectory (the full
+    /// search's scan missed the feasible window).
+    pub found_where_search_failed: usize,
     /// How often each path was taken.
     pub paths: BTreeMap<String, usize>,
     /// Fraction of feasible theta where the first reduced solve at the predicted tf passed.
@@ -189,7 +194,8 @@ pub struct EvalReport {
     /// Fraction of feasible theta answered optimal with a trajectory that passes an
     /// independent re-check.
     pub verified: f64,
-    /// Every answer verified (and every reference-infeasible theta reported infeasible).
+    /// Every trajectory T-PDG returned passes the independent re-check, and every feasible
+    /// theta got one.
     pub all_verified: bool,
     /// Feasible theta not answered optimal (should be 0).
     pub not_optimal: usize,
@@ -201,7 +207,7 @@ pub struct EvalReport {
     pub fuel_gap_pct_max: f64,
     /// |tf of the answer - reference tf*|, s: mean.
     pub answer_tf_error_mean_s: f64,
-    /// Pipeline phase timings, ms (every theta).
+    /// Pipeline phase timings, ms (feasible theta; the paper's table).
     pub predict_ms: Summary,
     /// First reduced solve(s).
     pub reduced_solve_ms: Summary,
@@ -215,11 +221,15 @@ pub struct EvalReport {
     pub total_ms: Summary,
     /// Full LCvx search, same run.
     pub full_search_ms: Summary,
+    /// T-PDG on reference-infeasible theta (it has to fall back to prove it).
+    pub infeasible_total_ms: Summary,
+    /// Full search on reference-infeasible theta.
+    pub infeasible_full_search_ms: Summary,
     /// Full-search solves per theta (mean).
     pub full_search_solves_mean: f64,
-    /// Median speed-up, full search p50 / pipeline p50 (same run).
+    /// Median speed-up on feasible theta, full search p50 / pipeline p50 (same run).
     pub speedup_p50: f64,
-    /// Speed-up of the means (the paper's figure).
+    /// Speed-up of the means on feasible theta (the paper's figure).
     pub speedup_mean: f64,
     /// Model accuracy on the same set.
     pub accuracy: Accuracy,
@@ -348,7 +358,8 @@ pub fn evaluate(
     input: &EvalInput<'_>,
 ) -> Result<(EvalReport, Vec<Case>), EvalError> {
     let predictor = OnnxPredictor::load(models_dir, config)?;
-    let (source, refs): (Source, Vec<Reference>) = match *input {
+    // What to run: theta, the dataset's label if any, whether to time the full search.
+    let (source, pending): (Source, Vec<(Theta, Option<Label>, bool)>) = match *input {
         EvalInput::TestSplit {
             data,
             limit,
@@ -363,23 +374,12 @@ pub fn evaluate(
                 .iter()
                 .enumerate()
                 .map(|(i, &r)| {
-                    let theta = samples.theta_of(r);
-                    let (full_ms, full_solves) = if i < full_search_samples {
-                        let (ms, solves, _) = time_full(config, &theta);
-                        (Some(ms), Some(solves))
-                    } else {
-                        (None, None)
+                    let label = Label {
+                        tf_s: samples.tf_s[r],
+                        fuel_kg: samples.fuel_kg[r],
+                        tight: samples.strategy_row(r).iter().map(|&b| b != 0).collect(),
                     };
-                    Reference {
-                        label: Some(Label {
-                            tf_s: samples.tf_s[r],
-                            fuel_kg: samples.fuel_kg[r],
-                            tight: samples.strategy_row(r).iter().map(|&b| b != 0).collect(),
-                        }),
-                        theta,
-                        full_ms,
-                        full_solves,
-                    }
+                    (samples.theta_of(r), Some(label), i < full_search_samples)
                 })
                 .collect();
             (
@@ -394,30 +394,17 @@ pub fn evaluate(
                 return Err(EvalError::TrainingSeed(seed));
             }
             let sampler = ThetaSampler::paper(seed);
-            let refs = (0..n)
-                .map(|i| {
-                    let theta = sampler.draw(i);
-                    let (ms, solves, label) = time_full(config, &theta);
-                    Reference {
-                        theta,
-                        label,
-                        full_ms: Some(ms),
-                        full_solves: Some(solves),
-                    }
-                })
-                .collect();
+            let refs = (0..n).map(|i| (sampler.draw(i), None, true)).collect();
             (Source::Fresh { n, seed }, refs)
         }
     };
-
-    let cat = Catalogue::new(config.discretisation.nodes);
-    let accuracy = score(&predictor, &cat, &refs)?;
 
     // The online pipeline, one theta at a time (what the service does per request).
     let mut paths = BTreeMap::<String, usize>::new();
     let (mut first_pass, mut repaired, mut fallback) = (0usize, 0usize, 0usize);
     let (mut not_optimal, mut verified, mut infeasible_agreed) = (0usize, 0usize, 0usize);
     let mut all_verified = true;
+    let mut found_missed = 0usize;
     let mut gaps = Vec::new();
     let mut tf_err = Vec::new();
     let (mut t_pred, mut t_red, mut t_guard, mut t_rep, mut t_fb, mut t_total) = (
@@ -428,22 +415,48 @@ pub fn evaluate(
         Vec::new(),
         Vec::new(),
     );
-    let mut cases = Vec::with_capacity(refs.len());
-    for rf in &refs {
-        let problem = problem_of(config, &rf.theta);
+    let mut cases = Vec::with_capacity(pending.len());
+    let (mut t_inf, mut t_inf_full, mut disagreements) = (Vec::new(), Vec::new(), Vec::new());
+    let mut refs: Vec<Reference> = Vec::with_capacity(pending.len());
+    for (i, (theta, label, timed)) in pending.into_iter().enumerate() {
+        // T-PDG and the full search back to back on the same theta, alternating which goes
+        // first, so drifting machine state (clock, caches, allocator) hits both alike.
+        let problem = problem_of(config, &theta);
+        let full =
+            |first: bool| (timed && first == (i % 2 == 1)).then(|| time_full(config, &theta));
+        let before = full(true);
         let resp = solve_tpdg(&problem, &predictor, None);
+        let after = full(false);
+        let (full_ms, full_solves, full_label) = match before.or(after) {
+            Some((ms, solves, l)) => (Some(ms), Some(solves), l),
+            None => (None, None, None),
+        };
+        // A dataset label is the reference; fresh draws take the full search's answer.
+        let label = if label.is_some() { label } else { full_label };
+        refs.push(Reference {
+            theta,
+            label,
+            full_ms,
+            full_solves,
+        });
+        let rf = &refs[i];
         *paths.entry(resp.path.as_str().to_string()).or_default() += 1;
         let tm = &resp.timings_ms;
-        t_pred.push(tm.predict);
-        t_red.push(tm.reduced_solve);
-        t_guard.push(tm.guard);
-        if tm.repair > 0.0 {
-            t_rep.push(tm.repair);
+        if rf.label.is_some() {
+            t_pred.push(tm.predict);
+            t_red.push(tm.reduced_solve);
+            t_guard.push(tm.guard);
+            if tm.repair > 0.0 {
+                t_rep.push(tm.repair);
+            }
+            if tm.fallback > 0.0 {
+                t_fb.push(tm.fallback);
+            }
+            t_total.push(tm.total);
+        } else {
+            t_inf.push(tm.total);
+            t_inf_full.extend(rf.full_ms);
         }
-        if tm.fallback > 0.0 {
-            t_fb.push(tm.fallback);
-        }
-        t_total.push(tm.total);
         let mut answer = None;
         match &rf.label {
             Some(Label {
@@ -468,19 +481,32 @@ pub fn evaluate(
                     _ => {
                         not_optimal += 1;
                         all_verified = false;
+                        disagreements.push(format!(
+                            "theta {i}: feasible (tf* {tf:.3} s), T-PDG said {}: {}",
+                            resp.status.as_str(),
+                            resp.reason.as_deref().unwrap_or("")
+                        ));
                     }
                 }
             }
             None => {
                 if resp.status == Status::Infeasible {
                     infeasible_agreed += 1;
-                } else if resp.status == Status::Optimal {
-                    // The full search found nothing but T-PDG did: only acceptable if verified
-                    // (the reference may have been a solver failure); count it as disagreement.
-                    all_verified &= resp
+                } else {
+                    let verified = resp
                         .solution
                         .as_ref()
                         .is_some_and(|s| check(&problem, &s.trajectory).is_ok_and(|c| c.passed));
+                    // A verified trajectory where the search found none is the search's miss,
+                    // not an unsafe answer; anything else is.
+                    all_verified &= verified;
+                    found_missed += usize::from(verified);
+                    disagreements.push(format!(
+                        "theta {i}: the full search found no feasible tf, T-PDG said {}{}: {}",
+                        resp.status.as_str(),
+                        if verified { " (verified)" } else { "" },
+                        resp.reason.as_deref().unwrap_or("")
+                    ));
                 }
             }
         }
@@ -495,9 +521,15 @@ pub fn evaluate(
         });
     }
     gaps.sort_by(f64::total_cmp);
+    let cat = Catalogue::new(config.discretisation.nodes);
+    let accuracy = score(&predictor, &cat, &refs)?;
     let feasible = refs.iter().filter(|r| r.label.is_some()).count();
     let nf = feasible.max(1) as f64;
-    let t_full: Vec<f64> = refs.iter().filter_map(|r| r.full_ms).collect();
+    let t_full: Vec<f64> = refs
+        .iter()
+        .filter(|r| r.label.is_some())
+        .filter_map(|r| r.full_ms)
+        .collect();
     let solves: Vec<f64> = refs
         .iter()
         .filter_map(|r| r.full_solves.map(|s| s as f64))
@@ -509,12 +541,14 @@ pub fn evaluate(
             samples: refs.len(),
             feasible,
             infeasible_agreed,
+            disagreements,
             paths,
             first_try_pass: first_pass as f64 / nf,
             repaired: repaired as f64 / nf,
             fallback: fallback as f64 / nf,
             verified: verified as f64 / nf,
-            all_verified: all_verified && infeasible_agreed == refs.len() - feasible,
+            all_verified,
+            found_where_search_failed: found_missed,
             not_optimal,
             fuel_gap_pct_median: percentile(&gaps, 0.5),
             fuel_gap_pct_p99: percentile(&gaps, 0.99),
@@ -527,6 +561,8 @@ pub fn evaluate(
             fallback_ms: Summary::of(&t_fb),
             total_ms,
             full_search_ms,
+            infeasible_total_ms: Summary::of(&t_inf),
+            infeasible_full_search_ms: Summary::of(&t_inf_full),
             full_search_solves_mean: solves.iter().sum::<f64>() / solves.len().max(1) as f64,
             speedup_p50: full_search_ms.p50 / total_ms.p50,
             speedup_mean: full_search_ms.mean / total_ms.mean,
@@ -699,12 +735,32 @@ impl std::fmt::Display for EvalReport {
             &self.full_search_ms,
             "1673.3 (352.2)",
         )?;
+        if self.samples > self.feasible {
+            row(
+                f,
+                "T-PDG on infeasible theta",
+                &self.infeasible_total_ms,
+                "",
+            )?;
+            row(
+                f,
+                "full search on infeasible theta",
+                &self.infeasible_full_search_ms,
+                "",
+            )?;
+        }
+        writeln!(f)?;
+        writeln!(
+            f,
+            "Phase rows are over the feasible theta (each phase over the theta that ran it); \
+             the infeasible ones are timed separately."
+        )?;
         writeln!(f)?;
         writeln!(f, "| outcome | tpdg | paper |")?;
         writeln!(f, "|---|---|---|")?;
         writeln!(
             f,
-            "| speed-up, p50 / p50 (mean / mean) | {:.1} x ({:.1} x) | 4.5 x (means) |",
+            "| speed-up on feasible theta, p50 / p50 (mean / mean) | {:.1} x ({:.1} x) | 4.5 x (means) |",
             self.speedup_p50, self.speedup_mean
         )?;
         writeln!(
@@ -733,6 +789,13 @@ impl std::fmt::Display for EvalReport {
             100.0 * self.verified,
             if self.all_verified { "" } else { " (NOT ALL)" }
         )?;
+        if self.found_where_search_failed > 0 {
+            writeln!(
+                f,
+                "| theta the full search called infeasible, T-PDG solved (verified) | {} | |",
+                self.found_where_search_failed
+            )?;
+        }
         writeln!(
             f,
             "| fuel gap to the full search, median / p99 / max | {:.4} / {:.4} / {:.4} % | |",
@@ -767,6 +830,12 @@ impl std::fmt::Display for EvalReport {
             100.0 * a.exact_match
         )?;
         writeln!(f)?;
+        for d in &self.disagreements {
+            writeln!(f, "Disagreement: {d}")?;
+        }
+        if !self.disagreements.is_empty() {
+            writeln!(f)?;
+        }
         writeln!(
             f,
             "| family | entries | tight rate | bit accuracy | recall of tight |"
