@@ -151,6 +151,8 @@ pub struct ServerConfig {
     pub listen: String,
     /// Separate address for `/metrics` (empty: the main port).
     pub admin_listen: String,
+    /// Address of the gRPC transport (empty: no gRPC).
+    pub grpc_listen: String,
     /// Solver worker threads (0 = one per core).
     pub workers: usize,
     /// Requests allowed to wait for a worker; beyond that, 503.
@@ -481,8 +483,9 @@ impl Config {
         for (key, addr) in [
             ("server.listen", &sv.listen),
             ("server.admin_listen", &sv.admin_listen),
+            ("server.grpc_listen", &sv.grpc_listen),
         ] {
-            if !(addr.is_empty() && key == "server.admin_listen")
+            if !(addr.is_empty() && key != "server.listen")
                 && addr.parse::<std::net::SocketAddr>().is_err()
             {
                 return Err(ConfigError::Invalid {

@@ -113,6 +113,9 @@ enum Command {
         /// Allow a target that is not a loopback address.
         #[arg(long)]
         allow_remote: bool,
+        /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
+        #[arg(long, value_name = "HOST:PORT")]
+        grpc: Option<String>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -144,6 +147,9 @@ enum Command {
         /// Mission configuration the vehicle model is built from (must match the service's).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
+        #[arg(long, value_name = "HOST:PORT")]
+        grpc: Option<String>,
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -565,6 +571,15 @@ fn run_serve(config: Option<PathBuf>, listen: Option<String>) -> Result<ExitCode
                     .with_context(|| format!("binding {}", config.server.admin_listen))?,
             )
         };
+        let grpc = if config.server.grpc_listen.is_empty() {
+            None
+        } else {
+            Some(
+                tokio::net::TcpListener::bind(&config.server.grpc_listen)
+                    .await
+                    .with_context(|| format!("binding {}", config.server.grpc_listen))?,
+            )
+        };
         let addr = listener.local_addr()?;
         if let Some(reason) = &state.degraded_reason {
             tracing::warn!(%reason, "DEGRADED: serving the full search only");
@@ -574,9 +589,13 @@ fn run_serve(config: Option<PathBuf>, listen: Option<String>) -> Result<ExitCode
         if let Some(a) = &admin {
             println!("tpdg metrics on http://{}/metrics", a.local_addr()?);
         }
+        if let Some(g) = &grpc {
+            println!("tpdg gRPC on {}", g.local_addr()?);
+        }
         use std::io::Write;
         std::io::stdout().flush()?;
-        tpdg::server::serve(state, listener, admin, tpdg::server::shutdown_signal()).await?;
+        tpdg::server::serve_all(state, listener, admin, grpc, tpdg::server::shutdown_signal())
+            .await?;
         tracing::info!("drained, exiting");
         Ok::<_, anyhow::Error>(())
     })?;
@@ -641,6 +660,7 @@ fn main() -> ExitCode {
             no_trajectory,
             timeout,
             allow_remote,
+            grpc,
             json,
         } => other((|| {
             use tpdg::loadgen::{Load, LoadSettings};
@@ -665,6 +685,7 @@ fn main() -> ExitCode {
                 mode: mode.into(),
                 include_trajectory: !no_trajectory,
                 allow_remote,
+                grpc,
             };
             let rt = tokio::runtime::Runtime::new()?;
             let report = rt.block_on(tpdg::loadgen::run(
@@ -689,6 +710,7 @@ fn main() -> ExitCode {
             disturbance,
             mode,
             config,
+            grpc,
             json,
         } => other((|| {
             let config = load_config(config.as_deref())?;
@@ -712,9 +734,13 @@ fn main() -> ExitCode {
                 disturbance_mps2: disturbance,
                 mode: mode.into(),
             };
-            let client = tpdg::client::HttpClient::new(&url, tpdg::sim::CLIENT_TIMEOUT)?;
             let rt = tokio::runtime::Runtime::new()?;
-            let report = rt.block_on(tpdg::sim::fly(&client, &config, &theta, &settings))?;
+            // Inside the runtime: the gRPC channel spawns its worker on creation.
+            let report = rt.block_on(async {
+                let client =
+                    tpdg::client::Client::new(&url, grpc.as_deref(), tpdg::sim::CLIENT_TIMEOUT)?;
+                anyhow::Ok(tpdg::sim::fly(&client, &config, &theta, &settings).await?)
+            })?;
             let text = if json {
                 serde_json::to_string_pretty(&report)? + "\n"
             } else {

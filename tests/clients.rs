@@ -7,7 +7,7 @@ mod common;
 use std::time::Duration;
 
 use common::TestServer;
-use tpdg::client::HttpClient;
+use tpdg::client::Client;
 use tpdg::loadgen::{Load, LoadError, LoadSettings};
 use tpdg::server::Mode;
 use tpdg::sim::{SimSettings, fly};
@@ -20,8 +20,8 @@ fn rt() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
-fn client(s: &TestServer) -> HttpClient {
-    HttpClient::new(&s.url(""), Duration::from_secs(20)).unwrap()
+fn client(s: &TestServer) -> Client {
+    Client::new(&s.url(""), None, Duration::from_secs(20)).unwrap()
 }
 
 /// The acceptance case: nominal theta, re-planning every 5 s through the service, lands
@@ -143,6 +143,7 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
         mode: Mode::Tpdg,
         include_trajectory: false,
         allow_remote: false,
+        grpc: None,
     };
     let r = rt()
         .block_on(tpdg::loadgen::run(
@@ -181,6 +182,7 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
         mode: Mode::Tpdg,
         include_trajectory: true,
         allow_remote: false,
+        grpc: None,
     };
     let run = || {
         rt().block_on(tpdg::loadgen::run(
@@ -214,6 +216,7 @@ fn loadgen_refuses_remote_targets_and_bad_settings() {
         mode: Mode::Tpdg,
         include_trajectory: false,
         allow_remote: false,
+        grpc: None,
     };
     let rt = rt();
     let err = rt

@@ -356,6 +356,7 @@ fn random_and_malformed_bodies_never_500() {
 fn sigterm_drains_in_flight_requests_and_exits_0() {
     let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
         .args(["serve", "--listen", "127.0.0.1:0"])
+        .env("TPDG__SERVER__GRPC_LISTEN", "127.0.0.1:0")
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()

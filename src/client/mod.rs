@@ -1,8 +1,9 @@
-//! A small async client of the service's HTTP/JSON API, shared by `tpdg sim` and
+//! A small async client of the service, over HTTP/JSON or gRPC, shared by `tpdg sim` and
 //! `tpdg loadgen` (and by anyone embedding tpdg as a library).
 //!
-//! It speaks the documented wire format only (`POST /solve` with a `SolveRequest` body), so
-//! what it sees is exactly what any other client sees.
+//! It speaks the documented wire formats only (`POST /solve` with a `SolveRequest` body, or
+//! `Guidance/Solve`), so what it sees is exactly what any other client sees. Answers come back
+//! in one transport-neutral shape ([`Answer`]).
 
 use std::time::Duration;
 
@@ -10,6 +11,8 @@ use serde::Serialize;
 
 use crate::problem::Theta;
 use crate::server::Mode;
+use crate::server::grpc::FIELD_METADATA;
+use crate::server::grpc::proto::{self, guidance_client::GuidanceClient};
 
 /// Transport-level failure: no HTTP answer at all (connection refused, timeout, bad body).
 #[derive(Debug, thiserror::Error)]
@@ -32,11 +35,17 @@ pub enum ClientError {
     },
 }
 
-/// An answer of the service: HTTP status and the JSON body (the error shape for non-200s).
+/// An answer of the service, transport-neutral: the HTTP status (for gRPC, the HTTP status
+/// of the same outcome: OK 200, INVALID_ARGUMENT 422, RESOURCE_EXHAUSTED 503,
+/// DEADLINE_EXCEEDED 504, anything else 500), the transport's own code, and the body in the
+/// JSON shape of the HTTP API (the error shape for failures).
 #[derive(Debug, Clone)]
 pub struct Answer {
-    /// HTTP status code.
+    /// HTTP status code, or its equivalent.
     pub status: u16,
+    /// The transport's own code: `200`, `503`, ... over HTTP; `OK`, `RESOURCE_EXHAUSTED`,
+    /// ... over gRPC.
+    pub code: String,
     /// Parsed body (`null` when the body was not JSON).
     pub body: serde_json::Value,
 }
@@ -120,7 +129,186 @@ impl HttpClient {
         let bytes = resp.bytes().await.map_err(transport)?;
         Ok(Answer {
             status,
+            code: status.to_string(),
             body: serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::Null),
         })
+    }
+}
+
+/// gRPC client of one service instance (`proto/tpdg/v1/guidance.proto`).
+#[derive(Debug, Clone)]
+pub struct GrpcClient {
+    inner: GuidanceClient<tonic::transport::Channel>,
+    target: String,
+    timeout: Duration,
+}
+
+impl GrpcClient {
+    /// Client of the gRPC service at `target` (`HOST:PORT` or `http://HOST:PORT`). The
+    /// connection is made lazily, on the first call; call this inside a tokio runtime (the
+    /// channel spawns its worker task).
+    pub fn new(target: &str, timeout: Duration) -> Result<Self, ClientError> {
+        let uri = if target.contains("://") {
+            target.to_string()
+        } else {
+            format!("http://{target}")
+        };
+        let endpoint = tonic::transport::Endpoint::from_shared(uri.clone())
+            .map_err(|e| ClientError::Url {
+                url: target.to_string(),
+                rule: e.to_string(),
+            })?
+            .connect_timeout(timeout);
+        Ok(GrpcClient {
+            inner: GuidanceClient::new(endpoint.connect_lazy()),
+            target: uri,
+            timeout,
+        })
+    }
+
+    /// Host part of the target.
+    pub fn host(&self) -> String {
+        reqwest::Url::parse(&self.target)
+            .ok()
+            .and_then(|u| u.host_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+
+    /// `Guidance/Solve` with `body`, the gRPC deadline set to the client timeout.
+    pub async fn solve(&self, body: &SolveBody<'_>) -> Result<Answer, ClientError> {
+        let t = body.theta;
+        let mut req = tonic::Request::new(proto::SolveRequest {
+            theta: Some(proto::Theta {
+                engine_angle_deg: t.engine_angle_deg,
+                glideslope_deg: t.glideslope_deg,
+                pointing_deg: t.pointing_deg,
+                r0: t.r0.clone(),
+                v0: t.v0.clone(),
+            }),
+            mode: match body.mode {
+                Mode::Tpdg => proto::Mode::Tpdg,
+                Mode::Full => proto::Mode::Full,
+            } as i32,
+            include_trajectory: Some(body.include_trajectory),
+            m0_kg: body.m0_kg,
+        });
+        req.set_timeout(self.timeout);
+        match self.inner.clone().solve(req).await {
+            Ok(r) => Ok(Answer {
+                status: 200,
+                code: "OK".into(),
+                body: proto_json(&r.into_inner()),
+            }),
+            Err(s) if s.code() == tonic::Code::Unavailable => Err(ClientError::Transport {
+                url: self.target.clone(),
+                message: s.message().to_string(),
+            }),
+            Err(s) => {
+                let status = match s.code() {
+                    tonic::Code::InvalidArgument => 422,
+                    tonic::Code::ResourceExhausted => 503,
+                    tonic::Code::DeadlineExceeded => 504,
+                    _ => 500,
+                };
+                // The server's message starts with the API error code (`overloaded: ...`).
+                let api_code = s.message().split(':').next().unwrap_or("").to_string();
+                let field = s
+                    .metadata()
+                    .get(FIELD_METADATA)
+                    .and_then(|v| v.to_str().ok())
+                    .map(str::to_string);
+                Ok(Answer {
+                    status,
+                    code: format!("{:?}", s.code()).to_uppercase(),
+                    body: serde_json::json!({
+                        "error": { "code": api_code, "message": s.message(), "field": field }
+                    }),
+                })
+            }
+        }
+    }
+}
+
+/// The JSON shape of the HTTP API for a protobuf answer (the fields a client reads:
+/// verdict, path, reason, final time, fuel, trajectory).
+fn proto_json(p: &proto::SolveResponse) -> serde_json::Value {
+    let status = match proto::Status::try_from(p.status) {
+        Ok(proto::Status::Optimal) => "optimal",
+        Ok(proto::Status::Infeasible) => "infeasible",
+        Ok(proto::Status::Failed) => "failed",
+        Ok(proto::Status::DeadlineExceeded) => "deadline_exceeded",
+        _ => "unspecified",
+    };
+    let path = match proto::Path::try_from(p.path) {
+        Ok(proto::Path::Reduced) => "reduced",
+        Ok(proto::Path::Repaired) => "repaired",
+        Ok(proto::Path::Fallback) => "fallback",
+        Ok(proto::Path::Full) => "full",
+        _ => "unspecified",
+    };
+    let mut v = serde_json::json!({
+        "status": status,
+        "path": path,
+        "reason": p.reason,
+        "solves": p.solves,
+    });
+    if status == "optimal" {
+        v["tf_s"] = p.tf_s.into();
+        v["fuel_kg"] = p.fuel_kg.into();
+        v["final_mass_kg"] = p.final_mass_kg.into();
+    }
+    if let Some(t) = &p.trajectory {
+        let xyz = |a: &[proto::Vec3]| a.iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>();
+        v["trajectory"] = serde_json::json!({
+            "t_s": t.t_s,
+            "r_m": xyz(&t.r_m),
+            "v_mps": xyz(&t.v_mps),
+            "mass_kg": t.mass_kg,
+            "thrust_n": xyz(&t.thrust_n),
+        });
+    }
+    v
+}
+
+/// Either transport, for the tools that offer both (`--grpc`).
+#[derive(Debug, Clone)]
+pub enum Client {
+    /// HTTP/JSON.
+    Http(HttpClient),
+    /// gRPC.
+    Grpc(GrpcClient),
+}
+
+impl Client {
+    /// HTTP client of `url`, or (with `grpc`) gRPC client of `grpc_target`.
+    pub fn new(url: &str, grpc: Option<&str>, timeout: Duration) -> Result<Self, ClientError> {
+        Ok(match grpc {
+            Some(target) => Client::Grpc(GrpcClient::new(target, timeout)?),
+            None => Client::Http(HttpClient::new(url, timeout)?),
+        })
+    }
+
+    /// Solves one problem.
+    pub async fn solve(&self, body: &SolveBody<'_>) -> Result<Answer, ClientError> {
+        match self {
+            Client::Http(c) => c.solve(body).await,
+            Client::Grpc(c) => c.solve(body).await,
+        }
+    }
+
+    /// Host of the target.
+    pub fn host(&self) -> String {
+        match self {
+            Client::Http(c) => c.host(),
+            Client::Grpc(c) => c.host(),
+        }
+    }
+
+    /// The target, for reports.
+    pub fn target(&self) -> String {
+        match self {
+            Client::Http(c) => c.base().to_string(),
+            Client::Grpc(c) => format!("grpc {}", c.target),
+        }
     }
 }

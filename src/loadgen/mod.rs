@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::client::{ClientError, HttpClient, SolveBody};
+use crate::client::{Client, ClientError, SolveBody};
 use crate::dataset::ThetaSampler;
 use crate::eval::percentile;
 use crate::server::Mode;
@@ -69,6 +69,8 @@ pub struct LoadSettings {
     pub include_trajectory: bool,
     /// Allow a target that is not a loopback address.
     pub allow_remote: bool,
+    /// Load the gRPC transport at this `HOST:PORT` instead of HTTP at the URL.
+    pub grpc: Option<String>,
 }
 
 /// Latency percentiles, ms.
@@ -121,7 +123,8 @@ pub struct LoadReport {
     pub throughput_ok_rps: f64,
     /// Answers of any kind per second.
     pub throughput_rps: f64,
-    /// Answers by HTTP status (`200`, `503`, ...); `transport` counts requests with no answer.
+    /// Answers by the transport's code (HTTP `200`, `503`, ...; gRPC `OK`,
+    /// `RESOURCE_EXHAUSTED`, ...); `transport` counts requests with no answer.
     pub by_status: BTreeMap<String, u64>,
     /// 200 answers by verdict (`optimal`, `infeasible`, ...) and path.
     pub by_outcome: BTreeMap<String, u64>,
@@ -131,7 +134,7 @@ pub struct LoadReport {
     pub latency_ms: Latency,
     /// Latency of the 200 answers.
     pub latency_ok_ms: Latency,
-    /// Latency of the refused (503) answers.
+    /// Latency of the refused answers (HTTP 503, gRPC RESOURCE_EXHAUSTED).
     pub latency_refused_ms: Latency,
     /// Open loop: largest lag of a send behind its due time, ms (large = the generator itself
     /// could not keep up, and the run says more about this machine than the server).
@@ -140,8 +143,9 @@ pub struct LoadReport {
 
 struct Sample {
     status: Option<u16>,
+    code: String,
     outcome: Option<String>,
-    code: Option<String>,
+    api_code: Option<String>,
     latency_ms: f64,
 }
 
@@ -152,7 +156,7 @@ fn is_loopback(host: &str) -> bool {
             .is_ok_and(|ip| ip.is_loopback())
 }
 
-async fn one(client: &HttpClient, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
+async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
     let theta = sampler.draw(i);
     let body = SolveBody {
         theta: &theta,
@@ -166,6 +170,7 @@ async fn one(client: &HttpClient, sampler: &ThetaSampler, s: &LoadSettings, i: u
             let text = |p: &str| b.pointer(p).and_then(|v| v.as_str()).map(str::to_string);
             Sample {
                 status: Some(a.status),
+                code: a.code.clone(),
                 outcome: (a.status == 200).then(|| {
                     format!(
                         "{}/{}",
@@ -173,14 +178,15 @@ async fn one(client: &HttpClient, sampler: &ThetaSampler, s: &LoadSettings, i: u
                         text("/path").unwrap_or_default()
                     )
                 }),
-                code: text("/error/code"),
+                api_code: text("/error/code"),
                 latency_ms: 0.0,
             }
         }
         Err(_) => Sample {
             status: None,
+            code: "transport".into(),
             outcome: None,
-            code: None,
+            api_code: None,
             latency_ms: 0.0,
         },
     }
@@ -211,7 +217,7 @@ pub async fn run(
     if settings.max_requests == 0 {
         return Err(bad("max_requests", "must be >= 1"));
     }
-    let client = HttpClient::new(url, timeout)?;
+    let client = Client::new(url, settings.grpc.as_deref(), timeout)?;
     if !settings.allow_remote && !is_loopback(&client.host()) {
         return Err(bad(
             "url",
@@ -300,12 +306,11 @@ pub async fn run(
     let mut error_codes = BTreeMap::new();
     let (mut all, mut ok, mut refused) = (Vec::new(), Vec::new(), Vec::new());
     for s in &samples {
-        let key = s.status.map_or("transport".to_string(), |c| c.to_string());
-        *by_status.entry(key).or_insert(0u64) += 1;
+        *by_status.entry(s.code.clone()).or_insert(0u64) += 1;
         if let Some(o) = &s.outcome {
             *by_outcome.entry(o.clone()).or_insert(0u64) += 1;
         }
-        if let Some(c) = &s.code {
+        if let Some(c) = &s.api_code {
             *error_codes.entry(c.clone()).or_insert(0u64) += 1;
         }
         if s.status.is_some() {
@@ -318,7 +323,7 @@ pub async fn run(
         }
     }
     Ok(LoadReport {
-        url: url.to_string(),
+        url: client.target(),
         settings: settings.clone(),
         sent,
         elapsed_s,

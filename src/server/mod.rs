@@ -8,6 +8,7 @@
 //! on shutdown the server stops accepting, finishes in-flight requests and returns.
 
 pub mod error;
+pub mod grpc;
 pub mod metrics;
 pub mod pool;
 
@@ -637,12 +638,24 @@ async fn metrics_text(State(st): State<Arc<AppState>>) -> Response {
         .into_response()
 }
 
-/// Serves until `shutdown` resolves, then drains: stops accepting, finishes in-flight
-/// requests and returns.
+/// Serves HTTP until `shutdown` resolves, then drains: stops accepting, finishes in-flight
+/// requests and returns. [`serve_all`] adds the gRPC transport.
 pub async fn serve(
     state: Arc<AppState>,
     listener: TcpListener,
     admin: Option<TcpListener>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    serve_all(state, listener, admin, None, shutdown).await
+}
+
+/// [`serve`], plus gRPC (`Guidance` and the standard health service) on `grpc` when given,
+/// drained on the same signal: health turns NOT_SERVING, in-flight calls finish.
+pub async fn serve_all(
+    state: Arc<AppState>,
+    listener: TcpListener,
+    admin: Option<TcpListener>,
+    grpc: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let (tx, rx) = tokio::sync::watch::channel(false);
@@ -657,14 +670,60 @@ pub async fn serve(
     };
     let app = router(state.clone(), admin.is_none());
     let main = axum::serve(listener, app).with_graceful_shutdown(wait(rx.clone()));
-    match admin {
-        Some(a) => {
-            let adm = axum::serve(a, admin_router(state)).with_graceful_shutdown(wait(rx));
-            let (m, a) = tokio::join!(main, adm);
-            m.and(a)
+    let adm = async {
+        match admin {
+            Some(a) => {
+                axum::serve(a, admin_router(state.clone()))
+                    .with_graceful_shutdown(wait(rx.clone()))
+                    .await
+            }
+            None => Ok(()),
         }
-        None => main.await,
-    }
+    };
+    let rpc = async {
+        let Some(l) = grpc else { return Ok(()) };
+        let (reporter, health) = tonic_health::server::health_reporter();
+        reporter
+            .set_serving::<grpc::proto::guidance_server::GuidanceServer<grpc::GuidanceService>>()
+            .await;
+        let mut rx2 = rx.clone();
+        let stop = async move {
+            let _ = rx2.wait_for(|v| *v).await;
+            reporter
+                .set_not_serving::<grpc::proto::guidance_server::GuidanceServer<grpc::GuidanceService>>()
+                .await;
+        };
+        // Our own listener, so tonic's tcp_nodelay setting does not reach it: without
+        // TCP_NODELAY a small answer waits for the client's delayed ACK (~40 ms).
+        use tokio_stream::StreamExt;
+        let incoming = tokio_stream::wrappers::TcpListenerStream::new(l).map(|conn| {
+            conn.and_then(|c| {
+                c.set_nodelay(true)?;
+                Ok(c)
+            })
+        });
+        let server = tonic::transport::Server::builder()
+            .add_service(health)
+            .add_service(grpc::GuidanceService::server(state.clone()))
+            .serve_with_incoming_shutdown(incoming, stop);
+        // HTTP/2 graceful shutdown waits for every client to acknowledge; a client that never
+        // does (hung, or simply idle on a stalled runtime) must not hold the process. In-flight
+        // calls end by their deadline, so deadline + 1 s is enough for them.
+        let grace = Duration::from_millis(state.config.server.deadline_ms) + Duration::from_secs(1);
+        let mut rx3 = rx.clone();
+        tokio::select! {
+            r = server => r.map_err(std::io::Error::other),
+            _ = async move {
+                let _ = rx3.wait_for(|v| *v).await;
+                tokio::time::sleep(grace).await;
+            } => {
+                tracing::warn!("gRPC drain took longer than the deadline; closing its connections");
+                Ok(())
+            }
+        }
+    };
+    let (m, a, g) = tokio::join!(main, adm, rpc);
+    m.and(a).and(g)
 }
 
 /// Resolves on SIGTERM or SIGINT.

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::client::{ClientError, HttpClient, SolveBody};
+use crate::client::{Client, ClientError, SolveBody};
 use crate::config::Config;
 use crate::problem::{Problem, Theta};
 use crate::server::Mode;
@@ -285,7 +285,7 @@ fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> 
 /// Flies `theta` (starting at the configured wet mass) on the guidance of the service behind
 /// `client`.
 pub async fn fly(
-    client: &HttpClient,
+    client: &Client,
     config: &Config,
     theta: &Theta,
     settings: &SimSettings,

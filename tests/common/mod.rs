@@ -7,19 +7,30 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 
 use tpdg::Config;
-use tpdg::server::{AppState, serve};
+use tpdg::server::{AppState, serve_all};
 
 /// A running service.
 pub struct TestServer {
     pub addr: SocketAddr,
+    /// gRPC address, when started with [`TestServer::start_with_grpc`].
+    pub grpc_addr: Option<SocketAddr>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
     pub state: Arc<AppState>,
 }
 
 impl TestServer {
-    /// Starts the service with `cfg` on a free loopback port.
+    /// Starts the service with `cfg` on a free loopback port (HTTP only).
     pub fn start(cfg: Config) -> Self {
+        Self::launch(cfg, false)
+    }
+
+    /// Starts HTTP and gRPC, each on a free loopback port.
+    pub fn start_with_grpc(cfg: Config) -> Self {
+        Self::launch(cfg, true)
+    }
+
+    fn launch(cfg: Config, with_grpc: bool) -> Self {
         let state = AppState::new(cfg).expect("server state");
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
         let (atx, arx) = std::sync::mpsc::channel();
@@ -32,17 +43,27 @@ impl TestServer {
                 .unwrap();
             rt.block_on(async move {
                 let l = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-                atx.send(l.local_addr().unwrap()).unwrap();
-                serve(st, l, None, async move {
+                let g = if with_grpc {
+                    Some(tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap())
+                } else {
+                    None
+                };
+                atx.send((
+                    l.local_addr().unwrap(),
+                    g.as_ref().map(|g| g.local_addr().unwrap()),
+                ))
+                .unwrap();
+                serve_all(st, l, None, g, async move {
                     let _ = rx.await;
                 })
                 .await
                 .unwrap();
             });
         });
-        let addr = arx.recv().unwrap();
+        let (addr, grpc_addr) = arx.recv().unwrap();
         TestServer {
             addr,
+            grpc_addr,
             stop: Some(stop),
             thread: Some(thread),
             state,
