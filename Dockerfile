@@ -2,7 +2,8 @@
 # with the shipped models and default config, as a non-root user.
 FROM rust:1-bookworm AS build
 WORKDIR /src
-COPY Cargo.toml Cargo.lock ./
+COPY Cargo.toml Cargo.lock build.rs ./
+COPY proto ./proto
 COPY src ./src
 COPY benches ./benches
 COPY config ./config
@@ -19,7 +20,8 @@ COPY models ./models
 COPY examples/nominal.json ./examples/nominal.json
 USER tpdg
 ENV TPDG__SERVER__LISTEN=0.0.0.0:8080
-EXPOSE 8080
+ENV TPDG__SERVER__GRPC_LISTEN=0.0.0.0:50051
+EXPOSE 8080 50051
 HEALTHCHECK --interval=10s --timeout=2s --start-period=5s --retries=3 \
     CMD curl -fsS http://127.0.0.1:8080/livez || exit 1
 ENTRYPOINT ["tpdg", "serve"]

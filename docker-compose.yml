@@ -8,6 +8,7 @@ services:
     image: tpdg:latest
     ports:
       - "8080:8080"
+      - "50051:50051"
   sim:
     image: tpdg:latest
     depends_on:

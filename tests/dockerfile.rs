@@ -29,6 +29,15 @@ fn dockerfile_copies_existing_files_and_runs_the_service() {
     ] {
         assert!(root.join(f).is_file(), "{f} must ship in the image");
     }
+    // The build stage has every input of `cargo build`: the build script compiles proto/.
+    for input in ["build.rs", "proto", "src", "Cargo.lock"] {
+        assert!(
+            text.lines()
+                .any(|l| l.trim().starts_with("COPY ") && l.split_whitespace().any(|w| w == input || w == format!("{input}/"))),
+            "the build stage must copy {input}"
+        );
+    }
+    assert!(text.contains("GRPC_LISTEN=0.0.0.0:50051"));
     assert!(text.contains("ENTRYPOINT [\"tpdg\", \"serve\"]"));
     assert!(text.contains("HEALTHCHECK") && text.contains("/livez"));
     assert!(
