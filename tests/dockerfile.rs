@@ -32,8 +32,9 @@ fn dockerfile_copies_existing_files_and_runs_the_service() {
     // The build stage has every input of `cargo build`: the build script compiles proto/.
     for input in ["build.rs", "proto", "src", "Cargo.lock"] {
         assert!(
-            text.lines()
-                .any(|l| l.trim().starts_with("COPY ") && l.split_whitespace().any(|w| w == input || w == format!("{input}/"))),
+            text.lines().any(|l| l.trim().starts_with("COPY ")
+                && l.split_whitespace()
+                    .any(|w| w == input || w == format!("{input}/"))),
             "the build stage must copy {input}"
         );
     }
