@@ -40,15 +40,12 @@ pub struct GuidanceService {
 }
 
 impl GuidanceService {
-    /// The service over `state`, wrapped for tonic.
+    /// The service over `state`, wrapped for tonic; requests are limited to
+    /// `server.max_body_bytes`, as over HTTP.
     pub fn server(state: Arc<AppState>) -> GuidanceServer<Self> {
-        GuidanceServer::new(GuidanceService { state }).max_decoding_message_size(state_limit())
+        let limit = state.config.server.max_body_bytes;
+        GuidanceServer::new(GuidanceService { state }).max_decoding_message_size(limit)
     }
-}
-
-fn state_limit() -> usize {
-    // Same order as HTTP's max_body_bytes default; a batch of 32 theta is ~2 kB.
-    1 << 20
 }
 
 /// gRPC code of an API error (the HTTP status tells the kind).
@@ -80,7 +77,11 @@ fn invalid(field: &str, message: String) -> ApiError {
 }
 
 fn theta_of(t: Option<proto::Theta>, field: &str) -> Result<Theta, ApiError> {
-    let t = t.ok_or_else(|| invalid(field, format!("`{field}` is required")))?;
+    t.map(theta_from_proto)
+        .ok_or_else(|| invalid(field, format!("`{field}` is required")))
+}
+
+fn theta_from_proto(t: proto::Theta) -> Theta {
     let proto::Theta {
         engine_angle_deg,
         glideslope_deg,
@@ -88,13 +89,13 @@ fn theta_of(t: Option<proto::Theta>, field: &str) -> Result<Theta, ApiError> {
         r0,
         v0,
     } = t;
-    Ok(Theta {
+    Theta {
         engine_angle_deg,
         glideslope_deg,
         pointing_deg,
         r0,
         v0,
-    })
+    }
 }
 
 fn mode_of(m: i32) -> Result<Mode, ApiError> {
@@ -377,37 +378,14 @@ impl Guidance for GuidanceService {
         }
         let mode = mode_of(r.mode).map_err(|e| to_status(&e))?;
         let include = r.include_trajectory.unwrap_or(true);
-        let futs = r.thetas.into_iter().enumerate().map(|(i, t)| {
-            let st = st.clone();
-            async move {
-                let deadline = Instant::now() + Duration::from_millis(st.config.server.deadline_ms);
-                let out = match theta_of(Some(t), "theta") {
-                    Ok(theta) => match run_one(&st, &theta, None, mode, deadline).await {
-                        Ok(resp) if resp.status == solve::Status::DeadlineExceeded => {
-                            Err(super::deadline_error(&resp))
-                        }
-                        other => other,
-                    },
-                    Err(e) => Err(e),
-                };
-                // Name the entry, as HTTP does: `thetas[1].r0`.
-                out.map_err(|mut e| {
-                    if let Some(f) = e.detail.field.take() {
-                        e.detail.field =
-                            Some(format!("thetas[{i}].{}", f.trim_start_matches("theta.")));
-                    }
-                    e
-                })
+        let thetas = r.thetas.into_iter().map(theta_from_proto).collect();
+        let outs = match super::run_batch(&st, thetas, mode).await {
+            Ok(o) => o,
+            Err(e) => {
+                self.count(&e);
+                return Err(to_status(&e));
             }
-        });
-        let outs = super::futures_join_all(futs).await;
-        if let Some(Err(e)) = outs
-            .iter()
-            .find(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
-        {
-            self.count(e);
-            return Err(to_status(e));
-        }
+        };
         let results = outs
             .into_iter()
             .map(|o| proto::BatchEntry {

@@ -505,40 +505,12 @@ async fn solve_batch(
             )
             .field("thetas"));
         }
-        // Each entry gets the full deadline from when it is submitted; entries run in
-        // parallel on the pool, so a batch takes about ceil(n / workers) solve times.
-        let (mode, include) = (req.mode, req.include_trajectory);
-        let futs = req.thetas.iter().enumerate().map(|(i, theta)| {
-            let st = st.clone();
-            let theta = theta.clone();
-            async move {
-                let deadline = Instant::now() + Duration::from_millis(st.config.server.deadline_ms);
-                match run_one(&st, &theta, None, mode, deadline).await {
-                    Ok(resp) if resp.status == Status::DeadlineExceeded => {
-                        Err(deadline_error(&resp))
-                    }
-                    Ok(resp) => Ok(render(&resp, include)),
-                    Err(mut e) => {
-                        if let Some(f) = e.detail.field.take() {
-                            e.detail.field =
-                                Some(format!("thetas[{i}].{}", f.trim_start_matches("theta.")));
-                        }
-                        Err(e)
-                    }
-                }
-            }
-        });
-        let outs = futures_join_all(futs).await;
-        if outs
-            .iter()
-            .any(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
-        {
-            return Err(ApiError::overloaded());
-        }
-        let results = outs
+        let include = req.include_trajectory;
+        let results = run_batch(&st, req.thetas.clone(), req.mode)
+            .await?
             .into_iter()
             .map(|o| match o {
-                Ok(v) => v,
+                Ok(resp) => render(&resp, include),
                 Err(e) => {
                     st.metrics.errors.with_label_values(&[e.detail.code]).inc();
                     serde_json::to_value(ErrorBody { error: e.detail }).expect("serialises")
@@ -562,6 +534,42 @@ async fn solve_batch(
 }
 
 /// Runs futures concurrently and collects their outputs in order.
+/// Solves every theta of a batch on the pool, in order. Each entry gets the full deadline
+/// from when it is submitted; entries run in parallel on the pool, so a batch takes about
+/// ceil(n / workers) solve times. An entry's error names it (`thetas[1].r0`); if any entry
+/// was refused for overload, the whole batch is (the caller retries it as one).
+async fn run_batch(
+    st: &Arc<AppState>,
+    thetas: Vec<Theta>,
+    mode: Mode,
+) -> Result<Vec<Result<SolveResponse, ApiError>>, ApiError> {
+    let futs = thetas.into_iter().enumerate().map(|(i, theta)| {
+        let st = st.clone();
+        async move {
+            let deadline = Instant::now() + Duration::from_millis(st.config.server.deadline_ms);
+            match run_one(&st, &theta, None, mode, deadline).await {
+                Ok(resp) if resp.status == Status::DeadlineExceeded => Err(deadline_error(&resp)),
+                Ok(resp) => Ok(resp),
+                Err(mut e) => {
+                    if let Some(f) = e.detail.field.take() {
+                        e.detail.field =
+                            Some(format!("thetas[{i}].{}", f.trim_start_matches("theta.")));
+                    }
+                    Err(e)
+                }
+            }
+        }
+    });
+    let outs = futures_join_all(futs).await;
+    if outs
+        .iter()
+        .any(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
+    {
+        return Err(ApiError::overloaded());
+    }
+    Ok(outs)
+}
+
 async fn futures_join_all<F>(futs: impl Iterator<Item = F>) -> Vec<F::Output>
 where
     F: Future + Send + 'static,
