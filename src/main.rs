@@ -320,18 +320,32 @@ struct InputError(anyhow::Error);
 
 fn load_inputs(args: &SolveArgs) -> Result<(Config, Theta)> {
     let config = load_config(args.config.as_deref())?;
-    let text = if args.theta == "-" {
+    Ok((config, read_theta(&args.theta)?))
+}
+
+/// Theta JSON from a file, or from stdin for `-`.
+fn read_theta(src: &str) -> Result<Theta> {
+    let text = if src == "-" {
         let mut s = String::new();
         std::io::stdin()
             .read_to_string(&mut s)
             .context("reading theta from stdin")?;
         s
     } else {
-        std::fs::read_to_string(&args.theta)
-            .with_context(|| format!("reading theta file {}", args.theta))?
+        std::fs::read_to_string(src).with_context(|| format!("reading theta file {src}"))?
     };
-    let theta: Theta = serde_json::from_str(&text).context("invalid theta JSON")?;
-    Ok((config, theta))
+    serde_json::from_str(&text).context("invalid theta JSON")
+}
+
+/// Prints a report as pretty JSON (`json`) or as its text form.
+fn print_report<T: serde::Serialize + std::fmt::Display>(r: &T, json: bool) -> Result<ExitCode> {
+    let text = if json {
+        serde_json::to_string_pretty(r)? + "\n"
+    } else {
+        r.to_string()
+    };
+    emit(&text)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
@@ -471,12 +485,7 @@ fn run_dataset(cmd: &DatasetCommand) -> Result<ExitCode> {
         DatasetCommand::Stats { dir, json } => {
             let (m, s) = tpdg::dataset::store::load(dir)?;
             let st = tpdg::dataset::stats::stats(&m, &s);
-            let text = if *json {
-                serde_json::to_string_pretty(&st)? + "\n"
-            } else {
-                st.to_string()
-            };
-            emit(&text)?;
+            return print_report(&st, *json);
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -641,13 +650,7 @@ fn main() -> ExitCode {
             if let Some(out) = &out {
                 tpdg::eval::write_outputs(&r, &cases, out)?;
             }
-            let text = if json {
-                serde_json::to_string_pretty(&r)? + "\n"
-            } else {
-                r.to_string()
-            };
-            emit(&text)?;
-            Ok(ExitCode::SUCCESS)
+            print_report(&r, json)
         })()),
         Command::Loadgen {
             url,
@@ -693,13 +696,7 @@ fn main() -> ExitCode {
                 &settings,
                 std::time::Duration::from_secs_f64(timeout),
             ))?;
-            let text = if json {
-                serde_json::to_string_pretty(&report)? + "\n"
-            } else {
-                report.to_string()
-            };
-            emit(&text)?;
-            Ok(ExitCode::SUCCESS)
+            print_report(&report, json)
         })()),
         Command::Sim {
             url,
@@ -714,18 +711,9 @@ fn main() -> ExitCode {
             json,
         } => other((|| {
             let config = load_config(config.as_deref())?;
-            let theta: Theta = match theta.as_deref() {
+            let theta = match theta.as_deref() {
                 None => Theta::nominal(),
-                Some(src) => {
-                    let text = if src == "-" {
-                        let mut s = String::new();
-                        std::io::stdin().read_to_string(&mut s)?;
-                        s
-                    } else {
-                        std::fs::read_to_string(src).with_context(|| format!("reading {src}"))?
-                    };
-                    serde_json::from_str(&text).context("theta JSON")?
-                }
+                Some(src) => read_theta(src)?,
             };
             let settings = tpdg::sim::SimSettings {
                 replan_every_s: replan_every,
@@ -741,13 +729,7 @@ fn main() -> ExitCode {
                     tpdg::client::Client::new(&url, grpc.as_deref(), tpdg::sim::CLIENT_TIMEOUT)?;
                 anyhow::Ok(tpdg::sim::fly(&client, &config, &theta, &settings).await?)
             })?;
-            let text = if json {
-                serde_json::to_string_pretty(&report)? + "\n"
-            } else {
-                report.to_string()
-            };
-            emit(&text)?;
-            Ok(ExitCode::SUCCESS)
+            print_report(&report, json)
         })()),
         Command::Solve(args) => match solve(&args) {
             Ok(resp) => {

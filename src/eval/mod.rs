@@ -63,7 +63,7 @@ pub enum EvalError {
     },
 }
 
-/// Mean, percentiles and standard deviation of a sample of durations, ms.
+/// Mean, percentiles and standard deviation of a sample of durations, ms (eval and loadgen).
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Summary {
     /// Mean.
@@ -72,6 +72,8 @@ pub struct Summary {
     pub sd: f64,
     /// Median.
     pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
     /// 99th percentile.
     pub p99: f64,
     /// Largest.
@@ -95,6 +97,7 @@ impl Summary {
             mean,
             sd,
             p50: percentile(&v, 0.5),
+            p90: percentile(&v, 0.9),
             p99: percentile(&v, 0.99),
             max: v[v.len() - 1],
             count: v.len(),

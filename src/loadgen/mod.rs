@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use crate::client::{Client, ClientError, SolveBody};
 use crate::dataset::ThetaSampler;
-use crate::eval::percentile;
+use crate::eval::Summary;
 use crate::server::Mode;
 
 /// Why a load run could not start.
@@ -73,41 +73,6 @@ pub struct LoadSettings {
     pub grpc: Option<String>,
 }
 
-/// Latency percentiles, ms.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct Latency {
-    /// Samples.
-    pub count: usize,
-    /// Median.
-    pub p50: f64,
-    /// 90th percentile.
-    pub p90: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// Largest.
-    pub max: f64,
-    /// Mean.
-    pub mean: f64,
-}
-
-impl Latency {
-    fn of(xs: &[f64]) -> Self {
-        if xs.is_empty() {
-            return Latency::default();
-        }
-        let mut v = xs.to_vec();
-        v.sort_by(f64::total_cmp);
-        Latency {
-            count: v.len(),
-            p50: percentile(&v, 0.5),
-            p90: percentile(&v, 0.9),
-            p99: percentile(&v, 0.99),
-            max: v[v.len() - 1],
-            mean: v.iter().sum::<f64>() / v.len() as f64,
-        }
-    }
-}
-
 /// What a load run measured.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoadReport {
@@ -130,12 +95,12 @@ pub struct LoadReport {
     pub by_outcome: BTreeMap<String, u64>,
     /// Error codes of non-200 answers (`overloaded`, `deadline_exceeded`, ...).
     pub error_codes: BTreeMap<String, u64>,
-    /// Latency of every answered request (open loop: from its due time).
-    pub latency_ms: Latency,
+    /// Latency of every answered request, ms (open loop: from its due time).
+    pub latency_ms: Summary,
     /// Latency of the 200 answers.
-    pub latency_ok_ms: Latency,
+    pub latency_ok_ms: Summary,
     /// Latency of the refused answers (HTTP 503, gRPC RESOURCE_EXHAUSTED).
-    pub latency_refused_ms: Latency,
+    pub latency_refused_ms: Summary,
     /// Open loop: largest lag of a send behind its due time, ms (large = the generator itself
     /// could not keep up, and the run says more about this machine than the server).
     pub max_send_lag_ms: f64,
@@ -332,9 +297,9 @@ pub async fn run(
         by_status,
         by_outcome,
         error_codes,
-        latency_ms: Latency::of(&all),
-        latency_ok_ms: Latency::of(&ok),
-        latency_refused_ms: Latency::of(&refused),
+        latency_ms: Summary::of(&all),
+        latency_ok_ms: Summary::of(&ok),
+        latency_refused_ms: Summary::of(&refused),
         max_send_lag_ms: max_lag,
     })
 }

@@ -161,10 +161,10 @@ impl Socp {
 
     /// The decision vector in the full [`VarLayout`] (states rebuilt for a condensed
     /// problem), given Clarabel's `x`.
-    pub fn full_x(&self, x: &[f64]) -> Vec<f64> {
+    pub fn full_x<'a>(&self, x: &'a [f64]) -> std::borrow::Cow<'a, [f64]> {
         let l = &self.layout;
         let Some(rec) = &self.states else {
-            return x.to_vec();
+            return std::borrow::Cow::Borrowed(x);
         };
         let n = l.n;
         let mut full = vec![0.0; l.len()];
@@ -187,7 +187,7 @@ impl Socp {
                 s = rec.a * s + rec.b * u + rec.p;
             }
         }
-        full
+        std::borrow::Cow::Owned(full)
     }
 
     /// Number of constraint rows.

@@ -155,7 +155,7 @@ pub fn solve_socp(
 /// Converts the scaled decision vector back to physical values.
 pub fn extract(socp: &Socp, x: &[f64]) -> Primal {
     let full = socp.full_x(x);
-    let x = full.as_slice();
+    let x: &[f64] = &full;
     let l = &socp.layout;
     let n = l.n;
     let r = (0..n)
