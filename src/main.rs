@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use tpdg::predict::{
     NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor,
 };
-use tpdg::solve::{SolveResponse, Status, solve_fixed_tf, solve_full, solve_tpdg};
+use tpdg::solve::{SolveResponse, Status, solve_fixed_tf_lossless, solve_full, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
 #[derive(Parser)]
@@ -248,6 +248,20 @@ enum DatasetCommand {
         #[arg(required = true)]
         shards: Vec<PathBuf>,
     },
+    /// Re-solve, with this version's search, the draws whose labels came from a relaxation that
+    /// was not lossless at its optimum (fuel_bound_kg != fuel_kg) or from failed searches, and
+    /// rewrite their chunks in place; prints what changed as JSON.
+    Relabel {
+        /// Dataset directory.
+        dir: PathBuf,
+        /// Worker threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Mission configuration the dataset was made with (TOML); defaults to the shipped
+        /// config/default.toml.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Sample count, feasible fraction, tf histogram and tight frequency per family and node.
     Stats {
         /// Dataset directory.
@@ -377,7 +391,7 @@ fn solve(args: &SolveArgs) -> Result<SolveResponse, InputError> {
     });
     Ok(match (mode, args.tf) {
         (Mode::Full, Some(tf)) => {
-            let out = solve_fixed_tf(&problem, tf, config.solver.time_limit_s);
+            let out = solve_fixed_tf_lossless(&problem, tf, config.solver.time_limit_s);
             SolveResponse::from_fixed(out).finish(start)
         }
         (Mode::Full, None) => solve_full(&problem, None),
@@ -481,6 +495,15 @@ fn run_dataset(cmd: &DatasetCommand) -> Result<ExitCode> {
             let command = std::env::args().collect::<Vec<_>>().join(" ");
             let m = tpdg::dataset::merge(&inputs, out, &command)?;
             println!("{}", serde_json::to_string_pretty(&m)?);
+        }
+        DatasetCommand::Relabel {
+            dir,
+            threads,
+            config,
+        } => {
+            let config = load_config(config.as_deref())?;
+            let r = tpdg::dataset::run::relabel(&config, dir, *threads, true)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
         }
         DatasetCommand::Stats { dir, json } => {
             let (m, s) = tpdg::dataset::store::load(dir)?;

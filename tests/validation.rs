@@ -219,3 +219,68 @@ fn far_infeasible_theta_is_reported_with_reason() {
     }
     assert!(res.solves <= Config::default().search.max_scan_solves);
 }
+
+/// Draw 30894 of the training run (`sample --seed 1`): the relaxation is not lossless at its
+/// own optimum (about 53.2 s) nor anywhere in roughly 57..77 s.
+fn nonlossless_theta() -> Theta {
+    Theta {
+        engine_angle_deg: 17.176857079009512,
+        glideslope_deg: 75.41294745328604,
+        pointing_deg: 69.09900138505375,
+        r0: vec![2195.6003741452973, 1740.8774006461622, 1493.6090102405453],
+        v0: vec![-56.69329576784677, -44.70371729925719, 19.683217535659097],
+    }
+}
+
+#[test]
+fn fixed_tf_where_the_relaxation_is_not_lossless_is_made_lossless() {
+    let p = problem(&nonlossless_theta());
+    let lo = tpdg::solve::solve_fixed_tf_lossless(&p, 60.0, 1.0);
+    // The plain relaxation thrusts below rho_min somewhere and fails the checker...
+    let FixedOutcome::Optimal(relaxed) = &lo.relaxation else {
+        panic!("relaxation should solve: {:?}", lo.relaxation)
+    };
+    assert!(!relaxed.guard.passed, "expected a lossy relaxation at 60 s");
+    assert!(relaxed.relaxation_gap > 1e-3, "gap {}", relaxed.relaxation_gap);
+    // ...the lossless rounds give a verified trajectory whose fuel is bounded below by the
+    // relaxation's (it is a restriction of it) and, on this case, within 0.1 % of it.
+    let FixedOutcome::Optimal(sol) = &lo.outcome else {
+        panic!("expected a verified solution: {:?}", lo.outcome)
+    };
+    assert!(lo.solves >= 2);
+    assert_lossless_and_checked(sol);
+    assert!(sol.fuel_kg >= relaxed.fuel_kg - 1e-6 * relaxed.fuel_kg);
+    assert!(
+        sol.fuel_kg <= relaxed.fuel_kg * 1.001,
+        "lossless {} kg vs relaxation {} kg",
+        sol.fuel_kg,
+        relaxed.fuel_kg
+    );
+}
+
+#[test]
+fn free_tf_search_finds_the_lossless_optimum_next_to_a_lossy_relaxation() {
+    let p = problem(&nonlossless_theta());
+    let res = solve_free_tf(&p, None);
+    let SearchOutcome::Optimal {
+        solution,
+        fuel_bound_kg,
+        ..
+    } = res.outcome
+    else {
+        panic!("expected optimal: {:?}", res.outcome)
+    };
+    assert_lossless_and_checked(&solution);
+    // The search without its lossless phase returned its best verified probe: 242.63 kg at
+    // 78.86 s. The relaxation's best fuel (197.37 kg) bounds every trajectory from below.
+    assert!((solution.tf_s - 53.24).abs() < 0.5, "tf* = {}", solution.tf_s);
+    assert!(fuel_bound_kg <= solution.fuel_kg + 1e-9);
+    assert!(
+        solution.fuel_kg <= fuel_bound_kg * 1.0001,
+        "fuel {} kg vs bound {} kg",
+        solution.fuel_kg,
+        fuel_bound_kg
+    );
+    assert!(res.probes.iter().any(|pr| pr.outcome == "lossless"));
+    assert!(res.solves <= p.config.search.max_solves);
+}

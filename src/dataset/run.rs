@@ -348,3 +348,166 @@ pub fn merge(inputs: &[&Path], out: &Path, command: &str) -> Result<Manifest, St
     merged.command = command.to_string();
     finalise(out, merged)
 }
+
+/// What [`relabel`] did.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RelabelReport {
+    /// Chunks rewritten.
+    pub chunks_rewritten: u64,
+    /// Draws solved again.
+    pub draws_resolved: u64,
+    /// Of those, draws whose tf* label moved by more than 1 ms.
+    pub tf_changed: u64,
+    /// Draws the old search could not decide that are now feasible.
+    pub failed_now_feasible: u64,
+    /// Sum over re-solved feasible draws of (old fuel - new fuel), kg.
+    pub fuel_saved_kg: f64,
+    /// Largest single fuel saving, kg.
+    pub max_fuel_saved_kg: f64,
+    /// The dataset's counts after relabelling.
+    pub counts: Counts,
+}
+
+/// Re-solves, with the current search, the draws of the dataset in `dir` whose labels depend
+/// on how the search treats a relaxation that is not lossless at its optimum, and rewrites
+/// their chunks: stored draws with `fuel_bound_kg != fuel_kg` (the old search returned its best
+/// verified probe, not the optimum), and every unstored draw of a chunk that counted a failed
+/// draw (a failed search may now succeed; infeasible and failed draws are not stored
+/// individually). Every other draw's search never reaches the lossless phase
+/// (`crate::solve::search`), so its label is what a fresh run of the same `tpdg sample`
+/// command gives, and so is the relabelled dataset.
+///
+/// Refuses a dataset made with another label configuration.
+pub fn relabel(
+    config: &Config,
+    dir: &Path,
+    threads: usize,
+    progress: bool,
+) -> Result<RelabelReport, StoreError> {
+    let manifest = Manifest::load(dir)?;
+    let want = config_hash(config);
+    if manifest.config_hash != want {
+        return Err(StoreError::Mismatch(format!(
+            "{} was labelled with config {} but this configuration is {want}; relabel with the \
+             run's configuration",
+            dir.display(),
+            manifest.config_hash
+        )));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| StoreError::Mismatch(format!("thread pool: {e}")))?;
+    let mut report = RelabelReport::default();
+    let mut work: Vec<(u64, Samples, Counts, Vec<u64>)> = Vec::new();
+    for id in chunk_ids(dir)?.into_iter().filter(|&j| manifest.shard.owns(j)) {
+        let (s, c) = store::read_npz(&chunk_path(dir, id))?;
+        let start = id * manifest.chunk_size;
+        let end = (start + manifest.chunk_size).min(manifest.count);
+        let stored: std::collections::HashSet<u64> = s.index.iter().copied().collect();
+        let mut redo: Vec<u64> = (0..s.len())
+            .filter(|&i| s.fuel_bound_kg[i] != s.fuel_kg[i])
+            .map(|i| s.index[i])
+            .collect();
+        if c.failed > 0 {
+            redo.extend((start..end).filter(|i| !stored.contains(i)));
+        }
+        redo.sort_unstable();
+        if !redo.is_empty() {
+            work.push((id, s, c, redo));
+        }
+    }
+    let total: u64 = work.iter().map(|w| w.3.len() as u64).sum();
+    let bar = if progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    for (id, old, old_counts, redo) in work {
+        let fresh: Vec<(u64, Labelled)> = pool.install(|| {
+            redo.par_iter()
+                .map(|&i| {
+                    let l = label(config, &manifest.sampler, i);
+                    bar.inc(1);
+                    (i, l)
+                })
+                .collect()
+        });
+        let fresh: std::collections::HashMap<u64, Labelled> = fresh.into_iter().collect();
+        let start = id * manifest.chunk_size;
+        let end = (start + manifest.chunk_size).min(manifest.count);
+        let row_of: std::collections::HashMap<u64, usize> =
+            old.index.iter().enumerate().map(|(r, &i)| (i, r)).collect();
+        let mut s = Samples::new(old.strategy_len);
+        let mut c = Counts {
+            drawn: end - start,
+            ..Counts::default()
+        };
+        for i in start..end {
+            let old_row = row_of.get(&i).copied();
+            match (fresh.get(&i), old_row) {
+                (
+                    Some(Labelled::Feasible {
+                        theta,
+                        bits,
+                        tf,
+                        fuel,
+                        bound,
+                        solves,
+                        ms,
+                    }),
+                    _,
+                ) => {
+                    match old_row {
+                        Some(r) => {
+                            let saved = old.fuel_kg[r] - fuel;
+                            report.fuel_saved_kg += saved;
+                            report.max_fuel_saved_kg = report.max_fuel_saved_kg.max(saved);
+                            if (old.tf_s[r] - tf).abs() > 1e-3 {
+                                report.tf_changed += 1;
+                            }
+                        }
+                        None => report.failed_now_feasible += 1,
+                    }
+                    c.feasible += 1;
+                    s.index.push(i);
+                    s.theta.push(*theta);
+                    s.strategy.extend(bits);
+                    s.tf_s.push(*tf);
+                    s.fuel_kg.push(*fuel);
+                    s.fuel_bound_kg.push(*bound);
+                    s.solves.push(*solves);
+                    s.solve_time_ms.push(*ms);
+                }
+                (Some(Labelled::Infeasible), _) => c.infeasible += 1,
+                (Some(Labelled::Failed), _) => c.failed += 1,
+                (None, Some(r)) => {
+                    c.feasible += 1;
+                    s.index.push(i);
+                    s.theta.push(old.theta[r]);
+                    s.strategy.extend(old.strategy_row(r));
+                    s.tf_s.push(old.tf_s[r]);
+                    s.fuel_kg.push(old.fuel_kg[r]);
+                    s.fuel_bound_kg.push(old.fuel_bound_kg[r]);
+                    s.solves.push(old.solves[r]);
+                    s.solve_time_ms.push(old.solve_time_ms[r]);
+                }
+                // Not stored and not re-solved: the chunk had no failed draw, so it was
+                // certified infeasible.
+                (None, None) => c.infeasible += 1,
+            }
+        }
+        if old_counts.failed == 0 && c.infeasible != old_counts.infeasible {
+            return Err(StoreError::Mismatch(format!(
+                "chunk {id}: {} infeasible draws after relabelling, {} before, with no failed draw",
+                c.infeasible, old_counts.infeasible
+            )));
+        }
+        report.draws_resolved += redo.len() as u64;
+        report.chunks_rewritten += 1;
+        store::write_npz(&chunk_path(dir, id), &s, &c)?;
+    }
+    bar.finish_and_clear();
+    report.counts = finalise(dir, manifest)?.counts;
+    Ok(report)
+}

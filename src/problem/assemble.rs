@@ -399,6 +399,31 @@ pub fn assemble_as(
     keep: Option<&[bool]>,
     formulation: Formulation,
 ) -> Socp {
+    assemble_with(problem, tf, keep, formulation, &[])
+}
+
+/// A thrust direction imposed at one node by [`assemble_with`]: the node's index and a unit
+/// vector (landing frame).
+pub type NodeDirection = (usize, Vector3<f64>);
+
+/// [`assemble_as`] plus, at each node `k` of `lossless`, the thrust lower bound written on the
+/// thrust's component along the given unit direction `d_k` instead of on the slack `xi_k`:
+/// `mu_min,k (1 - dz_k + dz_k^2 / 2) <= d_k . u_k`.
+///
+/// Why: where the LCvx relaxation is not lossless (|u_k| < xi_k), its trajectory thrusts below
+/// rho_min and fails the full-problem check. `d_k . u_k <= |u_k| <= xi_k` makes the constraint
+/// an inner convex approximation of the non-convex |u_k| >= rho_min e^(-z_k): every solution of
+/// the restricted problem thrusts at least rho_min at those nodes, and minimising fuel then
+/// drives xi_k down to |u_k| (lossless). It is one step of a successive convexification, so its
+/// fuel is an upper bound on the discretised problem's optimum (the relaxation's fuel is the
+/// lower bound). [`crate::solve::fixed::solve_fixed_tf_lossless`] iterates it.
+pub fn assemble_with(
+    problem: &Problem,
+    tf: f64,
+    keep: Option<&[bool]>,
+    formulation: Formulation,
+    lossless: &[NodeDirection],
+) -> Socp {
     let n = problem.n;
     let cat = Catalogue::new(n);
     let kept: Vec<bool> = match keep {
@@ -576,6 +601,21 @@ pub fn assemble_as(
             }
             soc_dims.push(4);
         }
+    }
+    for &(k, d) in lossless {
+        assert!(k < n - 1, "lossless node {k} out of range");
+        // As ThrustLower with xi_k replaced by d . u_k.
+        let c = a_s / (problem.rho_min * (-z0[k]).exp());
+        let lin = [
+            (lay.u(k, 0), -c * d.x),
+            (lay.u(k, 1), -c * d.y),
+            (lay.u(k, 2), -c * d.z),
+            (lay.dz(k), -z_s),
+        ];
+        sink.push(&mut soc, &lin, -0.5);
+        sink.push(&mut soc, &[(lay.dz(k), -z_s)], 0.0);
+        sink.push(&mut soc, &lin, -1.5);
+        soc_dims.push(3);
     }
 
     let (m_eq, m_nn) = (eq.b.len(), nn.b.len());

@@ -15,7 +15,7 @@ use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use super::tightness::{Primal, slacks, tight_indices};
 use crate::config::SolverConfig;
 use crate::problem::Problem;
-use crate::problem::assemble::{Socp, assemble};
+use crate::problem::assemble::{Formulation, NodeDirection, Socp, assemble, assemble_with};
 
 /// Result of one fixed-tf solve.
 #[derive(Debug, Clone)]
@@ -50,6 +50,141 @@ impl FixedOutcome {
 /// Solves the full fixed-tf problem at `tf` seconds within `time_limit_s`.
 pub fn solve_fixed_tf(problem: &Problem, tf: f64, time_limit_s: f64) -> FixedOutcome {
     solve_fixed_tf_kept(problem, tf, None, &problem.config.solver, time_limit_s)
+}
+
+/// Relative relaxation gap (xi_k - |u_k|) / xi_k above which a node counts as not lossless.
+/// The checker accepts thrust `checker.thrust_rel` (1e-5) below rho_min; nodes of a lossless
+/// optimum sit at about 1e-9.
+pub const LOSSLESS_GAP_TOL: f64 = 1e-6;
+
+/// Relative fuel improvement below which [`solve_fixed_tf_lossless`] stops iterating (1e-5 of
+/// ~200 kg is 2 g; the rounds after the first gain 0.05 %, 0.01 %, ...).
+pub const LOSSLESS_IMPROVEMENT: f64 = 1e-5;
+
+/// Successive-convexification rounds [`solve_fixed_tf_lossless`] spends at most.
+pub const LOSSLESS_MAX_ROUNDS: usize = 4;
+
+/// The full fixed-tf problem at `tf`, made lossless where the relaxation is not.
+///
+/// Solves the LCvx relaxation; if its optimum fails the full-problem check because
+/// |u_k| < xi_k at some nodes (thrust below rho_min), re-solves with the thrust lower bound
+/// imposed along the relaxed thrust direction at every node
+/// ([`crate::problem::assemble::assemble_with`]), updating the directions from each new
+/// solution, for at most [`LOSSLESS_MAX_ROUNDS`] rounds and while fuel still improves by more
+/// than [`LOSSLESS_IMPROVEMENT`]. Returns the best verified round, or the relaxation's own outcome when no
+/// round verifies. Also returns the relaxation's outcome and the number of solves spent.
+///
+/// Why: the free-final-time search otherwise sees a tf whose relaxation is not lossless as
+/// unusable, and near such tf the best *verified* probe can be far from the fuel optimum (up
+/// to 24 % more fuel on draws of the paper's box). The restricted problems are convex and
+/// their solutions pass the same checker as any other answer.
+pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) -> LosslessOutcome {
+    let start = Instant::now();
+    let relaxation = solve_fixed_tf(problem, tf, time_limit_s);
+    let mut solves = 1;
+    let FixedOutcome::Optimal(first) = &relaxation else {
+        return LosslessOutcome {
+            outcome: relaxation.clone(),
+            relaxation,
+            solves,
+        };
+    };
+    if first.guard.passed || first.relaxation_gap <= LOSSLESS_GAP_TOL {
+        return LosslessOutcome {
+            outcome: relaxation.clone(),
+            relaxation,
+            solves,
+        };
+    }
+    let n = problem.n;
+    let mut current: Box<Solution> = first.clone();
+    let mut best: Option<Box<Solution>> = None;
+    for _ in 0..LOSSLESS_MAX_ROUNDS {
+        let left = time_limit_s - start.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            break;
+        }
+        let dirs = lossless_directions(&current);
+        let socp = assemble_with(
+            problem,
+            tf,
+            None,
+            Formulation::for_keep(n, None),
+            &dirs,
+        );
+        solves += 1;
+        let FixedOutcome::Optimal(sol) =
+            solve_socp(problem, &socp, &problem.config.solver, left, Instant::now())
+        else {
+            break;
+        };
+        let improved = best
+            .as_ref()
+            .is_none_or(|b| sol.fuel_kg < b.fuel_kg * (1.0 - LOSSLESS_IMPROVEMENT));
+        if sol.guard.passed && improved {
+            best = Some(sol.clone());
+        } else if best.is_some() {
+            break;
+        }
+        current = sol;
+    }
+    let outcome = match best {
+        Some(mut sol) => {
+            sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
+            FixedOutcome::Optimal(sol)
+        }
+        None => relaxation.clone(),
+    };
+    LosslessOutcome {
+        outcome,
+        relaxation,
+        solves,
+    }
+}
+
+/// What [`solve_fixed_tf_lossless`] found.
+#[derive(Debug, Clone)]
+pub struct LosslessOutcome {
+    /// The verified lossless solution when one was found, else the relaxation's outcome.
+    pub outcome: FixedOutcome,
+    /// The plain relaxation's outcome (its fuel is a lower bound at this tf).
+    pub relaxation: FixedOutcome,
+    /// Clarabel solves spent (1 when the relaxation was already lossless).
+    pub solves: usize,
+}
+
+/// A unit thrust direction for every node of `sol`: the node's own thrust direction, or where
+/// that thrust is negligible the mean direction of the other nodes' thrust, or straight up.
+///
+/// Every node, not only those where the relaxation lost: imposing the bound at the lossy nodes
+/// alone moves the loss to their neighbours on the same minimum-thrust arc (draw 30894 at
+/// tf = 60 s: 1, 23, 24, 30 lossy nodes in four rounds, never verified), while all nodes at
+/// once verify in the first round on every case tried, within 0.1 % of the relaxation's fuel.
+fn lossless_directions(sol: &Solution) -> Vec<NodeDirection> {
+    let tr = &sol.trajectory;
+    let u: Vec<Vector3<f64>> = tr
+        .thrust_n
+        .iter()
+        .zip(&tr.mass_kg)
+        .map(|(t, m)| Vector3::from(*t) / *m)
+        .collect();
+    let mean: Vector3<f64> = u.iter().filter(|v| v.norm() > 0.0).map(|v| v.normalize()).sum();
+    let fallback = if mean.norm() > 1e-9 {
+        mean.normalize()
+    } else {
+        Vector3::z()
+    };
+    (0..u.len())
+        .map(|k| {
+            let xi = sol.xi_mps2[k].abs().max(f64::MIN_POSITIVE);
+            let d = if u[k].norm() > 1e-3 * xi {
+                u[k].normalize()
+            } else {
+                fallback
+            };
+            (k, d)
+        })
+        .collect()
 }
 
 /// Solves the fixed-tf problem at `tf` keeping only the catalogue entries flagged in `keep`

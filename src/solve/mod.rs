@@ -10,7 +10,9 @@ pub mod solution;
 pub mod tightness;
 
 pub use check::{CheckReport, MaxViolation, check};
-pub use fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_kept};
+pub use fixed::{
+    FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
+};
 pub use pipeline::{PipelineReport, keep_mask, solve_tpdg};
 pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 pub use solution::{Solution, SolverStatus, StrategyReport, Trajectory};
@@ -102,7 +104,8 @@ pub struct SolveResponse {
     /// Number of fixed-tf SOCP solves spent (reduced and full).
     pub solves: usize,
     /// Lower bound on the fuel of any trajectory (the relaxation's optimum over the searched
-    /// final times), kg; equals `fuel_kg` when the relaxation is lossless there. Full search only.
+    /// final times), kg; equals `fuel_kg` when the relaxation is lossless there. Full search, and
+    /// fixed-tf solves that needed lossless rounds, only.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuel_bound_kg: Option<f64>,
     /// The solution (only when `status` is `optimal`).
@@ -180,10 +183,18 @@ impl SolveResponse {
         }
     }
 
-    /// Response of one full fixed-tf solve.
-    pub fn from_fixed(out: FixedOutcome) -> Self {
-        match out {
-            FixedOutcome::Optimal(sol) => Self::from_solution(sol, Path::Full, 1),
+    /// Response of one full fixed-tf solve ([`solve_fixed_tf_lossless`]): its solution, with the
+    /// relaxation's fuel as `fuel_bound_kg` when lossless rounds were needed.
+    pub fn from_fixed(lo: LosslessOutcome) -> Self {
+        let bound = match (&lo.outcome, &lo.relaxation) {
+            (FixedOutcome::Optimal(s), FixedOutcome::Optimal(r)) if lo.solves > 1 && s.guard.passed => {
+                Some(r.fuel_kg)
+            }
+            _ => None,
+        };
+        let solves = lo.solves;
+        let mut r = match lo.outcome {
+            FixedOutcome::Optimal(sol) => Self::from_solution(sol, Path::Full, solves),
             FixedOutcome::Infeasible { reason, iterations } => Self::without_solution(
                 Status::Infeasible,
                 Path::Full,
@@ -191,9 +202,13 @@ impl SolveResponse {
                 usize::from(iterations > 0),
             ),
             FixedOutcome::Failed { reason } => {
-                Self::without_solution(Status::Failed, Path::Full, reason, 1)
+                Self::without_solution(Status::Failed, Path::Full, reason, solves)
             }
+        };
+        if r.status == Status::Optimal {
+            r.fuel_bound_kg = bound;
         }
+        r
     }
 
     /// Sets the total wall time from `start` and returns self.

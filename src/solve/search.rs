@@ -23,17 +23,34 @@
 //! On the discretised problem the relaxation is occasionally not lossless (|u_k| < xi_k at a
 //! node, about 1 theta in 250 across the paper's box; the thrust there is below rho_min), and
 //! such a trajectory fails the full-problem checker. The search therefore also keeps the best
-//! *verified* probe: it returns the relaxation's optimum when that passes the checker, and
-//! otherwise the best probe that does, with `fuel_bound_kg` (the relaxation's best fuel, a lower
-//! bound on any trajectory of the discretised problem) so the suboptimality is explicit.
+//! *verified* probe, and when the relaxation's optimum is not verified it runs
+//!
+//! 3. **Make it lossless.** The relaxation's optimum tf is re-solved by
+//!    [`solve_fixed_tf_lossless`] (the thrust lower bound imposed along the relaxed thrust
+//!    direction at every node, a few successive-convexification rounds). Its fuel g exceeds the
+//!    relaxation's best fuel f* by a gap that is reported, and every trajectory at any tf has
+//!    fuel >= f*, so g is within that gap of the optimum (0.002 % on draw 30894). Only if that
+//!    fails, Brent's minimisation of verified fuel runs in a bracket of +-5 % around it.
+//!    Without this phase the best verified probe sat wherever the minimiser happened to probe
+//!    a lossless tf, up to 24 % more fuel (draw 30894 of the training run: 242.6 kg at
+//!    78.9 s, where the lossless trajectory at 53.24 s needs 197.37 kg).
+//!
+//! It returns the best verified trajectory, with `fuel_bound_kg` (the relaxation's best fuel, a
+//! lower bound on any trajectory of the discretised problem) so any suboptimality is explicit.
+//! Phase 3 only runs when the relaxation's optimum fails the check (about 1 theta in 550 of the
+//! training box), so every other search, and its labels, is unchanged by it.
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use super::fixed::{FixedOutcome, solve_fixed_tf};
+use super::fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_lossless};
 use super::solution::Solution;
 use crate::problem::Problem;
+
+/// Half-width of phase 3's bracket around the relaxation's optimum, relative to its tf, when
+/// the optimum itself cannot be made lossless.
+const LOSSLESS_BRACKET_REL: f64 = 0.05;
 
 /// One probed final time.
 #[derive(Debug, Clone, Serialize)]
@@ -42,7 +59,8 @@ pub struct Probe {
     pub tf_s: f64,
     /// Fuel at this tf, kg (None when infeasible or failed).
     pub fuel_kg: Option<f64>,
-    /// `optimal`, `infeasible` or `failed`.
+    /// `optimal`, `lossless` (verified after lossless rounds, phase 3), `infeasible` or
+    /// `failed`.
     pub outcome: &'static str,
 }
 
@@ -94,7 +112,8 @@ pub enum SearchOutcome {
 pub struct SearchResult {
     /// The outcome.
     pub outcome: SearchOutcome,
-    /// Number of fixed-tf solves (every probe, including infeasible ones).
+    /// Number of fixed-tf solves (every probe, including infeasible ones, and every lossless
+    /// round).
     pub solves: usize,
     /// Every probe, in order.
     pub probes: Vec<Probe>,
@@ -110,11 +129,15 @@ struct Searcher<'a> {
     best_verified: Option<Box<Solution>>,
     failures: usize,
     stop: Option<SearchStop>,
+    /// Phase 3: probes are made lossless and minimised on verified fuel.
+    lossless: bool,
+    /// Solves beyond one per probe (lossless rounds).
+    extra_solves: usize,
 }
 
 impl Searcher<'_> {
     fn out_of_budget(&mut self) -> bool {
-        if self.probes.len() >= self.problem.config.search.max_solves {
+        if self.probes.len() + self.extra_solves >= self.problem.config.search.max_solves {
             self.stop = Some(SearchStop::MaxSolves);
         }
         if self.deadline.is_some_and(|d| Instant::now() >= d) {
@@ -129,6 +152,9 @@ impl Searcher<'_> {
         if let Some(d) = self.deadline {
             limit = limit.min(d.saturating_duration_since(Instant::now()).as_secs_f64());
         }
+        if self.lossless {
+            return self.eval_lossless(tf, limit);
+        }
         let outcome = solve_fixed_tf(self.problem, tf, limit);
         let (fuel, label) = match outcome {
             FixedOutcome::Optimal(sol) => {
@@ -141,6 +167,39 @@ impl Searcher<'_> {
                 }
                 (Some(f), "optimal")
             }
+            FixedOutcome::Infeasible { .. } => (None, "infeasible"),
+            FixedOutcome::Failed { .. } => {
+                self.failures += 1;
+                (None, "failed")
+            }
+        };
+        self.probes.push(Probe {
+            tf_s: tf,
+            fuel_kg: fuel,
+            outcome: label,
+        });
+        fuel.unwrap_or(f64::INFINITY)
+    }
+
+    /// Phase 3's objective: fuel of the verified (lossless) trajectory at `tf`, +infinity when
+    /// there is none.
+    fn eval_lossless(&mut self, tf: f64, limit: f64) -> f64 {
+        let lo = solve_fixed_tf_lossless(self.problem, tf, limit);
+        self.extra_solves += lo.solves - 1;
+        if let FixedOutcome::Optimal(r) = &lo.relaxation
+            && self.best.as_ref().is_none_or(|b| r.fuel_kg < b.fuel_kg)
+        {
+            self.best = Some(r.clone());
+        }
+        let (fuel, label) = match lo.outcome {
+            FixedOutcome::Optimal(sol) if sol.guard.passed => {
+                let f = sol.fuel_kg;
+                if self.best_verified.as_ref().is_none_or(|b| f < b.fuel_kg) {
+                    self.best_verified = Some(sol);
+                }
+                (Some(f), if lo.solves > 1 { "lossless" } else { "optimal" })
+            }
+            FixedOutcome::Optimal(_) => (None, "failed"),
             FixedOutcome::Infeasible { .. } => (None, "infeasible"),
             FixedOutcome::Failed { .. } => {
                 self.failures += 1;
@@ -276,6 +335,8 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         best_verified: None,
         failures: 0,
         stop: None,
+        lossless: false,
+        extra_solves: 0,
     };
     if lo.partial_cmp(&hi).is_none_or(|o| o.is_ge()) {
         return SearchResult {
@@ -347,8 +408,28 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         .filter(|&t| t > best_tf)
         .fold(hi, f64::min);
     s.brent(a, b, best_tf, best_f, problem.config.search.tf_tol_s);
+    let relaxed_optimum_verified = s.best.as_ref().is_some_and(|b| b.guard.passed);
+    if !relaxed_optimum_verified && s.stop != Some(SearchStop::Deadline) {
+        // Phase 3. The relaxation's optimum made lossless: its fuel g exceeds the relaxation's
+        // best f* by the reported gap, and every verified trajectory has fuel >= f*, so it is
+        // within that gap of the best verified trajectory at any tf.
+        s.lossless = true;
+        s.stop = None;
+        let x_relax = s.best.as_ref().expect("a feasible probe exists").tf_s;
+        if !s.eval(x_relax).is_finite() {
+            // Not verifiable there: minimise verified fuel near it (the relaxation's fuel is
+            // continuous in tf, so its lossless neighbours are as good).
+            let w = LOSSLESS_BRACKET_REL * x_relax;
+            let (a3, b3) = ((x_relax - w).max(a), (x_relax + w).min(b));
+            let x0 = x_relax + 0.25 * w.min(b3 - x_relax);
+            let f0 = s.eval(x0);
+            if f0.is_finite() {
+                s.brent(a3, b3, x0, f0, problem.config.search.tf_tol_s);
+            }
+        }
+    }
     let stop = s.stop.unwrap_or(SearchStop::Converged);
-    let solves = s.probes.len();
+    let solves = s.probes.len() + s.extra_solves;
     let best = s.best.expect("a feasible probe exists");
     let outcome = match s.best_verified {
         Some(solution) => SearchOutcome::Optimal {
