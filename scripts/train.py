@@ -271,7 +271,7 @@ def main():
     ap.add_argument("--tf-epochs", type=int, default=None, help="default: --epochs")
     ap.add_argument("--batch", type=int, default=512)
     ap.add_argument("--lr", type=float, default=2e-3)
-    ap.add_argument("--minutes", type=float, default=14.0, help="time budget per model")
+    ap.add_argument("--minutes", type=float, default=25.0, help="time budget per model (the shipped run is epoch-limited: 150 epochs end first)")
     ap.add_argument("--target-recall", type=float, default=0.999)
     ap.add_argument("--split-seed", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)

@@ -71,6 +71,12 @@ enum Command {
         /// --data: time the full LCvx search on this many of them (same run).
         #[arg(long, default_value_t = 300)]
         full_samples: usize,
+        /// T-PDG and the full search alternate in blocks of this many theta (each block: one
+        /// algorithm on every theta of it, then the other; the order flips every block). 1 runs
+        /// them back to back on each theta, so each T-PDG answer starts with caches the full
+        /// search has just evicted.
+        #[arg(long, default_value_t = 1)]
+        block: usize,
         /// Print JSON instead of the table.
         #[arg(long)]
         json: bool,
@@ -655,6 +661,7 @@ fn main() -> ExitCode {
             models,
             limit,
             full_samples,
+            block,
             json,
             config,
         } => other((|| {
@@ -669,7 +676,7 @@ fn main() -> ExitCode {
                 (None, Some(n), Some(seed)) => tpdg::eval::EvalInput::Fresh { n, seed },
                 _ => anyhow::bail!("give --data DIR or --n COUNT --seed S"),
             };
-            let (r, cases) = tpdg::eval::evaluate(&config, &dir, &input)?;
+            let (r, cases) = tpdg::eval::evaluate(&config, &dir, &input, block)?;
             if let Some(out) = &out {
                 tpdg::eval::write_outputs(&r, &cases, out)?;
             }

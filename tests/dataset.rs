@@ -245,3 +245,41 @@ fn a_finished_run_grows_with_a_larger_count() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn relabel_resolves_exactly_the_affected_draws_to_what_a_fresh_run_gives() {
+    let dir = tmp("relabel");
+    let o = opts(5, 18, 2, Shard::WHOLE);
+    run(&dir, &o);
+    let (_, fresh) = load(&dir).unwrap();
+    assert!(fresh.len() >= 2, "need feasible draws");
+    // Nothing to do on a dataset made by this version when no label came from a lossy
+    // relaxation optimum (draws of this seed are all lossless at tf*).
+    assert!(
+        (0..fresh.len()).all(|i| fresh.fuel_bound_kg[i] == fresh.fuel_kg[i]),
+        "pick a seed without lossy optima"
+    );
+    let r = tpdg::dataset::run::relabel(&Config::default(), &dir, 2, false).unwrap();
+    assert_eq!(r.draws_resolved, 0);
+    // Forge one label as the old search wrote it for a lossy optimum: a worse tf and fuel,
+    // and a bound below the fuel. Relabelling must solve that draw again and restore it.
+    let id = fresh.index[1];
+    let chunk = tpdg::dataset::store::chunk_path(&dir, id / 6);
+    let (mut s, c) = tpdg::dataset::store::read_npz(&chunk).unwrap();
+    let row = s.index.iter().position(|&i| i == id).unwrap();
+    s.tf_s[row] += 20.0;
+    s.fuel_kg[row] += 40.0;
+    tpdg::dataset::store::write_npz(&chunk, &s, &c).unwrap();
+    let r = tpdg::dataset::run::relabel(&Config::default(), &dir, 2, false).unwrap();
+    assert_eq!((r.draws_resolved, r.tf_changed, r.chunks_rewritten), (1, 1, 1));
+    assert!((r.fuel_saved_kg - 40.0).abs() < 1e-9, "{}", r.fuel_saved_kg);
+    let (_, relabelled) = load(&dir).unwrap();
+    assert_same_samples(&relabelled, &fresh);
+
+    // Another configuration's dataset is refused.
+    let mut other = Config::default();
+    other.search.max_scan_solves += 1;
+    let e = tpdg::dataset::run::relabel(&other, &dir, 2, false).unwrap_err();
+    assert!(e.to_string().contains("config"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

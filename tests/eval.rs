@@ -11,9 +11,12 @@ fn fresh_draws_evaluate_and_write_results_and_plots() {
         &cfg,
         std::path::Path::new("models"),
         &EvalInput::Fresh { n: 16, seed: 77 },
+        // Blocks of 5: three full blocks and a partial one, both orders.
+        5,
     )
     .expect("evaluation runs");
     assert_eq!(r.samples, 16);
+    assert_eq!(r.interleave_block, 5);
     assert_eq!(cases.len(), 16);
     assert!(r.feasible >= 10, "{} feasible", r.feasible);
     assert!(r.all_verified, "{r}");
@@ -47,6 +50,7 @@ fn fresh_draws_with_the_training_seed_are_refused() {
         &Config::default(),
         std::path::Path::new("models"),
         &EvalInput::Fresh { n: 1, seed: 1 },
+        1,
     )
     .unwrap_err();
     assert!(matches!(e, EvalError::TrainingSeed(1)), "{e}");

@@ -25,8 +25,9 @@ fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
             ..
         } = solve_free_tf(&p, None).outcome
         {
-            // Skip the rare draws whose relaxation is not lossless at tf*: their answer is
-            // the best verified probe, not the relaxation optimum an oracle strategy encodes.
+            // Skip the rare draws whose relaxation is not lossless at tf*: their answer comes
+            // from the lossless rounds (extra constraints), not the relaxation optimum an
+            // oracle strategy encodes.
             if solution.fuel_kg > fuel_bound_kg + 1e-9 {
                 continue;
             }

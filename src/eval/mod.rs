@@ -175,6 +175,9 @@ pub enum Source {
 pub struct EvalReport {
     /// Where the theta came from.
     pub source: Source,
+    /// T-PDG and the full search alternated in blocks of this many theta (1: back to back on
+    /// each theta).
+    pub interleave_block: usize,
     /// Theta evaluated.
     pub samples: usize,
     /// Of which the reference (full search) found feasible.
@@ -355,10 +358,14 @@ struct Reference {
 }
 
 /// Runs the evaluation.
+///
+/// `block`: T-PDG and the full search alternate in blocks of this many theta (see the loop;
+/// 1 = back to back on each theta).
 pub fn evaluate(
     config: &Config,
     models_dir: &Path,
     input: &EvalInput<'_>,
+    block: usize,
 ) -> Result<(EvalReport, Vec<Case>), EvalError> {
     let predictor = OnnxPredictor::load(models_dir, config)?;
     // What to run: theta, the dataset's label if any, whether to time the full search.
@@ -421,16 +428,32 @@ pub fn evaluate(
     let mut cases = Vec::with_capacity(pending.len());
     let (mut t_inf, mut t_inf_full, mut disagreements) = (Vec::new(), Vec::new(), Vec::new());
     let mut refs: Vec<Reference> = Vec::with_capacity(pending.len());
-    for (i, (theta, label, timed)) in pending.into_iter().enumerate() {
-        // T-PDG and the full search back to back on the same theta, alternating which goes
-        // first, so drifting machine state (clock, caches, allocator) hits both alike.
+    // T-PDG and the full search in alternating blocks of `block` theta (T-PDG on the block,
+    // then the full search on the same block; the next block the other way round), so
+    // drifting machine state (clock, thermal, allocator) hits both alike. With block = 1 they
+    // run back to back on each theta, and every T-PDG answer then starts with caches the full
+    // search has just evicted.
+    let block = block.max(1);
+    let mut runs = Vec::with_capacity(pending.len());
+    for (b, chunk) in pending.chunks(block).enumerate() {
+        let time_block = || -> Vec<Option<(f64, usize, Option<Label>)>> {
+            chunk
+                .iter()
+                .map(|(theta, _, timed)| timed.then(|| time_full(config, theta)))
+                .collect()
+        };
+        let full_first = b % 2 == 1;
+        let before = full_first.then(time_block);
+        let resps: Vec<_> = chunk
+            .iter()
+            .map(|(theta, _, _)| solve_tpdg(&problem_of(config, theta), &predictor, None))
+            .collect();
+        let fulls = before.unwrap_or_else(time_block);
+        runs.extend(resps.into_iter().zip(fulls));
+    }
+    for (i, ((theta, label, _), (resp, full))) in pending.into_iter().zip(runs).enumerate() {
         let problem = problem_of(config, &theta);
-        let full =
-            |first: bool| (timed && first == (i % 2 == 1)).then(|| time_full(config, &theta));
-        let before = full(true);
-        let resp = solve_tpdg(&problem, &predictor, None);
-        let after = full(false);
-        let (full_ms, full_solves, full_label) = match before.or(after) {
+        let (full_ms, full_solves, full_label) = match full {
             Some((ms, solves, l)) => (Some(ms), Some(solves), l),
             None => (None, None, None),
         };
@@ -541,6 +564,7 @@ pub fn evaluate(
     Ok((
         EvalReport {
             source,
+            interleave_block: block,
             samples: refs.len(),
             feasible,
             infeasible_agreed,
@@ -707,6 +731,15 @@ impl std::fmt::Display for EvalReport {
             self.samples - self.feasible,
             self.infeasible_agreed,
             self.paths
+        )?;
+        writeln!(
+            f,
+            "T-PDG and the full search alternated {}, one theta at a time each.",
+            if self.interleave_block == 1 {
+                "back to back on every theta".to_string()
+            } else {
+                format!("in blocks of {} theta", self.interleave_block)
+            }
         )?;
         writeln!(f)?;
         writeln!(
