@@ -13,7 +13,10 @@ fn main() {
     let p = Problem::new(&cfg, &theta);
     let res = solve_free_tf(&p, None);
     for (i, pr) in res.probes.iter().enumerate() {
-        println!("{i:3} tf {:9.4} s  {:10}  fuel {:?}", pr.tf_s, pr.outcome, pr.fuel_kg);
+        println!(
+            "{i:3} tf {:9.4} s  {:10}  fuel {:?}",
+            pr.tf_s, pr.outcome, pr.fuel_kg
+        );
     }
     println!("solves {}", res.solves);
 }

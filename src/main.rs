@@ -72,10 +72,11 @@ enum Command {
         #[arg(long, default_value_t = 300)]
         full_samples: usize,
         /// T-PDG and the full search alternate in blocks of this many theta (each block: one
-        /// algorithm on every theta of it, then the other; the order flips every block). 1 runs
-        /// them back to back on each theta, so each T-PDG answer starts with caches the full
-        /// search has just evicted.
-        #[arg(long, default_value_t = 1)]
+        /// algorithm on every theta of it, then the other; the order flips every block), so each
+        /// runs in its steady state and machine drift still hits both alike. 1 runs them back to
+        /// back on each theta, so every T-PDG answer starts with the caches and branch history
+        /// the full search has just evicted (the full search, 30 times longer, hardly notices).
+        #[arg(long, default_value_t = 25)]
         block: usize,
         /// Print JSON instead of the table.
         #[arg(long)]
@@ -623,15 +624,22 @@ fn run_serve(config: Option<PathBuf>, listen: Option<String>) -> Result<ExitCode
             tracing::warn!(%reason, "DEGRADED: serving the full search only");
         }
         tracing::info!(%addr, workers = state.pool.size(), queue = config.server.queue, "listening");
-        println!("tpdg listening on http://{addr}");
+        // The addresses on stdout, for scripts and tests that read the first line(s). Write
+        // errors are ignored: a reader that closed the pipe (`tpdg serve | head -1`) must not
+        // take the service down (println! panics on EPIPE: the server died mid-request when
+        // a test dropped its reader after the first line).
+        let mut banner = format!("tpdg listening on http://{addr}\n");
         if let Some(a) = &admin {
-            println!("tpdg metrics on http://{}/metrics", a.local_addr()?);
+            banner += &format!("tpdg metrics on http://{}/metrics\n", a.local_addr()?);
         }
         if let Some(g) = &grpc {
-            println!("tpdg gRPC on {}", g.local_addr()?);
+            banner += &format!("tpdg gRPC on {}\n", g.local_addr()?);
         }
-        use std::io::Write;
-        std::io::stdout().flush()?;
+        {
+            use std::io::Write;
+            let mut out = std::io::stdout().lock();
+            let _ = out.write_all(banner.as_bytes()).and_then(|()| out.flush());
+        }
         tpdg::server::serve_all(state, listener, admin, grpc, tpdg::server::shutdown_signal())
             .await?;
         tracing::info!("drained, exiting");

@@ -271,7 +271,10 @@ fn relabel_resolves_exactly_the_affected_draws_to_what_a_fresh_run_gives() {
     s.fuel_kg[row] += 40.0;
     tpdg::dataset::store::write_npz(&chunk, &s, &c).unwrap();
     let r = tpdg::dataset::run::relabel(&Config::default(), &dir, 2, false).unwrap();
-    assert_eq!((r.draws_resolved, r.tf_changed, r.chunks_rewritten), (1, 1, 1));
+    assert_eq!(
+        (r.draws_resolved, r.tf_changed, r.chunks_rewritten),
+        (1, 1, 1)
+    );
     assert!((r.fuel_saved_kg - 40.0).abs() < 1e-9, "{}", r.fuel_saved_kg);
     let (_, relabelled) = load(&dir).unwrap();
     assert_same_samples(&relabelled, &fresh);

@@ -241,7 +241,11 @@ fn fixed_tf_where_the_relaxation_is_not_lossless_is_made_lossless() {
         panic!("relaxation should solve: {:?}", lo.relaxation)
     };
     assert!(!relaxed.guard.passed, "expected a lossy relaxation at 60 s");
-    assert!(relaxed.relaxation_gap > 1e-3, "gap {}", relaxed.relaxation_gap);
+    assert!(
+        relaxed.relaxation_gap > 1e-3,
+        "gap {}",
+        relaxed.relaxation_gap
+    );
     // ...the lossless rounds give a verified trajectory whose fuel is bounded below by the
     // relaxation's (it is a restriction of it) and, on this case, within 0.1 % of it.
     let FixedOutcome::Optimal(sol) = &lo.outcome else {
@@ -273,7 +277,11 @@ fn free_tf_search_finds_the_lossless_optimum_next_to_a_lossy_relaxation() {
     assert_lossless_and_checked(&solution);
     // The search without its lossless phase returned its best verified probe: 242.63 kg at
     // 78.86 s. The relaxation's best fuel (197.37 kg) bounds every trajectory from below.
-    assert!((solution.tf_s - 53.24).abs() < 0.5, "tf* = {}", solution.tf_s);
+    assert!(
+        (solution.tf_s - 53.24).abs() < 0.5,
+        "tf* = {}",
+        solution.tf_s
+    );
     assert!(fuel_bound_kg <= solution.fuel_kg + 1e-9);
     assert!(
         solution.fuel_kg <= fuel_bound_kg * 1.0001,

@@ -400,7 +400,10 @@ pub fn relabel(
         .map_err(|e| StoreError::Mismatch(format!("thread pool: {e}")))?;
     let mut report = RelabelReport::default();
     let mut work: Vec<(u64, Samples, Counts, Vec<u64>)> = Vec::new();
-    for id in chunk_ids(dir)?.into_iter().filter(|&j| manifest.shard.owns(j)) {
+    for id in chunk_ids(dir)?
+        .into_iter()
+        .filter(|&j| manifest.shard.owns(j))
+    {
         let (s, c) = store::read_npz(&chunk_path(dir, id))?;
         let start = id * manifest.chunk_size;
         let end = (start + manifest.chunk_size).min(manifest.count);

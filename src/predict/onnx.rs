@@ -119,6 +119,11 @@ pub struct FileSpec {
 struct Graph {
     single: Arc<TypedRunnableModel>,
     batch: Arc<TypedRunnableModel>,
+    /// Idle batch-1 run states, reused across calls. `TypedRunnableModel::run` opens a new
+    /// tract session per call, and every session allocates its matmul scratch space and
+    /// registers itself globally: about a third of a batch-1 inference (perf, `tpdg eval`).
+    /// A worker takes a state, runs, and puts it back; at most one per concurrent caller.
+    idle: std::sync::Mutex<Vec<TypedSimpleState>>,
 }
 
 impl Graph {
@@ -142,7 +147,11 @@ impl Graph {
             .into_optimized()
             .and_then(|m| m.into_runnable())
             .map_err(err)?;
-        Ok(Graph { single, batch })
+        Ok(Graph {
+            single,
+            batch,
+            idle: std::sync::Mutex::new(Vec::new()),
+        })
     }
 
     /// Runs theta rows [B, 9] and returns the output as rows of `width` values.
@@ -151,10 +160,28 @@ impl Graph {
         let input =
             tract_ndarray::Array2::from_shape_vec((b, 9), rows.iter().flatten().copied().collect())
                 .map_err(|e| ModelError::Inference(e.to_string()))?;
-        let plan = if b == 1 { &self.single } else { &self.batch };
-        let out = plan
-            .run(tvec!(Tensor::from(input).into()))
-            .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+        let inputs = tvec!(Tensor::from(input).into());
+        let out = if b == 1 {
+            let idle = self.idle.lock().ok().and_then(|mut v| v.pop());
+            let mut state = match idle {
+                Some(s) => s,
+                None => self
+                    .single
+                    .spawn()
+                    .map_err(|e| ModelError::Inference(format!("{e:#}")))?,
+            };
+            let out = state
+                .run(inputs)
+                .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+            if let Ok(mut v) = self.idle.lock() {
+                v.push(state);
+            }
+            out
+        } else {
+            self.batch
+                .run(inputs)
+                .map_err(|e| ModelError::Inference(format!("{e:#}")))?
+        };
         let view = out[0]
             .to_plain_array_view::<f32>()
             .map_err(|e| ModelError::Inference(format!("{e:#}")))?;

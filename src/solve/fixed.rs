@@ -105,13 +105,7 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
             break;
         }
         let dirs = lossless_directions(&current);
-        let socp = assemble_with(
-            problem,
-            tf,
-            None,
-            Formulation::for_keep(n, None),
-            &dirs,
-        );
+        let socp = assemble_with(problem, tf, None, Formulation::for_keep(n, None), &dirs);
         solves += 1;
         let FixedOutcome::Optimal(sol) =
             solve_socp(problem, &socp, &problem.config.solver, left, Instant::now())
@@ -168,7 +162,11 @@ fn lossless_directions(sol: &Solution) -> Vec<NodeDirection> {
         .zip(&tr.mass_kg)
         .map(|(t, m)| Vector3::from(*t) / *m)
         .collect();
-    let mean: Vector3<f64> = u.iter().filter(|v| v.norm() > 0.0).map(|v| v.normalize()).sum();
+    let mean: Vector3<f64> = u
+        .iter()
+        .filter(|v| v.norm() > 0.0)
+        .map(|v| v.normalize())
+        .sum();
     let fallback = if mean.norm() > 1e-9 {
         mean.normalize()
     } else {

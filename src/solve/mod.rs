@@ -187,7 +187,9 @@ impl SolveResponse {
     /// relaxation's fuel as `fuel_bound_kg` when lossless rounds were needed.
     pub fn from_fixed(lo: LosslessOutcome) -> Self {
         let bound = match (&lo.outcome, &lo.relaxation) {
-            (FixedOutcome::Optimal(s), FixedOutcome::Optimal(r)) if lo.solves > 1 && s.guard.passed => {
+            (FixedOutcome::Optimal(s), FixedOutcome::Optimal(r))
+                if lo.solves > 1 && s.guard.passed =>
+            {
                 Some(r.fuel_kg)
             }
             _ => None,
