@@ -377,3 +377,39 @@ fn fallback(
     r.pipeline = Some(report);
     r.finish(start)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keep_mask_dilates_but_never_keeps_the_last_nodes_state_constraints() {
+        let cat = Catalogue::new(50);
+        let mut tight = vec![false; cat.len()];
+        for f in [Family::Glideslope, Family::Velocity] {
+            tight[cat.index(f, 49)] = true;
+        }
+        tight[cat.index(Family::Glideslope, 20)] = true;
+        tight[cat.index(Family::ThrustUpper, 0)] = true;
+        let strategy = Strategy {
+            fingerprint: String::new(),
+            tight,
+            tf_s: 50.0,
+            probabilities: None,
+        };
+        let keep = keep_mask(&cat, &strategy, 1);
+        let kept = |f: Family, k: usize| keep[cat.index(f, k)];
+        // Implied by r_N = v_N = 0: dropped, and not dilated to node 48 either.
+        for f in [Family::Glideslope, Family::Velocity] {
+            assert!(!kept(f, 49) && !kept(f, 48), "{f:?}");
+        }
+        // Ordinary entries are kept with their neighbours.
+        assert!(kept(Family::Glideslope, 19) && kept(Family::Glideslope, 20));
+        assert!(kept(Family::Glideslope, 21) && !kept(Family::Glideslope, 22));
+        assert!(kept(Family::ThrustUpper, 0) && kept(Family::ThrustUpper, 1));
+        // Thrust-norm cones always.
+        assert!((0..49).all(|k| kept(Family::ThrustNorm, k)));
+        let n_kept = keep.iter().filter(|&&b| b).count();
+        assert_eq!(n_kept, 3 + 2 + 49);
+    }
+}
