@@ -153,7 +153,8 @@ pub struct LosslessOutcome {
 /// Every node, not only those where the relaxation lost: imposing the bound at the lossy nodes
 /// alone moves the loss to their neighbours on the same minimum-thrust arc (draw 30894 at
 /// tf = 60 s: 1, 23, 24, 30 lossy nodes in four rounds, never verified), while all nodes at
-/// once verify in the first round on every case tried, within 0.1 % of the relaxation's fuel.
+/// once verify within two rounds on every case tried (six final times of two such draws),
+/// within 0.1 % of the relaxation's fuel.
 fn lossless_directions(sol: &Solution) -> Vec<NodeDirection> {
     let tr = &sol.trajectory;
     let u: Vec<Vector3<f64>> = tr
