@@ -78,6 +78,32 @@ enum Labelled {
     Failed,
 }
 
+impl Labelled {
+    /// Appends a feasible label to `s` as draw `index` (other outcomes are not stored).
+    fn push_into(&self, s: &mut Samples, index: u64) {
+        let Labelled::Feasible {
+            theta,
+            bits,
+            tf,
+            fuel,
+            bound,
+            solves,
+            ms,
+        } = self
+        else {
+            return;
+        };
+        s.index.push(index);
+        s.theta.push(*theta);
+        s.strategy.extend(bits);
+        s.tf_s.push(*tf);
+        s.fuel_kg.push(*fuel);
+        s.fuel_bound_kg.push(*bound);
+        s.solves.push(*solves);
+        s.solve_time_ms.push(*ms);
+    }
+}
+
 fn label(config: &Config, sampler: &ThetaSampler, index: u64) -> Labelled {
     let theta = sampler.draw(index);
     let Ok(si) = theta.validate(&config.limits) else {
@@ -238,24 +264,9 @@ pub fn sample(
         };
         for (i, l) in (start..end).zip(results.into_iter().flatten()) {
             match l {
-                Labelled::Feasible {
-                    theta,
-                    bits,
-                    tf,
-                    fuel,
-                    bound,
-                    solves,
-                    ms,
-                } => {
+                Labelled::Feasible { .. } => {
+                    l.push_into(&mut s, i);
                     c.feasible += 1;
-                    s.index.push(i);
-                    s.theta.push(theta);
-                    s.strategy.extend(bits);
-                    s.tf_s.push(tf);
-                    s.fuel_kg.push(fuel);
-                    s.fuel_bound_kg.push(bound);
-                    s.solves.push(solves);
-                    s.solve_time_ms.push(ms);
                 }
                 Labelled::Infeasible => c.infeasible += 1,
                 Labelled::Failed => c.failed += 1,
@@ -449,18 +460,7 @@ pub fn relabel(
         for i in start..end {
             let old_row = row_of.get(&i).copied();
             match (fresh.get(&i), old_row) {
-                (
-                    Some(Labelled::Feasible {
-                        theta,
-                        bits,
-                        tf,
-                        fuel,
-                        bound,
-                        solves,
-                        ms,
-                    }),
-                    _,
-                ) => {
+                (Some(l @ Labelled::Feasible { tf, fuel, .. }), _) => {
                     match old_row {
                         Some(r) => {
                             let saved = old.fuel_kg[r] - fuel;
@@ -473,27 +473,13 @@ pub fn relabel(
                         None => report.failed_now_feasible += 1,
                     }
                     c.feasible += 1;
-                    s.index.push(i);
-                    s.theta.push(*theta);
-                    s.strategy.extend(bits);
-                    s.tf_s.push(*tf);
-                    s.fuel_kg.push(*fuel);
-                    s.fuel_bound_kg.push(*bound);
-                    s.solves.push(*solves);
-                    s.solve_time_ms.push(*ms);
+                    l.push_into(&mut s, i);
                 }
                 (Some(Labelled::Infeasible), _) => c.infeasible += 1,
                 (Some(Labelled::Failed), _) => c.failed += 1,
                 (None, Some(r)) => {
                     c.feasible += 1;
-                    s.index.push(i);
-                    s.theta.push(old.theta[r]);
-                    s.strategy.extend(old.strategy_row(r));
-                    s.tf_s.push(old.tf_s[r]);
-                    s.fuel_kg.push(old.fuel_kg[r]);
-                    s.fuel_bound_kg.push(old.fuel_bound_kg[r]);
-                    s.solves.push(old.solves[r]);
-                    s.solve_time_ms.push(old.solve_time_ms[r]);
+                    s.push_from(&old, r);
                 }
                 // Not stored and not re-solved: the chunk had no failed draw, so it was
                 // certified infeasible.

@@ -339,6 +339,18 @@ impl Samples {
         self.solve_time_ms.extend(&other.solve_time_ms);
     }
 
+    /// Appends sample `r` of `other`.
+    pub fn push_from(&mut self, other: &Samples, r: usize) {
+        self.index.push(other.index[r]);
+        self.theta.push(other.theta[r]);
+        self.strategy.extend(other.strategy_row(r));
+        self.tf_s.push(other.tf_s[r]);
+        self.fuel_kg.push(other.fuel_kg[r]);
+        self.fuel_bound_kg.push(other.fuel_bound_kg[r]);
+        self.solves.push(other.solves[r]);
+        self.solve_time_ms.push(other.solve_time_ms[r]);
+    }
+
     /// Strategy bits of sample `i`.
     pub fn strategy_row(&self, i: usize) -> &[u8] {
         &self.strategy[i * self.strategy_len..(i + 1) * self.strategy_len]

@@ -71,33 +71,31 @@ pub const LOSSLESS_MAX_ROUNDS: usize = 4;
 /// imposed along the relaxed thrust direction at every node
 /// ([`crate::problem::assemble::assemble_with`]), updating the directions from each new
 /// solution, for at most [`LOSSLESS_MAX_ROUNDS`] rounds and while fuel still improves by more
-/// than [`LOSSLESS_IMPROVEMENT`]. Returns the best verified round, or the relaxation's own outcome when no
-/// round verifies. Also returns the relaxation's outcome and the number of solves spent.
+/// than [`LOSSLESS_IMPROVEMENT`]. Returns the best verified round, or the relaxation's own
+/// outcome when no round verifies; also the relaxation's outcome and the solves spent.
 ///
 /// Why: the free-final-time search otherwise sees a tf whose relaxation is not lossless as
-/// unusable, and near such tf the best *verified* probe can be far from the fuel optimum (up
-/// to 24 % more fuel on draws of the paper's box). The restricted problems are convex and
-/// their solutions pass the same checker as any other answer.
+/// unusable, and near such tf the best *verified* probe can be far from the fuel optimum (23 %
+/// more fuel on draw 30894 of the training run). The restricted problems are convex and their
+/// solutions pass the same checker as any other answer.
 pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) -> LosslessOutcome {
     let start = Instant::now();
     let relaxation = solve_fixed_tf(problem, tf, time_limit_s);
     let mut solves = 1;
-    let FixedOutcome::Optimal(first) = &relaxation else {
-        return LosslessOutcome {
-            outcome: relaxation.clone(),
-            relaxation,
-            solves,
-        };
+    let mut current = match &relaxation {
+        FixedOutcome::Optimal(s) if !s.guard.passed && s.relaxation_gap > LOSSLESS_GAP_TOL => {
+            s.clone()
+        }
+        // Verified, infeasible or failed: nothing to make lossless.
+        _ => {
+            return LosslessOutcome {
+                outcome: relaxation.clone(),
+                relaxation,
+                solves,
+            };
+        }
     };
-    if first.guard.passed || first.relaxation_gap <= LOSSLESS_GAP_TOL {
-        return LosslessOutcome {
-            outcome: relaxation.clone(),
-            relaxation,
-            solves,
-        };
-    }
     let n = problem.n;
-    let mut current: Box<Solution> = first.clone();
     let mut best: Option<Box<Solution>> = None;
     for _ in 0..LOSSLESS_MAX_ROUNDS {
         let left = time_limit_s - start.elapsed().as_secs_f64();

@@ -173,12 +173,7 @@ impl Searcher<'_> {
                 (None, "failed")
             }
         };
-        self.probes.push(Probe {
-            tf_s: tf,
-            fuel_kg: fuel,
-            outcome: label,
-        });
-        fuel.unwrap_or(f64::INFINITY)
+        self.record(tf, fuel, label)
     }
 
     /// Phase 3's objective: fuel of the verified (lossless) trajectory at `tf`, +infinity when
@@ -206,10 +201,15 @@ impl Searcher<'_> {
                 (None, "failed")
             }
         };
+        self.record(tf, fuel, label)
+    }
+
+    /// Appends a probe and returns its objective value (+infinity without a fuel).
+    fn record(&mut self, tf: f64, fuel: Option<f64>, outcome: &'static str) -> f64 {
         self.probes.push(Probe {
             tf_s: tf,
             fuel_kg: fuel,
-            outcome: label,
+            outcome,
         });
         fuel.unwrap_or(f64::INFINITY)
     }
