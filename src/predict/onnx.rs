@@ -121,7 +121,8 @@ struct Graph {
     batch: Arc<TypedRunnableModel>,
     /// Idle batch-1 run states, reused across calls. `TypedRunnableModel::run` opens a new
     /// tract session per call, and every session allocates its matmul scratch space and
-    /// registers itself globally: about a third of a batch-1 inference (perf, `tpdg eval`).
+    /// registers itself globally; reusing states made both models 6 % faster at batch 1
+    /// (`taskset -c 0 cargo bench --bench inference`, 320 -> 298 us).
     /// A worker takes a state, runs, and puts it back; at most one per concurrent caller.
     idle: std::sync::Mutex<Vec<TypedSimpleState>>,
 }

@@ -622,16 +622,22 @@ pub fn assemble_with(
             soc_dims.push(4);
         }
     }
-    for (k, z0k) in z0.iter().enumerate().take(n - 1) {
+    // mu_min (1 - dz + dz^2/2) <= t  <=>  dz^2 <= 2 sigma with sigma = t / mu_min - 1 + dz
+    // <=>  ||(dz, sigma - 1/2)|| <= sigma + 1/2, where t is xi_k (ThrustLower) or d . u_k
+    // (the lossless rows); `t_cols` are t's columns scaled by -a_s / mu_min.
+    let thrust_lower =
+        |sink: &mut Sink, soc: &mut Rows, dims: &mut Vec<usize>, k: usize, t: &[(usize, f64)]| {
+            let c = a_s / (problem.rho_min * (-z0[k]).exp());
+            let mut lin: Vec<(usize, f64)> = t.iter().map(|&(col, w)| (col, -c * w)).collect();
+            lin.push((lay.dz(k), -z_s));
+            sink.push(soc, &lin, -0.5);
+            sink.push(soc, &[(lay.dz(k), -z_s)], 0.0);
+            sink.push(soc, &lin, -1.5);
+            dims.push(3);
+        };
+    for k in 0..n - 1 {
         if has(Family::ThrustLower, k) {
-            // mu_min (1 - dz + dz^2/2) <= xi  <=>  dz^2 <= 2 sigma with
-            // sigma = xi / mu_min - 1 + dz  <=>  ||(dz, sigma - 1/2)|| <= sigma + 1/2.
-            let c = a_s / (problem.rho_min * (-z0k).exp());
-            let lin = [(lay.xi(k), -c), (lay.dz(k), -z_s)];
-            sink.push(&mut soc, &lin, -0.5);
-            sink.push(&mut soc, &[(lay.dz(k), -z_s)], 0.0);
-            sink.push(&mut soc, &lin, -1.5);
-            soc_dims.push(3);
+            thrust_lower(&mut sink, &mut soc, &mut soc_dims, k, &[(lay.xi(k), 1.0)]);
         }
     }
     for k in 0..n - 1 {
@@ -645,18 +651,8 @@ pub fn assemble_with(
     }
     for &(k, d) in lossless {
         assert!(k < n - 1, "lossless node {k} out of range");
-        // As ThrustLower with xi_k replaced by d . u_k.
-        let c = a_s / (problem.rho_min * (-z0[k]).exp());
-        let lin = [
-            (lay.u(k, 0), -c * d.x),
-            (lay.u(k, 1), -c * d.y),
-            (lay.u(k, 2), -c * d.z),
-            (lay.dz(k), -z_s),
-        ];
-        sink.push(&mut soc, &lin, -0.5);
-        sink.push(&mut soc, &[(lay.dz(k), -z_s)], 0.0);
-        sink.push(&mut soc, &lin, -1.5);
-        soc_dims.push(3);
+        let t = [(lay.u(k, 0), d.x), (lay.u(k, 1), d.y), (lay.u(k, 2), d.z)];
+        thrust_lower(&mut sink, &mut soc, &mut soc_dims, k, &t);
     }
 
     let (m_eq, m_nn) = (eq.b.len(), nn.b.len());

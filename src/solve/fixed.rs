@@ -95,7 +95,6 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
             };
         }
     };
-    let n = problem.n;
     let mut best: Option<Box<Solution>> = None;
     for _ in 0..LOSSLESS_MAX_ROUNDS {
         let left = time_limit_s - start.elapsed().as_secs_f64();
@@ -103,7 +102,7 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
             break;
         }
         let dirs = lossless_directions(&current);
-        let socp = assemble_with(problem, tf, None, Formulation::for_keep(n, None), &dirs);
+        let socp = assemble_with(problem, tf, None, Formulation::Sparse, &dirs);
         solves += 1;
         let FixedOutcome::Optimal(sol) =
             solve_socp(problem, &socp, &problem.config.solver, left, Instant::now())

@@ -66,7 +66,7 @@ fn ms(since: Instant) -> f64 {
 /// r_{N-1} = 0, v_{N-1} = 0 are equalities of every reduced problem, so there the glideslope
 /// facets hold with equality and the speed bound trivially: always "tight", never binding.
 /// Keeping them (and dilating them to node N-2) cost four dense rows each in a condensed
-/// problem, a third of the reduced solve; the guard still checks them (slack exactly 0).
+/// problem, a quarter of the reduced solve; the guard still checks them (slack exactly 0).
 pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<bool> {
     let last = cat.nodes() - 1;
     let implied = [
