@@ -7,6 +7,8 @@ COPY proto ./proto
 COPY src ./src
 COPY benches ./benches
 COPY config ./config
+# The shipped models are compiled into the binary (and copied below for `models.dir`).
+COPY models ./models
 RUN cargo build --release --locked --bin tpdg
 
 FROM debian:bookworm-slim

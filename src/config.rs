@@ -171,11 +171,12 @@ pub struct ServerConfig {
     pub degraded_ok: bool,
 }
 
-/// Where the trained strategy models live.
+/// Which trained strategy models to load.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelsConfig {
-    /// Model directory (manifest.json, constraints.onnx, tf.onnx).
+    /// Model directory (manifest.json, constraints.onnx, tf.onnx); empty (the default) means
+    /// the shipped models compiled into the binary.
     pub dir: std::path::PathBuf,
 }
 

@@ -462,7 +462,7 @@ fn loadgen_over_grpc_overload_is_only_ok_and_resource_exhausted() {
         ))
         .unwrap();
     let ok = r.by_status.get("OK").copied().unwrap_or(0);
-    let refused = r.by_status.get("RESOURCEEXHAUSTED").copied().unwrap_or(0);
+    let refused = r.by_status.get("RESOURCE_EXHAUSTED").copied().unwrap_or(0);
     assert!(ok > 0 && refused > 0, "{:?}", r.by_status);
     assert_eq!(ok + refused, r.sent, "{:?}", r.by_status);
     assert_eq!(r.latency_refused_ms.count as u64, refused);

@@ -390,3 +390,41 @@ fn cli_default_mode_is_tpdg_with_the_shipped_models() {
     assert_eq!(v["pipeline"]["predictor"], "onnx");
     assert_eq!(v["guard"]["passed"], true);
 }
+
+/// The shipped models are compiled into the binary: `tpdg solve nominal.json` run from a fresh
+/// directory (no `models/` beside it) answers on the reduced path with them, and a configured
+/// model directory still overrides them (here one that does not exist: exit 2 naming it).
+#[test]
+fn cli_solve_from_any_directory_uses_the_embedded_models() {
+    let dir = std::env::temp_dir().join(format!("tpdg-anywhere-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let theta = dir.join("nominal.json");
+    std::fs::write(&theta, serde_json::to_string(&Theta::nominal()).unwrap()).unwrap();
+    let run = |envs: &[(&str, &str)]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+            .args(["solve", "nominal.json"])
+            .current_dir(&dir)
+            .env_remove("TPDG__MODELS__DIR")
+            .envs(envs.iter().copied())
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, out, err) = run(&[]);
+    assert_eq!(code, Some(0), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["status"], "optimal");
+    assert_eq!(v["path"], "reduced", "{out}");
+    assert_eq!(v["pipeline"]["predictor"], "onnx");
+    assert_eq!(v["guard"]["passed"], true);
+
+    let (code, _, err) = run(&[("TPDG__MODELS__DIR", "no-such-models")]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("no-such-models"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -408,3 +408,49 @@ fn current_mass_is_validated_and_used() {
         assert_eq!(v["error"]["field"], "m0_kg", "{v}");
     }
 }
+
+/// `/v1/model` says which models answer: the ones compiled into the binary by default, a
+/// configured directory when one is set (the same files here, so the same manifest).
+#[test]
+fn model_info_names_the_models_in_use() {
+    let s = TestServer::start(Config::default());
+    let (c, t) = get(&s.url("/v1/model"));
+    assert_eq!(c, 200);
+    let embedded: Value = serde_json::from_str(&t).unwrap();
+    assert_eq!(embedded["loaded"], true);
+    assert_eq!(embedded["predictor"], "onnx");
+    assert_eq!(embedded["source"], "embedded");
+    assert!(
+        embedded["manifest"]["layout_fingerprint"].is_string(),
+        "{t}"
+    );
+    drop(s);
+
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let mut cfg = Config::default();
+    cfg.models.dir = dir.clone();
+    let s = TestServer::start(cfg);
+    let (_, t) = get(&s.url("/v1/model"));
+    let from_dir: Value = serde_json::from_str(&t).unwrap();
+    assert_eq!(from_dir["source"], dir.display().to_string());
+    assert_eq!(from_dir["manifest"], embedded["manifest"]);
+}
+
+/// The service holds any `StrategyPredictor`: over the oracle, T-PDG requests are answered on
+/// the reduced path with the oracle's strategy, and `/v1/model` names it.
+#[test]
+fn the_service_serves_an_injected_predictor() {
+    use std::sync::Arc;
+    use tpdg::predict::OraclePredictor;
+    let state = AppState::with_predictor(Config::default(), Some(Arc::new(OraclePredictor)), None);
+    let s = TestServer::start_state(state);
+    let (c, v) = post_json(&s.url("/solve"), &json!({ "theta": nominal_json() }));
+    assert_eq!(c, 200);
+    assert_eq!(v["pipeline"]["predictor"], "oracle");
+    assert_eq!(v["path"], "reduced", "{v}");
+    assert_verified(&v);
+    let (_, t) = get(&s.url("/v1/model"));
+    let info: Value = serde_json::from_str(&t).unwrap();
+    assert_eq!(info["predictor"], "oracle");
+    assert_eq!(info["loaded"], true);
+}

@@ -1,18 +1,18 @@
 //! A small async client of the service, over HTTP/JSON or gRPC, shared by `tpdg sim` and
 //! `tpdg loadgen` (and by anyone embedding tpdg as a library).
 //!
-//! It speaks the documented wire formats only (`POST /solve` with a `SolveRequest` body, or
-//! `Guidance/Solve`), so what it sees is exactly what any other client sees. Answers come back
-//! in one transport-neutral shape ([`Answer`]).
+//! It speaks the documented wire formats only (`POST /solve` with a [`SolveRequest`]
+//! body, or `Guidance/Solve`), using the API's own types ([`crate::api`]), so what it sees is
+//! exactly what any other client sees. Answers come back in one transport-neutral shape
+//! ([`Answer`]).
 
 use std::time::Duration;
 
-use serde::Serialize;
-
-use crate::problem::Theta;
-use crate::server::Mode;
-use crate::server::grpc::FIELD_METADATA;
-use crate::server::grpc::proto::{self, guidance_client::GuidanceClient};
+use crate::api::SolveRequest;
+use crate::api::convert::{
+    FIELD_METADATA, code_name, http_status, mode_to_proto, proto_json, theta_to_proto,
+};
+use crate::api::proto::{self, guidance_client::GuidanceClient};
 
 /// Transport-level failure: no HTTP answer at all (connection refused, timeout, bad body).
 #[derive(Debug, thiserror::Error)]
@@ -48,20 +48,6 @@ pub struct Answer {
     pub code: String,
     /// Parsed body (`null` when the body was not JSON).
     pub body: serde_json::Value,
-}
-
-/// Body of `POST /solve`, as a client sends it.
-#[derive(Debug, Clone, Serialize)]
-pub struct SolveBody<'a> {
-    /// The landing problem.
-    pub theta: &'a Theta,
-    /// Algorithm.
-    pub mode: Mode,
-    /// Ask for the trajectory.
-    pub include_trajectory: bool,
-    /// Current mass, kg (re-planning), or the configured wet mass when absent.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub m0_kg: Option<f64>,
 }
 
 /// HTTP client of one service instance.
@@ -112,7 +98,7 @@ impl HttpClient {
     }
 
     /// `POST /solve` with `body`.
-    pub async fn solve(&self, body: &SolveBody<'_>) -> Result<Answer, ClientError> {
+    pub async fn solve(&self, body: &SolveRequest) -> Result<Answer, ClientError> {
         let url = format!("{}/solve", self.base);
         let transport = |e: reqwest::Error| ClientError::Transport {
             url: url.clone(),
@@ -175,20 +161,10 @@ impl GrpcClient {
     }
 
     /// `Guidance/Solve` with `body`, the gRPC deadline set to the client timeout.
-    pub async fn solve(&self, body: &SolveBody<'_>) -> Result<Answer, ClientError> {
-        let t = body.theta;
+    pub async fn solve(&self, body: &SolveRequest) -> Result<Answer, ClientError> {
         let mut req = tonic::Request::new(proto::SolveRequest {
-            theta: Some(proto::Theta {
-                engine_angle_deg: t.engine_angle_deg,
-                glideslope_deg: t.glideslope_deg,
-                pointing_deg: t.pointing_deg,
-                r0: t.r0.clone(),
-                v0: t.v0.clone(),
-            }),
-            mode: match body.mode {
-                Mode::Tpdg => proto::Mode::Tpdg,
-                Mode::Full => proto::Mode::Full,
-            } as i32,
+            theta: Some(theta_to_proto(&body.theta)),
+            mode: mode_to_proto(body.mode) as i32,
             include_trajectory: Some(body.include_trajectory),
             m0_kg: body.m0_kg,
         });
@@ -204,12 +180,7 @@ impl GrpcClient {
                 message: s.message().to_string(),
             }),
             Err(s) => {
-                let status = match s.code() {
-                    tonic::Code::InvalidArgument => 422,
-                    tonic::Code::ResourceExhausted => 503,
-                    tonic::Code::DeadlineExceeded => 504,
-                    _ => 500,
-                };
+                let status = http_status(s.code());
                 // The server's message starts with the API error code (`overloaded: ...`).
                 let api_code = s.message().split(':').next().unwrap_or("").to_string();
                 let field = s
@@ -219,7 +190,7 @@ impl GrpcClient {
                     .map(str::to_string);
                 Ok(Answer {
                     status,
-                    code: format!("{:?}", s.code()).to_uppercase(),
+                    code: code_name(s.code()).to_string(),
                     body: serde_json::json!({
                         "error": { "code": api_code, "message": s.message(), "field": field }
                     }),
@@ -227,47 +198,6 @@ impl GrpcClient {
             }
         }
     }
-}
-
-/// The JSON shape of the HTTP API for a protobuf answer (the fields a client reads:
-/// verdict, path, reason, final time, fuel, trajectory).
-fn proto_json(p: &proto::SolveResponse) -> serde_json::Value {
-    let status = match proto::Status::try_from(p.status) {
-        Ok(proto::Status::Optimal) => "optimal",
-        Ok(proto::Status::Infeasible) => "infeasible",
-        Ok(proto::Status::Failed) => "failed",
-        Ok(proto::Status::DeadlineExceeded) => "deadline_exceeded",
-        _ => "unspecified",
-    };
-    let path = match proto::Path::try_from(p.path) {
-        Ok(proto::Path::Reduced) => "reduced",
-        Ok(proto::Path::Repaired) => "repaired",
-        Ok(proto::Path::Fallback) => "fallback",
-        Ok(proto::Path::Full) => "full",
-        _ => "unspecified",
-    };
-    let mut v = serde_json::json!({
-        "status": status,
-        "path": path,
-        "reason": p.reason,
-        "solves": p.solves,
-    });
-    if status == "optimal" {
-        v["tf_s"] = p.tf_s.into();
-        v["fuel_kg"] = p.fuel_kg.into();
-        v["final_mass_kg"] = p.final_mass_kg.into();
-    }
-    if let Some(t) = &p.trajectory {
-        let xyz = |a: &[proto::Vec3]| a.iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>();
-        v["trajectory"] = serde_json::json!({
-            "t_s": t.t_s,
-            "r_m": xyz(&t.r_m),
-            "v_mps": xyz(&t.v_mps),
-            "mass_kg": t.mass_kg,
-            "thrust_n": xyz(&t.thrust_n),
-        });
-    }
-    v
 }
 
 /// Either transport, for the tools that offer both (`--grpc`).
@@ -289,7 +219,7 @@ impl Client {
     }
 
     /// Solves one problem.
-    pub async fn solve(&self, body: &SolveBody<'_>) -> Result<Answer, ClientError> {
+    pub async fn solve(&self, body: &SolveRequest) -> Result<Answer, ClientError> {
         match self {
             Client::Http(c) => c.solve(body).await,
             Client::Grpc(c) => c.solve(body).await,

@@ -22,19 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::sampler::ThetaSampler;
 use crate::problem::Theta;
-
-/// Column order and units of the `theta` array (the request's units).
-pub const THETA_COLUMNS: [&str; 9] = [
-    "engine_angle_deg",
-    "glideslope_deg",
-    "pointing_deg",
-    "r0_x_m",
-    "r0_y_m",
-    "r0_z_m",
-    "v0_x_mps",
-    "v0_y_mps",
-    "v0_z_mps",
-];
+pub use crate::problem::features::{THETA_COLUMNS, theta_row};
 
 /// Format tag of the manifest.
 pub const FORMAT: &str = "tpdg-dataset-v1";
@@ -367,21 +355,6 @@ impl Samples {
             v0: t[6..9].to_vec(),
         }
     }
-}
-
-/// theta as a row in [`THETA_COLUMNS`] order.
-pub fn theta_row(t: &Theta) -> [f64; 9] {
-    [
-        t.engine_angle_deg,
-        t.glideslope_deg,
-        t.pointing_deg,
-        t.r0[0],
-        t.r0[1],
-        t.r0[2],
-        t.v0[0],
-        t.v0[1],
-        t.v0[2],
-    ]
 }
 
 /// Writes samples and counts to an `.npz` file atomically.

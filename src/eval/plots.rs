@@ -10,7 +10,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{Case, EvalReport};
+use super::report::{Case, EvalReport};
 use crate::problem::Family;
 
 type PlotResult = Result<(), Box<dyn std::error::Error>>;

@@ -21,10 +21,10 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::client::{Client, ClientError, SolveBody};
+use crate::api::{Mode, SolveRequest};
+use crate::client::{Client, ClientError};
 use crate::dataset::ThetaSampler;
-use crate::eval::Summary;
-use crate::server::Mode;
+use crate::summary::Summary;
 
 /// Why a load run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -101,6 +101,9 @@ pub struct LoadReport {
     pub latency_ok_ms: Summary,
     /// Latency of the refused answers (HTTP 503, gRPC RESOURCE_EXHAUSTED).
     pub latency_refused_ms: Summary,
+    /// The service's own time for the 200 answers (`timings_ms.total` of each answer), ms:
+    /// the gap to `latency_ok_ms` is transport, queueing and encoding.
+    pub server_total_ms: Summary,
     /// Open loop: largest lag of a send behind its due time, ms (large = the generator itself
     /// could not keep up, and the run says more about this machine than the server).
     pub max_send_lag_ms: f64,
@@ -112,6 +115,8 @@ struct Sample {
     outcome: Option<String>,
     api_code: Option<String>,
     latency_ms: f64,
+    /// `timings_ms.total` of a 200 answer.
+    server_ms: Option<f64>,
 }
 
 fn is_loopback(host: &str) -> bool {
@@ -123,8 +128,8 @@ fn is_loopback(host: &str) -> bool {
 
 async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
     let theta = sampler.draw(i);
-    let body = SolveBody {
-        theta: &theta,
+    let body = SolveRequest {
+        theta,
         mode: s.mode,
         include_trajectory: s.include_trajectory,
         m0_kg: None,
@@ -145,6 +150,7 @@ async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) 
                 }),
                 api_code: text("/error/code"),
                 latency_ms: 0.0,
+                server_ms: b.pointer("/timings_ms/total").and_then(|v| v.as_f64()),
             }
         }
         Err(_) => Sample {
@@ -153,6 +159,7 @@ async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) 
             outcome: None,
             api_code: None,
             latency_ms: 0.0,
+            server_ms: None,
         },
     }
 }
@@ -270,7 +277,11 @@ pub async fn run(
     let mut by_outcome = BTreeMap::new();
     let mut error_codes = BTreeMap::new();
     let (mut all, mut ok, mut refused) = (Vec::new(), Vec::new(), Vec::new());
+    let mut server = Vec::new();
     for s in &samples {
+        if s.status == Some(200) {
+            server.extend(s.server_ms);
+        }
         *by_status.entry(s.code.clone()).or_insert(0u64) += 1;
         if let Some(o) = &s.outcome {
             *by_outcome.entry(o.clone()).or_insert(0u64) += 1;
@@ -300,6 +311,7 @@ pub async fn run(
         latency_ms: Summary::of(&all),
         latency_ok_ms: Summary::of(&ok),
         latency_refused_ms: Summary::of(&refused),
+        server_total_ms: Summary::of(&server),
         max_send_lag_ms: max_lag,
     })
 }
@@ -326,6 +338,7 @@ impl std::fmt::Display for LoadReport {
             ("all answers", &self.latency_ms),
             ("200", &self.latency_ok_ms),
             ("503", &self.latency_refused_ms),
+            ("200, server's timings_ms.total", &self.server_total_ms),
         ] {
             writeln!(
                 f,

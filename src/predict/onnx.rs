@@ -1,9 +1,9 @@
 //! The trained strategy models (ONNX, run with tract): the predictor the service ships with.
 //!
-//! A model directory holds `manifest.json` (written by `scripts/train.py`), `constraints.onnx`
+//! A model set ([`ModelSource`]: embedded in the binary, or a directory) holds `manifest.json` (written by `scripts/train.py`), `constraints.onnx`
 //! (theta [B, 9] -> per-entry tight probability [B, 8N-3]) and `tf.onnx` (theta [B, 9] ->
 //! tf* in seconds [B, 1]). theta is fed raw, in the dataset's column order and units
-//! (`dataset::store::THETA_COLUMNS`): the standardisation is inside the graphs.
+//! (`problem::features::THETA_COLUMNS`): the standardisation is inside the graphs.
 //!
 //! Loading refuses, with the reason, a manifest of another format, a model trained for another
 //! constraint layout (fingerprint), a file that is not a loadable ONNX graph, and a graph whose
@@ -11,21 +11,23 @@
 //! fixed to 1 (the online path) and once with a symbolic batch (batch prediction).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use serde::Deserialize;
 use tract_onnx::prelude::*;
 
-use super::{PredictError, Strategy, StrategyPredictor};
+use super::source::ModelSource;
 use crate::config::Config;
-use crate::dataset::store::{THETA_COLUMNS, theta_row};
+pub use crate::problem::features::theta_row_f32;
+use crate::problem::features::{THETA_COLUMNS, theta_row};
 use crate::problem::{Catalogue, Problem, Theta};
+use crate::solve::strategy::{PredictError, Strategy, StrategyPredictor};
 
 /// Format tag of a model manifest.
 pub const MODEL_FORMAT: &str = "tpdg-models-v1";
 
-/// Why a model directory could not be loaded.
+/// Why a model set could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     /// The manifest is missing, unreadable or malformed.
@@ -38,11 +40,11 @@ pub enum ModelError {
     },
     /// The models were trained for another constraint layout.
     #[error(
-        "models in {dir} were trained for constraint layout {model}, but this problem's catalogue is {expected} \
+        "models ({dir}) were trained for constraint layout {model}, but this problem's catalogue is {expected} \
          (different nodes or vehicle constants): retrain them for this configuration"
     )]
     Fingerprint {
-        /// Model directory.
+        /// Model source (directory or `embedded`).
         dir: String,
         /// Fingerprint in the manifest.
         model: String,
@@ -128,13 +130,18 @@ struct Graph {
 }
 
 impl Graph {
-    fn load(path: &Path) -> Result<Self, ModelError> {
+    fn load(source: &ModelSource, file: &str) -> Result<Self, ModelError> {
+        let path = source.location(file);
         let err = |e: TractError| ModelError::Onnx {
-            path: path.display().to_string(),
+            path: path.clone(),
             message: format!("{e:#}"),
         };
+        let bytes = source.read(file).map_err(|e| ModelError::Onnx {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         let typed = tract_onnx::onnx()
-            .model_for_path(path)
+            .model_for_read(&mut &bytes[..])
             .map_err(err)?
             .into_typed()
             .map_err(err)?;
@@ -210,7 +217,7 @@ pub struct Prediction {
 
 /// The trained predictor: both ONNX graphs and their manifest.
 pub struct OnnxPredictor {
-    dir: PathBuf,
+    source: ModelSource,
     manifest: ModelManifest,
     manifest_json: serde_json::Value,
     fingerprint: String,
@@ -221,7 +228,7 @@ pub struct OnnxPredictor {
 impl std::fmt::Debug for OnnxPredictor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("OnnxPredictor")
-            .field("dir", &self.dir)
+            .field("source", &self.source)
             .field("manifest", &self.manifest)
             .finish()
     }
@@ -230,14 +237,25 @@ impl std::fmt::Debug for OnnxPredictor {
 impl OnnxPredictor {
     /// Loads and checks the models in `dir` for the problem layout of `config`.
     pub fn load(dir: &Path, config: &Config) -> Result<Self, ModelError> {
-        let mpath = dir.join("manifest.json");
+        Self::from_source(&ModelSource::Dir(dir.to_path_buf()), config)
+    }
+
+    /// Loads and checks the models compiled into the binary (the shipped `models/`).
+    pub fn embedded(config: &Config) -> Result<Self, ModelError> {
+        Self::from_source(&ModelSource::Embedded, config)
+    }
+
+    /// Loads and checks the models of `source` for the problem layout of `config`.
+    pub fn from_source(source: &ModelSource, config: &Config) -> Result<Self, ModelError> {
         let bad = |message: String| ModelError::Manifest {
-            path: mpath.display().to_string(),
+            path: source.location("manifest.json"),
             message,
         };
-        let text = std::fs::read_to_string(&mpath).map_err(|e| bad(e.to_string()))?;
+        let bytes = source
+            .read("manifest.json")
+            .map_err(|e| bad(e.to_string()))?;
         let manifest_json: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+            serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
         let manifest: ModelManifest =
             serde_json::from_value(manifest_json.clone()).map_err(|e| bad(e.to_string()))?;
         if manifest.format != MODEL_FORMAT {
@@ -250,7 +268,7 @@ impl OnnxPredictor {
         let expected = Catalogue::new(n).fingerprint(config);
         if manifest.layout_fingerprint != expected {
             return Err(ModelError::Fingerprint {
-                dir: dir.display().to_string(),
+                dir: source.describe(),
                 model: manifest.layout_fingerprint.clone(),
                 expected,
             });
@@ -287,10 +305,10 @@ impl OnnxPredictor {
                 manifest.constraints.threshold
             )));
         }
-        let constraints = Graph::load(&dir.join(&manifest.constraints.file))?;
-        let tf = Graph::load(&dir.join(&manifest.tf.file))?;
+        let constraints = Graph::load(source, &manifest.constraints.file)?;
+        let tf = Graph::load(source, &manifest.tf.file)?;
         let p = OnnxPredictor {
-            dir: dir.to_path_buf(),
+            source: source.clone(),
             manifest,
             manifest_json,
             fingerprint: expected,
@@ -310,6 +328,11 @@ impl OnnxPredictor {
             }
         }
         Ok(p)
+    }
+
+    /// Where the models were loaded from (`/v1/model` reports it).
+    pub fn source(&self) -> &ModelSource {
+        &self.source
     }
 
     /// The manifest as written by the training script (served by `/v1/model`).
@@ -377,11 +400,6 @@ impl OnnxPredictor {
     }
 }
 
-/// theta as an f32 model input row.
-pub fn theta_row_f32(t: &Theta) -> [f32; 9] {
-    theta_row(t).map(|x| x as f32)
-}
-
 impl StrategyPredictor for OnnxPredictor {
     fn name(&self) -> &str {
         "onnx"
@@ -395,5 +413,12 @@ impl StrategyPredictor for OnnxPredictor {
             .predict_rows(&[row])
             .map_err(|e| PredictError::Failed(e.to_string()))?;
         Ok(p.pop().map(|p| self.strategy(p)))
+    }
+
+    fn info(&self) -> serde_json::Map<String, serde_json::Value> {
+        let mut m = serde_json::Map::new();
+        m.insert("source".into(), self.source.describe().into());
+        m.insert("manifest".into(), self.manifest_json.clone());
+        m
     }
 }

@@ -6,26 +6,8 @@
 use axum::Json;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::Serialize;
-use utoipa::ToSchema;
 
-/// Error body.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct ErrorBody {
-    /// The error.
-    pub error: ErrorDetail,
-}
-
-/// Error details.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct ErrorDetail {
-    /// Machine-readable code, e.g. `invalid_theta`, `malformed_json`, `overloaded`.
-    pub code: &'static str,
-    /// Human-readable message with the rule that was broken.
-    pub message: String,
-    /// The request field at fault, when there is one (e.g. `theta.r0`).
-    pub field: Option<String>,
-}
+pub use crate::api::{ErrorBody, ErrorDetail};
 
 /// An API error: HTTP status plus the body.
 #[derive(Debug, Clone)]
@@ -70,9 +52,16 @@ impl ApiError {
     }
 }
 
+/// Marks an error response with its code, so the HTTP layer counts every error answer in one
+/// place (`tpdg_http_errors_total{code}`), whichever handler or extractor produced it.
+#[derive(Debug, Clone, Copy)]
+pub struct ErrorCode(pub &'static str);
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
+        let code = ErrorCode(self.detail.code);
         let mut r = (self.status, Json(ErrorBody { error: self.detail })).into_response();
+        r.extensions_mut().insert(code);
         if let Some(s) = self.retry_after_s {
             r.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));

@@ -20,10 +20,10 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::client::{Client, ClientError, SolveBody};
+use crate::api::{Mode, SolveRequest};
+use crate::client::{Client, ClientError};
 use crate::config::Config;
 use crate::problem::{Problem, Theta};
-use crate::server::Mode;
 
 /// Why a simulation could not run.
 #[derive(Debug, thiserror::Error)]
@@ -316,8 +316,8 @@ pub async fn fly(
         let client = client.clone();
         let mode = settings.mode;
         async move {
-            let body = SolveBody {
-                theta: &theta,
+            let body = SolveRequest {
+                theta,
                 mode,
                 include_trajectory: true,
                 m0_kg: m0,

@@ -11,7 +11,7 @@
 use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use super::solution::Trajectory;
+use super::trajectory::Trajectory;
 use crate::config::CheckerConfig;
 use crate::problem::{Discretisation, Problem};
 

@@ -1,229 +1,25 @@
 //! Solving the landing problem: one fixed-final-time SOCP ([`fixed`]), the free-final-time
 //! search ([`search`]), the T-PDG online pipeline ([`pipeline`]), the full-problem checker
-//! ([`check`]) and tightness extraction ([`tightness`]), plus the JSON response they share.
+//! ([`check`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
+//! ([`strategy`]), plus the JSON response they share ([`response`]).
 
 pub mod check;
 pub mod fixed;
 pub mod pipeline;
+pub mod response;
 pub mod search;
 pub mod solution;
+pub mod strategy;
 pub mod tightness;
+pub mod trajectory;
 
 pub use check::{CheckReport, MaxViolation, check};
 pub use fixed::{
     FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
 };
-pub use pipeline::{PipelineReport, keep_mask, solve_tpdg};
+pub use pipeline::{keep_mask, solve_tpdg};
+pub use response::{Path, PipelineReport, SolveResponse, Status, Timings, solve_full};
 pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
-pub use solution::{Solution, SolverStatus, StrategyReport, Trajectory};
-
-use serde::Serialize;
-
-/// Top-level verdict of a request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Status {
-    /// A verified optimal trajectory is attached.
-    Optimal,
-    /// The problem has no feasible trajectory (certified); `reason` says why.
-    Infeasible,
-    /// The solver could not decide; `reason` says why. No trajectory is attached.
-    Failed,
-    /// The caller's deadline passed before a verified answer was ready. No trajectory.
-    DeadlineExceeded,
-}
-
-impl Status {
-    /// The JSON name (`optimal`, `infeasible`, ...), for metric labels and reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Status::Optimal => "optimal",
-            Status::Infeasible => "infeasible",
-            Status::Failed => "failed",
-            Status::DeadlineExceeded => "deadline_exceeded",
-        }
-    }
-}
-
-/// Which algorithm produced the answer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Path {
-    /// T-PDG: the first reduced solve at the predicted tf passed the guard.
-    Reduced,
-    /// T-PDG: passed after repair rounds or at a tf from the schedule.
-    Repaired,
-    /// T-PDG: the reduced solves did not pass, or the prediction was unusable (e.g. theta
-    /// outside the models' training domain); the full search answered (`reason` says why).
-    Fallback,
-    /// The full LCvx search (or one full fixed-tf solve) was asked for directly.
-    Full,
-}
-
-impl Path {
-    /// The JSON name (`reduced`, `repaired`, `fallback`, `full`), for labels and reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Path::Reduced => "reduced",
-            Path::Repaired => "repaired",
-            Path::Fallback => "fallback",
-            Path::Full => "full",
-        }
-    }
-}
-
-/// Phase timings, ms. Phases that did not run are 0.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, utoipa::ToSchema)]
-pub struct Timings {
-    /// Strategy prediction.
-    pub predict: f64,
-    /// First reduced solve at each tried tf (assembly + Clarabel + extraction).
-    pub reduced_solve: f64,
-    /// Guard: dropped-constraint slacks and the full-problem checker.
-    pub guard: f64,
-    /// Repair rounds (re-solves with violated constraints added).
-    pub repair: f64,
-    /// Optional tf refinement.
-    pub refine: f64,
-    /// The full search (fallback or `full` mode).
-    pub fallback: f64,
-    /// Wall time of the whole request.
-    pub total: f64,
-}
-
-/// What `tpdg solve` prints: the verdict, how it was reached, and the solution fields.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct SolveResponse {
-    /// Verdict.
-    pub status: Status,
-    /// Which algorithm produced it.
-    pub path: Path,
-    /// Why the problem is infeasible or the solve failed, or a note on the path taken.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<String>,
-    /// Number of fixed-tf SOCP solves spent (reduced and full).
-    pub solves: usize,
-    /// Lower bound on the fuel of any trajectory (the relaxation's optimum over the searched
-    /// final times), kg; equals `fuel_kg` when the relaxation is lossless there. Full search, and
-    /// fixed-tf solves that needed lossless rounds, only.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub fuel_bound_kg: Option<f64>,
-    /// The solution (only when `status` is `optimal`).
-    #[serde(flatten, skip_serializing_if = "Option::is_none")]
-    pub solution: Option<Box<Solution>>,
-    /// T-PDG pipeline details (T-PDG mode only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub pipeline: Option<PipelineReport>,
-    /// Timings.
-    pub timings_ms: Timings,
-}
-
-impl SolveResponse {
-    /// Turns an accepted solution into a response, refusing it when the full-problem checker
-    /// did not pass: the service never returns an unverified trajectory.
-    pub fn from_solution(sol: Box<Solution>, path: Path, solves: usize) -> Self {
-        if sol.guard.passed {
-            SolveResponse {
-                status: Status::Optimal,
-                path,
-                reason: None,
-                solves,
-                fuel_bound_kg: None,
-                solution: Some(sol),
-                pipeline: None,
-                timings_ms: Timings::default(),
-            }
-        } else {
-            let reason = format!(
-                "solution at tf = {:.3} s failed the full-problem check: {}",
-                sol.tf_s,
-                sol.guard.failed.join(", ")
-            );
-            Self::without_solution(Status::Failed, path, reason, solves)
-        }
-    }
-
-    /// A response with no trajectory.
-    pub fn without_solution(status: Status, path: Path, reason: String, solves: usize) -> Self {
-        SolveResponse {
-            status,
-            path,
-            reason: Some(reason),
-            solves,
-            fuel_bound_kg: None,
-            solution: None,
-            pipeline: None,
-            timings_ms: Timings::default(),
-        }
-    }
-
-    /// Response of a free-final-time search taken on `path`.
-    pub fn from_search(res: SearchResult, path: Path) -> Self {
-        match res.outcome {
-            SearchOutcome::Optimal {
-                solution,
-                fuel_bound_kg,
-                ..
-            } => {
-                let mut r = Self::from_solution(solution, path, res.solves);
-                if r.status == Status::Optimal {
-                    r.fuel_bound_kg = Some(fuel_bound_kg);
-                }
-                r
-            }
-            SearchOutcome::Infeasible { reason } => {
-                Self::without_solution(Status::Infeasible, path, reason, res.solves)
-            }
-            SearchOutcome::Deadline { reason } => {
-                Self::without_solution(Status::DeadlineExceeded, path, reason, res.solves)
-            }
-            SearchOutcome::Failed { reason } => {
-                Self::without_solution(Status::Failed, path, reason, res.solves)
-            }
-        }
-    }
-
-    /// Response of one full fixed-tf solve ([`solve_fixed_tf_lossless`]): its solution, with the
-    /// relaxation's fuel as `fuel_bound_kg` when lossless rounds were needed.
-    pub fn from_fixed(lo: LosslessOutcome) -> Self {
-        let bound = match (&lo.outcome, &lo.relaxation) {
-            (FixedOutcome::Optimal(s), FixedOutcome::Optimal(r))
-                if lo.solves > 1 && s.guard.passed =>
-            {
-                Some(r.fuel_kg)
-            }
-            _ => None,
-        };
-        let solves = lo.solves;
-        let mut r = match lo.outcome {
-            FixedOutcome::Optimal(sol) => Self::from_solution(sol, Path::Full, solves),
-            FixedOutcome::Infeasible { reason, iterations } => Self::without_solution(
-                Status::Infeasible,
-                Path::Full,
-                reason,
-                usize::from(iterations > 0),
-            ),
-            FixedOutcome::Failed { reason } => {
-                Self::without_solution(Status::Failed, Path::Full, reason, solves)
-            }
-        };
-        if r.status == Status::Optimal {
-            r.fuel_bound_kg = bound;
-        }
-        r
-    }
-
-    /// Sets the total wall time from `start` and returns self.
-    pub fn finish(mut self, start: std::time::Instant) -> Self {
-        self.timings_ms.total = start.elapsed().as_secs_f64() * 1e3;
-        self
-    }
-}
-
-/// The full free-final-time search as a response (`full` mode).
-pub fn solve_full(problem: &crate::Problem, deadline: Option<std::time::Instant>) -> SolveResponse {
-    let start = std::time::Instant::now();
-    let mut r = SolveResponse::from_search(solve_free_tf(problem, deadline), Path::Full);
-    r.timings_ms.fallback = start.elapsed().as_secs_f64() * 1e3;
-    r.finish(start)
-}
+pub use solution::{Solution, SolverStatus, StrategyReport};
+pub use strategy::{FixedPredictor, NoPredictor, PredictError, Strategy, StrategyPredictor};
+pub use trajectory::Trajectory;

@@ -25,31 +25,13 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
-
 use super::fixed::{FixedOutcome, solve_fixed_tf_kept};
+use super::response::{Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
-use super::{Path, SolveResponse, Timings};
-use crate::predict::{PredictError, Strategy, StrategyPredictor};
-use crate::problem::assemble::{ProblemSize, problem_size};
+use super::strategy::{PredictError, Strategy, StrategyPredictor};
+use crate::problem::assemble::problem_size;
 use crate::problem::{Catalogue, Family, Problem};
-
-/// What the pipeline did, for the response.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct PipelineReport {
-    /// Predictor name.
-    pub predictor: String,
-    /// Repair rounds spent (over all tried final times).
-    pub repair_rounds: usize,
-    /// Final times tried with reduced solves (1 when the predicted tf worked).
-    pub tf_attempts: usize,
-    /// Size of the last reduced problem solved.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reduced_size: Option<ProblemSize>,
-    /// Size of the full fixed-tf problem.
-    pub full_size: ProblemSize,
-}
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3

@@ -1,24 +1,10 @@
-//! Result types of a fixed-final-time solve, shared by the full search and (later) the
-//! reduced T-PDG pipeline. Field names carry their units because they are the JSON API.
+//! Result types of a fixed-final-time solve, shared by the full search and the reduced T-PDG
+//! pipeline. Field names carry their units because they are the JSON API.
 
 use serde::{Deserialize, Serialize};
 
 use super::check::CheckReport;
-
-/// A trajectory at the N nodes, physical units.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct Trajectory {
-    /// Node times, s (N).
-    pub t_s: Vec<f64>,
-    /// Positions in the landing frame, m (N x 3).
-    pub r_m: Vec<[f64; 3]>,
-    /// Velocities, m/s (N x 3).
-    pub v_mps: Vec<[f64; 3]>,
-    /// Masses, kg (N).
-    pub mass_kg: Vec<f64>,
-    /// Thrust vectors on each interval, `thrust_n[k] = mass_kg[k] * u_k`, N (N-1 x 3).
-    pub thrust_n: Vec<[f64; 3]>,
-}
+pub use super::trajectory::Trajectory;
 
 /// Clarabel's verdict on an accepted solution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]

@@ -30,8 +30,16 @@ impl TestServer {
         Self::launch(cfg, true)
     }
 
+    /// Starts HTTP over a state built by the test (e.g. with another predictor).
+    pub fn start_state(state: Arc<AppState>) -> Self {
+        Self::launch_state(state, false)
+    }
+
     fn launch(cfg: Config, with_grpc: bool) -> Self {
-        let state = AppState::new(cfg).expect("server state");
+        Self::launch_state(AppState::new(cfg).expect("server state"), with_grpc)
+    }
+
+    fn launch_state(state: Arc<AppState>, with_grpc: bool) -> Self {
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
         let (atx, arx) = std::sync::mpsc::channel();
         let st = state.clone();

@@ -22,107 +22,20 @@
 //! are rebuilt from u by the same recursion after the solve, so the trajectory satisfies the
 //! discrete dynamics to rounding and the guard checks it against the full problem as always.
 
+mod condense;
+mod layout;
+mod rows;
+
+pub use condense::StateRecursion;
+pub use layout::{CONDENSE_MAX_STATE_ENTRIES, Formulation, VarLayout};
+
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
 use nalgebra::Vector3;
 
-use super::{Catalogue, Discretisation, Family, Problem};
-
-/// Where each physical quantity lives in the scaled decision vector, and its scale.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VarLayout {
-    /// Nodes N.
-    pub n: usize,
-    /// Position scale, m.
-    pub r_s: f64,
-    /// Velocity scale, m/s.
-    pub v_s: f64,
-    /// Log-mass deviation scale (dimensionless).
-    pub z_s: f64,
-    /// Acceleration scale (for u and xi), m/s^2.
-    pub a_s: f64,
-}
-
-impl VarLayout {
-    /// Column of position component `i` at node `k`.
-    pub fn r(&self, k: usize, i: usize) -> usize {
-        7 * k + i
-    }
-    /// Column of velocity component `i` at node `k`.
-    pub fn v(&self, k: usize, i: usize) -> usize {
-        7 * k + 3 + i
-    }
-    /// Column of the log-mass deviation dz_k = z_k - z0_k.
-    pub fn dz(&self, k: usize) -> usize {
-        7 * k + 6
-    }
-    /// Column of acceleration component `i` on interval `k`.
-    pub fn u(&self, k: usize, i: usize) -> usize {
-        7 * self.n + 4 * k + i
-    }
-    /// Column of the slack xi_k on interval `k`.
-    pub fn xi(&self, k: usize) -> usize {
-        7 * self.n + 4 * k + 3
-    }
-    /// Number of decision variables, 7N + 4(N - 1).
-    pub fn len(&self) -> usize {
-        7 * self.n + 4 * (self.n - 1)
-    }
-    /// Never empty (N >= 3).
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-}
-
-/// How the states enter the SOCP (see the module documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Formulation {
-    /// Positions and velocities are variables, tied by sparse dynamics rows.
-    Sparse,
-    /// Positions and velocities are eliminated through the dynamics.
-    Condensed,
-}
-
-/// Most kept state-constraint entries (glideslope, velocity) for which a reduced problem is
-/// condensed: each is a dense row block in u after elimination, so a repair that re-adds many
-/// of them is better served by the sparse form (the full problem has 2 N of them).
-/// `cargo run --release --example reduced_profile` measures both forms.
-pub const CONDENSE_MAX_STATE_ENTRIES: usize = 8;
-
-impl Formulation {
-    /// The formulation [`assemble`] uses for `keep`: sparse for the full problem, condensed for
-    /// a reduced problem with at most [`CONDENSE_MAX_STATE_ENTRIES`] state constraints.
-    pub fn for_keep(n: usize, keep: Option<&[bool]>) -> Self {
-        let Some(keep) = keep else {
-            return Formulation::Sparse;
-        };
-        let state_entries = Catalogue::new(n)
-            .entries()
-            .zip(keep)
-            .filter(|(e, k)| **k && matches!(e.family, Family::Glideslope | Family::Velocity))
-            .count();
-        if state_entries <= CONDENSE_MAX_STATE_ENTRIES {
-            Formulation::Condensed
-        } else {
-            Formulation::Sparse
-        }
-    }
-}
-
-/// The scaled discrete dynamics x~_{k+1} = A~ x~_k + B~ u~_k + p~ of (r, v), kept by a
-/// condensed problem to rebuild the eliminated states from the solved u.
-#[derive(Debug, Clone)]
-pub struct StateRecursion {
-    /// Scaled transition A~.
-    pub a: nalgebra::Matrix6<f64>,
-    /// Scaled input matrix B~.
-    pub b: nalgebra::Matrix6x3<f64>,
-    /// Scaled constant term p~.
-    pub p: nalgebra::Vector6<f64>,
-    /// Scaled initial state x~_0.
-    pub x0: nalgebra::Vector6<f64>,
-}
+use self::condense::{Condenser, Sink, condensed_col};
+use self::rows::{Rows, csc_from_row_ordered};
+use crate::problem::{Catalogue, Discretisation, Family, Problem};
 
 /// An assembled fixed-final-time SOCP, ready for Clarabel.
 #[derive(Debug, Clone)]
@@ -243,109 +156,6 @@ pub fn equality_rows(n: usize, formulation: Formulation) -> usize {
     }
 }
 
-/// Column of a non-state variable of the full layout in the condensed decision vector:
-/// dz_0..dz_{N-1}, then (u_k, xi_k) per interval.
-fn condensed_col(n: usize, full: usize) -> usize {
-    if full < 7 * n {
-        debug_assert_eq!(full % 7, 6, "states have no condensed column");
-        full / 7
-    } else {
-        n + (full - 7 * n)
-    }
-}
-
-/// Rewrites rows of the full layout into the condensed one: every state column becomes its
-/// affine expression in the earlier u (the constant moves to the right-hand side).
-struct Condenser {
-    n: usize,
-    /// phi[m] = A~^m B~: the effect of u~_j on x~_{j+1+m}.
-    phi: Vec<nalgebra::Matrix6x3<f64>>,
-    /// c[k]: x~_k when every u is zero.
-    c: Vec<nalgebra::Vector6<f64>>,
-    /// Dense scratch row over the condensed columns, and the columns it touches.
-    scratch: Vec<f64>,
-    marked: Vec<bool>,
-    touched: Vec<usize>,
-}
-
-impl Condenser {
-    fn new(n: usize, rec: &StateRecursion) -> Self {
-        let mut phi = Vec::with_capacity(n - 1);
-        let mut m = rec.b;
-        for _ in 0..n - 1 {
-            phi.push(m);
-            m = rec.a * m;
-        }
-        let mut c = Vec::with_capacity(n);
-        let mut s = rec.x0;
-        for _ in 0..n {
-            c.push(s);
-            s = rec.a * s + rec.p;
-        }
-        let ncols = n + 4 * (n - 1);
-        Condenser {
-            n,
-            phi,
-            c,
-            scratch: vec![0.0; ncols],
-            marked: vec![false; ncols],
-            touched: Vec::new(),
-        }
-    }
-
-    fn add(&mut self, col: usize, val: f64) {
-        if !self.marked[col] {
-            self.marked[col] = true;
-            self.touched.push(col);
-        }
-        self.scratch[col] += val;
-    }
-
-    /// Pushes the rewritten row onto `rows`.
-    fn push(&mut self, rows: &mut Rows, entries: &[(usize, f64)], rhs: f64) {
-        let n = self.n;
-        let mut rhs = rhs;
-        for &(col, val) in entries {
-            if col < 7 * n && col % 7 < 6 {
-                let (k, i) = (col / 7, col % 7);
-                rhs -= val * self.c[k][i];
-                for j in 0..k {
-                    let g = self.phi[k - 1 - j];
-                    for l in 0..3 {
-                        self.add(n + 4 * j + l, val * g[(i, l)]);
-                    }
-                }
-            } else {
-                self.add(condensed_col(n, col), val);
-            }
-        }
-        self.touched.sort_unstable();
-        let row: Vec<(usize, f64)> = self
-            .touched
-            .drain(..)
-            .map(|c| {
-                self.marked[c] = false;
-                (c, std::mem::take(&mut self.scratch[c]))
-            })
-            .collect();
-        rows.push(&row, rhs);
-    }
-}
-
-/// Row sink of one assembly: straight into the full layout, or through the condenser.
-struct Sink<'a> {
-    condenser: Option<&'a mut Condenser>,
-}
-
-impl Sink<'_> {
-    fn push(&mut self, rows: &mut Rows, entries: &[(usize, f64)], rhs: f64) {
-        match self.condenser.as_deref_mut() {
-            Some(c) => c.push(rows, entries, rhs),
-            None => rows.push(entries, rhs),
-        }
-    }
-}
-
 /// Rows and cones one catalogue entry of `family` adds (a nonnegative row counts as a cone).
 pub fn rows_and_cones(family: Family) -> (usize, usize) {
     match family {
@@ -357,70 +167,6 @@ pub fn rows_and_cones(family: Family) -> (usize, usize) {
         | Family::MassUpper
         | Family::Pointing
         | Family::DryMass => (1, 1),
-    }
-}
-
-/// CSC from triplets, O(nnz) when their rows never decrease and no (row, column) repeats (how
-/// [`assemble_with`] writes them): a stable counting sort by column. Otherwise (checked, two
-/// passes) it falls back to `CscMatrix::new_from_triplets`, which sorts the triplets: 3 % of a
-/// T-PDG answer in a profile of `tpdg eval`.
-fn csc_from_row_ordered(
-    m: usize,
-    n: usize,
-    ii: Vec<usize>,
-    jj: Vec<usize>,
-    vv: Vec<f64>,
-) -> CscMatrix<f64> {
-    let fallback = |ii, jj, vv| CscMatrix::new_from_triplets(m, n, ii, jj, vv);
-    if !ii.windows(2).all(|w| w[0] <= w[1]) {
-        return fallback(ii, jj, vv);
-    }
-    let mut colptr = vec![0usize; n + 1];
-    for &j in &jj {
-        colptr[j + 1] += 1;
-    }
-    for j in 0..n {
-        colptr[j + 1] += colptr[j];
-    }
-    let mut next = colptr.clone();
-    let (mut rowval, mut nzval) = (vec![0usize; ii.len()], vec![0.0; ii.len()]);
-    for ((&i, &j), &v) in ii.iter().zip(&jj).zip(&vv) {
-        let at = next[j];
-        rowval[at] = i;
-        nzval[at] = v;
-        next[j] += 1;
-    }
-    let unique = (0..n).all(|j| {
-        rowval[colptr[j]..colptr[j + 1]]
-            .windows(2)
-            .all(|w| w[0] < w[1])
-    });
-    if !unique {
-        return fallback(ii, jj, vv);
-    }
-    CscMatrix::new(m, n, colptr, rowval, nzval)
-}
-
-/// Triplet rows of one cone group.
-#[derive(Default)]
-struct Rows {
-    i: Vec<usize>,
-    j: Vec<usize>,
-    v: Vec<f64>,
-    b: Vec<f64>,
-}
-
-impl Rows {
-    fn push(&mut self, entries: &[(usize, f64)], rhs: f64) {
-        let row = self.b.len();
-        for &(col, val) in entries {
-            if val != 0.0 {
-                self.i.push(row);
-                self.j.push(col);
-                self.v.push(val);
-            }
-        }
-        self.b.push(rhs);
     }
 }
 
@@ -474,7 +220,6 @@ pub fn assemble_with(
         }
         None => vec![true; cat.len()],
     };
-    let has = |f: Family, k: usize| kept[cat.index(f, k)];
 
     let dt = tf / (n - 1) as f64;
     let disc = Discretisation::new(problem, dt);
@@ -560,71 +305,16 @@ pub fn assemble_with(
         (problem.m_wet.ln() - z0[0]) / z_s,
     );
 
-    // Nonnegative cone: A x <= b.
+    // Inequalities: every kept catalogue entry writes its rows through one exhaustive
+    // `match`, so a family added to the catalogue does not compile until it is assembled.
+    // Linear rows go to the nonnegative cone (A x <= b), the rest to second-order cones
+    // (s = b - A x in SOC); both keep the catalogue's order.
     let mut nn = Rows::default();
-    for k in 0..n {
-        if has(Family::Glideslope, k) {
-            for h in &problem.glideslope_facets {
-                sink.push(
-                    &mut nn,
-                    &[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)],
-                    0.0,
-                );
-            }
-        }
-    }
-    for (k, z0k) in z0.iter().enumerate().take(n - 1) {
-        if has(Family::ThrustUpper, k) {
-            let mu_max = problem.rho_max * (-z0k).exp();
-            sink.push(&mut nn, &[(lay.xi(k), a_s / mu_max), (lay.dz(k), z_s)], 1.0);
-        }
-    }
-    for k in 0..n {
-        if has(Family::MassLower, k) {
-            sink.push(&mut nn, &[(lay.dz(k), -1.0)], 0.0);
-        }
-    }
-    for (k, &t) in times.iter().enumerate() {
-        if has(Family::MassUpper, k) {
-            sink.push(
-                &mut nn,
-                &[(lay.dz(k), 1.0)],
-                (problem.z_upper(t) - z0[k]) / z_s,
-            );
-        }
-    }
-    for k in 0..n - 1 {
-        if has(Family::Pointing, k) {
-            sink.push(
-                &mut nn,
-                &[(lay.xi(k), problem.cos_pointing), (lay.u(k, 2), -1.0)],
-                0.0,
-            );
-        }
-    }
-    if has(Family::DryMass, n - 1) {
-        sink.push(
-            &mut nn,
-            &[(lay.dz(n - 1), -1.0)],
-            (z0[n - 1] - problem.m_dry.ln()) / z_s,
-        );
-    }
-
-    // Second-order cones: s = b - A x in SOC.
     let mut soc = Rows::default();
     let mut soc_dims: Vec<usize> = Vec::new();
-    for k in 0..n {
-        if has(Family::Velocity, k) {
-            sink.push(&mut soc, &[], problem.v_max / v_s);
-            for i in 0..3 {
-                sink.push(&mut soc, &[(lay.v(k, i), -1.0)], 0.0);
-            }
-            soc_dims.push(4);
-        }
-    }
     // mu_min (1 - dz + dz^2/2) <= t  <=>  dz^2 <= 2 sigma with sigma = t / mu_min - 1 + dz
     // <=>  ||(dz, sigma - 1/2)|| <= sigma + 1/2, where t is xi_k (ThrustLower) or d . u_k
-    // (the lossless rows); `t_cols` are t's columns scaled by -a_s / mu_min.
+    // (the lossless rows); `t` lists t's columns and weights.
     let thrust_lower =
         |sink: &mut Sink, soc: &mut Rows, dims: &mut Vec<usize>, k: usize, t: &[(usize, f64)]| {
             let c = a_s / (problem.rho_min * (-z0[k]).exp());
@@ -635,18 +325,58 @@ pub fn assemble_with(
             sink.push(soc, &lin, -1.5);
             dims.push(3);
         };
-    for k in 0..n - 1 {
-        if has(Family::ThrustLower, k) {
-            thrust_lower(&mut sink, &mut soc, &mut soc_dims, k, &[(lay.xi(k), 1.0)]);
-        }
-    }
-    for k in 0..n - 1 {
-        if has(Family::ThrustNorm, k) {
-            sink.push(&mut soc, &[(lay.xi(k), -1.0)], 0.0);
-            for i in 0..3 {
-                sink.push(&mut soc, &[(lay.u(k, i), -1.0)], 0.0);
+    for family in Family::ORDER {
+        let offset = cat.offset(family);
+        for j in (0..family.count(n)).filter(|&j| kept[offset + j]) {
+            let k = cat.entry(offset + j).expect("entry of the catalogue").node;
+            match family {
+                Family::Velocity => {
+                    sink.push(&mut soc, &[], problem.v_max / v_s);
+                    for i in 0..3 {
+                        sink.push(&mut soc, &[(lay.v(k, i), -1.0)], 0.0);
+                    }
+                    soc_dims.push(4);
+                }
+                Family::Glideslope => {
+                    for h in &problem.glideslope_facets {
+                        sink.push(
+                            &mut nn,
+                            &[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)],
+                            0.0,
+                        );
+                    }
+                }
+                Family::ThrustLower => {
+                    thrust_lower(&mut sink, &mut soc, &mut soc_dims, k, &[(lay.xi(k), 1.0)]);
+                }
+                Family::ThrustUpper => {
+                    let mu_max = problem.rho_max * (-z0[k]).exp();
+                    sink.push(&mut nn, &[(lay.xi(k), a_s / mu_max), (lay.dz(k), z_s)], 1.0);
+                }
+                Family::ThrustNorm => {
+                    sink.push(&mut soc, &[(lay.xi(k), -1.0)], 0.0);
+                    for i in 0..3 {
+                        sink.push(&mut soc, &[(lay.u(k, i), -1.0)], 0.0);
+                    }
+                    soc_dims.push(4);
+                }
+                Family::MassLower => sink.push(&mut nn, &[(lay.dz(k), -1.0)], 0.0),
+                Family::MassUpper => sink.push(
+                    &mut nn,
+                    &[(lay.dz(k), 1.0)],
+                    (problem.z_upper(times[k]) - z0[k]) / z_s,
+                ),
+                Family::Pointing => sink.push(
+                    &mut nn,
+                    &[(lay.xi(k), problem.cos_pointing), (lay.u(k, 2), -1.0)],
+                    0.0,
+                ),
+                Family::DryMass => sink.push(
+                    &mut nn,
+                    &[(lay.dz(k), -1.0)],
+                    (z0[k] - problem.m_dry.ln()) / z_s,
+                ),
             }
-            soc_dims.push(4);
         }
     }
     for &(k, d) in lossless {
@@ -712,28 +442,6 @@ pub fn assemble_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn direct_csc_equals_triplet_construction() {
-        // Row-ordered triplets with columns in any order (the fast path), and triplets that
-        // break its preconditions (rows out of order, a repeated entry: the fallback).
-        let ii = vec![0, 0, 0, 1, 1, 2, 3, 3, 3];
-        let jj = vec![4, 0, 2, 2, 1, 4, 3, 0, 1];
-        let vv: Vec<f64> = (1..=9).map(f64::from).collect();
-        let cases = [
-            (ii.clone(), jj.clone(), vv.clone()),
-            (vec![1, 0, 2], vec![0, 0, 1], vec![1.0, 2.0, 3.0]),
-            (vec![0, 0, 1], vec![1, 1, 0], vec![1.0, 2.0, 3.0]),
-        ];
-        for (ii, jj, vv) in cases {
-            let a = csc_from_row_ordered(4, 5, ii.clone(), jj.clone(), vv.clone());
-            let b = CscMatrix::new_from_triplets(4, 5, ii, jj, vv);
-            assert_eq!(
-                (&a.colptr, &a.rowval, &a.nzval),
-                (&b.colptr, &b.rowval, &b.nzval)
-            );
-        }
-    }
     use crate::config::Config;
     use crate::problem::Theta;
 

@@ -1,0 +1,105 @@
+//! The wire types of the API: what a client sends and what it gets back, over HTTP/JSON and
+//! (through [`convert`]) gRPC.
+//!
+//! One module for the server, the gRPC conversion and the client, so the three cannot drift:
+//! the server deserialises [`SolveRequest`] and the client serialises the same type; the solve
+//! result itself is [`crate::solve::SolveResponse`], re-exported here. The generated protobuf
+//! types are [`proto`]. Transport details (axum extractors, status codes, tonic services) live
+//! in `crate::server`, a layer above.
+
+pub mod convert;
+pub mod proto;
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+pub use crate::problem::Theta;
+pub use crate::solve::{SolveResponse, Status};
+
+/// Which algorithm a request asks for.
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The T-PDG pipeline (the full search when the service is degraded).
+    #[default]
+    Tpdg,
+    /// The full LCvx search.
+    Full,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Body of `POST /solve`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+// The server deserialises it, the client (`crate::client`) serialises the same type.
+pub struct SolveRequest {
+    /// The landing problem.
+    pub theta: Theta,
+    /// Algorithm (default `tpdg`).
+    #[serde(default)]
+    pub mode: Mode,
+    /// Include the trajectory in the answer (default true).
+    #[serde(default = "yes")]
+    pub include_trajectory: bool,
+    /// Mass at the start of this descent, kg (default `vehicle.wet_mass_kg`): a vehicle that
+    /// re-plans in flight sends its current mass. Must lie in (dry mass, wet mass].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub m0_kg: Option<f64>,
+}
+
+/// Body of `POST /solve/batch`.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct BatchRequest {
+    /// The landing problems, answered in order (at most `server.batch_max`).
+    pub thetas: Vec<Theta>,
+    /// Algorithm for all of them (default `tpdg`).
+    #[serde(default)]
+    pub mode: Mode,
+    /// Include trajectories (default true).
+    #[serde(default = "yes")]
+    pub include_trajectory: bool,
+}
+
+/// Body of a `POST /solve/batch` answer: one entry per theta, in order; an entry is either a
+/// solve result or an error (e.g. that theta was invalid).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct BatchResponse {
+    /// Results in request order.
+    #[schema(value_type = Vec<Object>)]
+    pub results: Vec<serde_json::Value>,
+}
+
+/// Body of `GET /readyz` and `GET /livez`.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Health {
+    /// `ok`, `ready`, `degraded` or `draining`.
+    pub status: &'static str,
+    /// Whether the strategy models are loaded.
+    pub models_loaded: bool,
+    /// Why the service is degraded, when it is.
+    pub degraded_reason: Option<String>,
+}
+
+/// Error body.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// The error.
+    pub error: ErrorDetail,
+}
+
+/// Error details.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    /// Machine-readable code, e.g. `invalid_theta`, `malformed_json`, `overloaded`.
+    pub code: &'static str,
+    /// Human-readable message with the rule that was broken.
+    pub message: String,
+    /// The request field at fault, when there is one (e.g. `theta.r0`).
+    pub field: Option<String>,
+}

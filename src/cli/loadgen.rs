@@ -1,0 +1,86 @@
+//! `tpdg loadgen`: open- or closed-loop load against a running service.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Result;
+use tpdg::api::Mode;
+use tpdg::loadgen::{Load, LoadSettings};
+
+use super::print_report;
+
+/// Arguments of `tpdg loadgen`.
+#[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("load").required(true).args(["rate", "concurrency"])))]
+pub struct Args {
+    /// Service base URL.
+    #[arg(long, default_value = "http://127.0.0.1:8080")]
+    url: String,
+    /// Open loop: requests per second, sent on schedule whatever the answers do.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Closed loop: clients, each with one request in flight.
+    #[arg(long)]
+    concurrency: Option<usize>,
+    /// Seconds to send for.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// At most this many requests.
+    #[arg(long, default_value_t = 100_000)]
+    max_requests: u64,
+    /// Seed of the theta draws.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Algorithm to ask for.
+    #[arg(long, value_enum, default_value_t = Mode::Tpdg)]
+    mode: Mode,
+    /// Leave trajectories out of the answers.
+    #[arg(long)]
+    no_trajectory: bool,
+    /// Per-request client timeout, s.
+    #[arg(long, default_value_t = 10.0)]
+    timeout: f64,
+    /// Allow a target that is not a loopback address.
+    #[arg(long)]
+    allow_remote: bool,
+    /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
+    #[arg(long, value_name = "HOST:PORT")]
+    grpc: Option<String>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs the load and prints the report.
+pub fn run(args: &Args) -> Result<ExitCode> {
+    let load = match (args.rate, args.concurrency) {
+        (Some(r), _) => Load::Rate(r),
+        (None, Some(c)) => Load::Concurrency(c),
+        _ => anyhow::bail!("give --rate R or --concurrency C"),
+    };
+    anyhow::ensure!(
+        args.duration.is_finite() && args.duration > 0.0,
+        "--duration must be > 0 s"
+    );
+    anyhow::ensure!(
+        args.timeout.is_finite() && args.timeout > 0.0,
+        "--timeout must be > 0 s"
+    );
+    let settings = LoadSettings {
+        load,
+        duration: Duration::from_secs_f64(args.duration),
+        max_requests: args.max_requests,
+        seed: args.seed,
+        mode: args.mode,
+        include_trajectory: !args.no_trajectory,
+        allow_remote: args.allow_remote,
+        grpc: args.grpc.clone(),
+    };
+    let rt = tokio::runtime::Runtime::new()?;
+    let report = rt.block_on(tpdg::loadgen::run(
+        &args.url,
+        &settings,
+        Duration::from_secs_f64(args.timeout),
+    ))?;
+    print_report(&report, args.json)
+}

@@ -1,0 +1,185 @@
+//! The transport-neutral core of the service: validate a request, solve it on the pool
+//! within its deadline, record its metrics. HTTP ([`super::http`]) and gRPC ([`super::grpc`])
+//! differ only in how they decode the request and encode the answer.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::http::StatusCode;
+
+use super::error::ApiError;
+use super::state::AppState;
+use crate::api::Mode;
+use crate::problem::{Problem, Theta};
+use crate::solve::{NoPredictor, SolveResponse, Status, StrategyPredictor, solve_full, solve_tpdg};
+
+/// Solves one theta (validated here) on the pool within the deadline. A deadline that passed
+/// before a verified answer was ready is an error (504), never a partial answer.
+pub async fn solve_one(
+    st: &Arc<AppState>,
+    theta: &Theta,
+    m0_kg: Option<f64>,
+    mode: Mode,
+    deadline: Instant,
+) -> Result<SolveResponse, ApiError> {
+    let resp = run_one(st, theta, m0_kg, mode, deadline).await?;
+    if resp.status == Status::DeadlineExceeded {
+        return Err(deadline_error(&resp));
+    }
+    Ok(resp)
+}
+
+async fn run_one(
+    st: &Arc<AppState>,
+    theta: &Theta,
+    m0_kg: Option<f64>,
+    mode: Mode,
+    deadline: Instant,
+) -> Result<SolveResponse, ApiError> {
+    let si = theta.validate(&st.config.limits).map_err(|e| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_theta",
+            e.to_string(),
+        )
+        .field(format!("theta.{}", e.field))
+    })?;
+    let problem = match m0_kg {
+        None => Problem::new(&st.config, &si),
+        Some(m0) => Problem::with_initial_mass(&st.config, &si, m0).map_err(|rule| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_request",
+                format!("`m0_kg` {rule}"),
+            )
+            .field("m0_kg")
+        })?,
+    };
+    let predictor = match mode {
+        Mode::Tpdg => st.predictor.clone(),
+        Mode::Full => None,
+    };
+    let rx = st
+        .pool
+        .submit(move || match (mode, predictor) {
+            (Mode::Full, _) => solve_full(&problem, Some(deadline)),
+            (Mode::Tpdg, Some(p)) => solve_tpdg(&problem, p.as_ref(), Some(deadline)),
+            // Degraded: no models, the pipeline falls through to the full search.
+            (Mode::Tpdg, None) => solve_tpdg(
+                &problem,
+                &NoPredictor as &dyn StrategyPredictor,
+                Some(deadline),
+            ),
+        })
+        .map_err(|_| ApiError::overloaded())?;
+    st.metrics.queue_depth.set(st.pool.queued());
+    let out = rx.await.map_err(|_| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "worker vanished",
+        )
+    })?;
+    st.metrics.queue_depth.set(st.pool.queued());
+    let resp = out.map_err(|p| {
+        tracing::error!(panic = %p.0, "solver job panicked");
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "the solver failed on this request",
+        )
+    })?;
+    st.metrics.record(
+        resp.path.as_str(),
+        resp.status.as_str(),
+        &resp.timings_ms,
+        st.config.server.budget_ms,
+    );
+    Ok(resp)
+}
+
+/// 504 for an answer whose deadline passed.
+fn deadline_error(resp: &SolveResponse) -> ApiError {
+    ApiError::new(
+        StatusCode::GATEWAY_TIMEOUT,
+        "deadline_exceeded",
+        resp.reason
+            .clone()
+            .unwrap_or_else(|| "the request deadline passed".into()),
+    )
+}
+
+/// The deadline of a request that arrives now: `server.deadline_ms`, or the client's own
+/// when it is sooner.
+pub fn deadline(st: &AppState, client: Option<Duration>) -> Instant {
+    let cap = Duration::from_millis(st.config.server.deadline_ms);
+    Instant::now() + client.map_or(cap, |c| c.min(cap))
+}
+
+/// Refuses a batch of `len` entries outside 1 ..= `server.batch_max`.
+pub fn check_batch_len(st: &AppState, len: usize) -> Result<(), ApiError> {
+    let max = st.config.server.batch_max;
+    if len == 0 || len > max {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            format!("thetas must hold 1 to {max} entries (got {len})"),
+        )
+        .field("thetas"));
+    }
+    Ok(())
+}
+
+/// Solves every theta of a batch on the pool, in order. Each entry gets the full deadline
+/// from when it is submitted; entries run in parallel on the pool, so a batch takes about
+/// ceil(n / workers) solve times. An entry's error names it (`thetas[1].r0`) and is counted
+/// here, once, for both transports; if any entry was refused for overload, the whole batch is
+/// (the caller retries it as one).
+pub async fn solve_batch(
+    st: &Arc<AppState>,
+    thetas: Vec<Theta>,
+    mode: Mode,
+) -> Result<Vec<Result<SolveResponse, ApiError>>, ApiError> {
+    check_batch_len(st, thetas.len())?;
+    let futs = thetas.into_iter().enumerate().map(|(i, theta)| {
+        let st = st.clone();
+        async move {
+            let deadline = deadline(&st, None);
+            solve_one(&st, &theta, None, mode, deadline)
+                .await
+                .map_err(|mut e| {
+                    if let Some(f) = e.detail.field.take() {
+                        e.detail.field =
+                            Some(format!("thetas[{i}].{}", f.trim_start_matches("theta.")));
+                    }
+                    e
+                })
+        }
+    });
+    let outs = join_all(futs).await;
+    if outs
+        .iter()
+        .any(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
+    {
+        return Err(ApiError::overloaded());
+    }
+    for e in outs.iter().filter_map(|o| o.as_ref().err()) {
+        st.count_error(e.detail.code);
+    }
+    Ok(outs)
+}
+
+/// Runs futures concurrently (one task each) and collects their outputs in order.
+async fn join_all<F>(futs: impl Iterator<Item = F>) -> Vec<F::Output>
+where
+    F: Future + Send + 'static,
+    F::Output: Send + 'static,
+{
+    let handles: Vec<_> = futs.map(tokio::spawn).collect();
+    let mut out = Vec::with_capacity(handles.len());
+    for h in handles {
+        out.push(h.await.expect("batch entry task"));
+    }
+    out
+}
