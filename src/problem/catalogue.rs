@@ -152,6 +152,16 @@ impl Catalogue {
         None
     }
 
+    /// The entries of `family` as (strategy index, node), in order: one family's block of the
+    /// strategy without a search per entry (what assembly walks).
+    pub fn family_entries(&self, family: Family) -> impl Iterator<Item = (usize, usize)> {
+        let (offset, n) = (self.offset(family), self.n);
+        (0..family.count(n)).map(move |j| {
+            let node = if family == Family::DryMass { n - 1 } else { j };
+            (offset + j, node)
+        })
+    }
+
     /// All entries in strategy order.
     pub fn entries(&self) -> impl Iterator<Item = Entry> + '_ {
         (0..self.len()).map(|i| self.entry(i).expect("index below len"))
@@ -229,6 +239,13 @@ mod tests {
             for (i, e) in c.entries().enumerate() {
                 assert_eq!(c.index(e.family, e.node), i);
             }
+            let walked: Vec<(usize, usize)> = Family::ORDER
+                .iter()
+                .flat_map(|&f| c.family_entries(f))
+                .collect();
+            let listed: Vec<(usize, usize)> =
+                c.entries().enumerate().map(|(i, e)| (i, e.node)).collect();
+            assert_eq!(walked, listed);
         }
     }
 

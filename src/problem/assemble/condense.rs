@@ -115,6 +115,7 @@ pub(super) struct Sink<'a> {
 }
 
 impl Sink<'_> {
+    #[inline]
     pub(super) fn push(&mut self, rows: &mut Rows, entries: &[(usize, f64)], rhs: f64) {
         match self.condenser.as_deref_mut() {
             Some(c) => c.push(rows, entries, rhs),

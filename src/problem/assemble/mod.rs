@@ -326,9 +326,7 @@ pub fn assemble_with(
             dims.push(3);
         };
     for family in Family::ORDER {
-        let offset = cat.offset(family);
-        for j in (0..family.count(n)).filter(|&j| kept[offset + j]) {
-            let k = cat.entry(offset + j).expect("entry of the catalogue").node;
+        for (_, k) in cat.family_entries(family).filter(|&(i, _)| kept[i]) {
             match family {
                 Family::Velocity => {
                     sink.push(&mut soc, &[], problem.v_max / v_s);

@@ -53,6 +53,7 @@ pub(super) struct Rows {
 }
 
 impl Rows {
+    #[inline]
     pub(super) fn push(&mut self, entries: &[(usize, f64)], rhs: f64) {
         let row = self.b.len();
         for &(col, val) in entries {
