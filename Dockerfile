@@ -9,6 +9,8 @@ COPY benches ./benches
 COPY config ./config
 # The shipped models are compiled into the binary (and copied below for `models.dir`).
 COPY models ./models
+# The playground page (GET /) is compiled in too.
+COPY web ./web
 RUN cargo build --release --locked --bin tpdg
 
 FROM debian:bookworm-slim

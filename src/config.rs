@@ -169,6 +169,8 @@ pub struct ServerConfig {
     pub log_format: String,
     /// Start without usable models (full search only).
     pub degraded_ok: bool,
+    /// Serve the playground page (`GET /` and `/assets/*`) on the main port.
+    pub playground: bool,
 }
 
 /// Which trained strategy models to load.

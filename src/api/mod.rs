@@ -13,6 +13,7 @@ pub mod proto;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::config::VehicleConfig;
 pub use crate::problem::Theta;
 pub use crate::solve::{SolveResponse, Status};
 
@@ -102,4 +103,41 @@ pub struct ErrorDetail {
     pub message: String,
     /// The request field at fault, when there is one (e.g. `theta.r0`).
     pub field: Option<String>,
+}
+
+/// Body of `GET /v1/vehicle`: the vehicle every answer is computed for (the service's
+/// configuration), so a client can draw the limits a trajectory must respect.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct VehicleInfo {
+    /// Dry mass, kg.
+    pub dry_mass_kg: f64,
+    /// Wet (initial) mass, kg.
+    pub wet_mass_kg: f64,
+    /// Number of engines.
+    pub engines: u32,
+    /// Thrust of one engine at full throttle, N.
+    pub thrust_per_engine_n: f64,
+    /// Lowest throttle setting (fraction of full thrust).
+    pub throttle_min: f64,
+    /// Highest throttle setting.
+    pub throttle_max: f64,
+    /// Specific impulse, s.
+    pub isp_s: f64,
+    /// Speed limit, m/s.
+    pub v_max_mps: f64,
+}
+
+impl From<&VehicleConfig> for VehicleInfo {
+    fn from(v: &VehicleConfig) -> Self {
+        VehicleInfo {
+            dry_mass_kg: v.dry_mass_kg,
+            wet_mass_kg: v.wet_mass_kg,
+            engines: v.engines,
+            thrust_per_engine_n: v.thrust_per_engine_n,
+            throttle_min: v.throttle_min,
+            throttle_max: v.throttle_max,
+            isp_s: v.isp_s,
+            v_max_mps: v.v_max_mps,
+        }
+    }
 }

@@ -15,9 +15,10 @@ use utoipa::OpenApi;
 use super::error::{ApiError, ErrorBody, ErrorCode};
 use super::extract::ApiJson;
 use super::metrics::Metrics;
+use super::playground;
 use super::service;
 use super::state::AppState;
-use crate::api::{BatchRequest, BatchResponse, Health, Mode, SolveRequest};
+use crate::api::{BatchRequest, BatchResponse, Health, Mode, SolveRequest, VehicleInfo};
 use crate::solve::SolveResponse;
 
 #[derive(OpenApi)]
@@ -32,6 +33,7 @@ use crate::solve::SolveResponse;
         livez,
         readyz,
         model_info,
+        vehicle,
         openapi_json,
         metrics_text
     ),
@@ -42,7 +44,8 @@ use crate::solve::SolveResponse;
         Health,
         ErrorBody,
         Mode,
-        SolveResponse
+        SolveResponse,
+        VehicleInfo
     ))
 )]
 struct ApiDoc;
@@ -60,9 +63,15 @@ pub fn router(state: Arc<AppState>, with_metrics: bool) -> Router {
         .route("/livez", get(livez))
         .route("/readyz", get(readyz))
         .route("/v1/model", get(model_info))
+        .route("/v1/vehicle", get(vehicle))
         .route("/openapi.json", get(openapi_json));
     if with_metrics {
         r = r.route("/metrics", get(metrics_text));
+    }
+    if state.config.server.playground {
+        r = r
+            .route("/", get(playground::index))
+            .route("/assets/{name}", get(playground::asset));
     }
     finish(r, state)
 }
@@ -256,6 +265,12 @@ async fn readyz(State(st): State<Arc<AppState>>) -> Response {
 #[utoipa::path(get, path = "/v1/model", responses((status = 200, description = "Model manifest", body = Object)))]
 async fn model_info(State(st): State<Arc<AppState>>) -> axum::Json<serde_json::Value> {
     axum::Json(st.model_info())
+}
+
+/// The vehicle the service plans for (masses, engines, throttle range, speed limit).
+#[utoipa::path(get, path = "/v1/vehicle", responses((status = 200, body = VehicleInfo)))]
+async fn vehicle(State(st): State<Arc<AppState>>) -> axum::Json<VehicleInfo> {
+    axum::Json(VehicleInfo::from(&st.config.vehicle))
 }
 
 /// This document.

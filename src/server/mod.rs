@@ -1,7 +1,8 @@
-//! `tpdg serve`: the guidance service over HTTP/JSON (tokio + axum).
+//! `tpdg serve`: the guidance service over HTTP/JSON (tokio + axum) and gRPC (tonic).
 //!
 //! Routes: `POST /solve`, `POST /solve/batch`, `GET /livez`, `GET /readyz`, `GET /v1/model`,
-//! `GET /openapi.json`, `GET /metrics` (on the main port unless `server.admin_listen` is set).
+//! `GET /v1/vehicle`, `GET /openapi.json`, `GET /metrics` (on the main port unless
+//! `server.admin_listen` is set), and the playground page `GET /` with `GET /assets/{name}`.
 //! Solves run on the bounded [`pool::Pool`], never on the async workers; each request carries
 //! a deadline that the pipeline and its fallback honour. [`serve_all`] takes the listeners and a
 //! shutdown future (injected, as in mini-redis), so tests start the real server on 127.0.0.1:0 and stop it when they like;
@@ -12,6 +13,7 @@ pub mod extract;
 pub mod grpc;
 pub mod http;
 pub mod metrics;
+pub mod playground;
 pub mod pool;
 pub mod service;
 pub mod state;

@@ -23,20 +23,6 @@ pub async fn solve_one(
     mode: Mode,
     deadline: Instant,
 ) -> Result<SolveResponse, ApiError> {
-    let resp = run_one(st, theta, m0_kg, mode, deadline).await?;
-    if resp.status == Status::DeadlineExceeded {
-        return Err(deadline_error(&resp));
-    }
-    Ok(resp)
-}
-
-async fn run_one(
-    st: &Arc<AppState>,
-    theta: &Theta,
-    m0_kg: Option<f64>,
-    mode: Mode,
-    deadline: Instant,
-) -> Result<SolveResponse, ApiError> {
     let si = theta.validate(&st.config.limits).map_err(|e| {
         ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -96,6 +82,9 @@ async fn run_one(
         &resp.timings_ms,
         st.config.server.budget_ms,
     );
+    if resp.status == Status::DeadlineExceeded {
+        return Err(deadline_error(&resp));
+    }
     Ok(resp)
 }
 
