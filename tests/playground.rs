@@ -1,10 +1,12 @@
 //! The playground page in a real headless Chromium (Debian's `chromium`; `.ci/run` and
-//! `scripts/test` install it) against the real service on 127.0.0.1:0: it loads without a
+//! `scripts/test` install it) against `tpdg serve --listen 127.0.0.1:0` (the binary): it loads without a
 //! console error, shows the nominal fuel as the API gives it, draws the plots, re-solves when a
 //! form value changes, names the field of an API error next to it, and a screenshot is written
 //! (`$CARGO_TARGET_TMPDIR/playground.png`). The page's size and caching are checked over HTTP.
 
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -17,6 +19,44 @@ use tpdg::{Config, Theta};
 mod common;
 use common::TestServer;
 
+/// `tpdg serve` on a free loopback port (no gRPC), killed on drop.
+struct Serve {
+    child: Child,
+    base: String,
+}
+
+impl Serve {
+    fn start() -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+            .args(["serve", "--listen", "127.0.0.1:0"])
+            .env("TPDG__SERVER__GRPC_LISTEN", "")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+        Serve {
+            child,
+            base: format!("http://{addr}"),
+        }
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 fn chromium() -> PathBuf {
     ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
         .iter()
@@ -26,7 +66,7 @@ fn chromium() -> PathBuf {
 }
 
 /// The API's own answer for `theta`, to compare the page with.
-fn api_fuel(s: &TestServer, theta: &Value) -> f64 {
+fn api_fuel(s: &Serve, theta: &Value) -> f64 {
     let mut r = ureq::post(&s.url("/solve"))
         .header("Content-Type", "application/json")
         .send(json!({ "theta": theta, "include_trajectory": false }).to_string())
@@ -57,7 +97,7 @@ fn wait_for(tab: &Tab, js: &str, what: &str) {
 
 #[test]
 fn the_playground_solves_draws_and_resolves_in_a_real_browser() {
-    let s = TestServer::start(Config::default());
+    let s = Serve::start();
     let browser = Browser::new(
         LaunchOptions::default_builder()
             .path(Some(chromium()))
