@@ -254,3 +254,45 @@ fn loadgen_refuses_remote_targets_and_bad_settings() {
         .unwrap();
     assert_eq!(r.by_status.get("transport"), Some(&r.sent));
 }
+
+/// `tpdg sim --n`: a batch of fresh draws, each with its own disturbance. Every draw is either
+/// flown or counted as having no plan, every re-plan is counted under its outcome, and with
+/// re-planning every 2 s under disturbances up to 0.05 m/s^2 every descent lands within 1 m and
+/// 0.3 m/s (the guidance closes the loop whichever path answers).
+#[test]
+fn sim_batch_flies_fresh_draws_and_tables_the_replans() {
+    use tpdg::sim::{BatchSettings, fly_batch};
+    let server = TestServer::start(Config::default());
+    let batch = BatchSettings {
+        n: 3,
+        seed: 21,
+        max_disturbance_mps2: 0.05,
+        position_tolerance_m: 1.0,
+        velocity_tolerance_mps: 0.3,
+    };
+    let settings = SimSettings {
+        replan_every_s: 2.0,
+        ..SimSettings::default()
+    };
+    let r = rt()
+        .block_on(fly_batch(
+            &client(&server),
+            &Config::default(),
+            &settings,
+            &batch,
+        ))
+        .unwrap();
+    assert_eq!(r.flown + r.no_plan, 3, "{r}");
+    assert!(r.flown >= 2, "{r}");
+    let replans: usize = r.replans_by_path.values().sum();
+    assert_eq!(replans, r.replan_latency_ms.count, "{r}");
+    assert!(replans >= 10 * r.flown, "{r}");
+    assert_eq!(r.position_error_m.count, r.flown);
+    assert_eq!(r.within_tolerance, r.flown, "{r}");
+    assert!(
+        r.position_error_m.max <= 1.0 && r.velocity_error_mps.max <= 0.3,
+        "{r}"
+    );
+    let text = r.to_string();
+    assert!(text.contains("re-plan at the service, ms"), "{text}");
+}

@@ -55,3 +55,36 @@ fn fresh_draws_with_the_training_seed_are_refused() {
     .unwrap_err();
     assert!(matches!(e, EvalError::TrainingSeed(1)), "{e}");
 }
+
+/// `tpdg eval --distribution box|flight`: fresh requests of the other distributions, each
+/// answered and verified like the paper's; flight requests are mostly re-plans at their current
+/// mass, which today's models (trained at the wet mass) leave to the full search.
+#[test]
+fn other_distributions_evaluate_with_every_answer_verified() {
+    use tpdg::dataset::Distribution;
+    for (distribution, n) in [(Distribution::Box, 8), (Distribution::Flight, 10)] {
+        let (r, cases) = evaluate(
+            &Config::default(),
+            std::path::Path::new(""),
+            &EvalInput::Drawn {
+                distribution,
+                n,
+                seed: 33,
+            },
+            4,
+        )
+        .expect("evaluation runs");
+        assert_eq!(r.samples, n as usize);
+        assert_eq!(cases.len(), n as usize);
+        assert!(r.all_verified, "{r}");
+        assert_eq!(r.infeasible_agreed, r.samples - r.feasible, "{r}");
+        let text = r.to_string();
+        assert!(
+            text.contains(&format!("the {} distribution", distribution.as_str())),
+            "{text}"
+        );
+        if distribution == Distribution::Flight {
+            assert!(r.fallback > 0.5, "re-plans fall back today: {r}");
+        }
+    }
+}

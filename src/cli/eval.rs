@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
+use tpdg::dataset::Distribution;
 use tpdg::eval::{EvalInput, evaluate, write_outputs};
 use tpdg::predict::ModelSource;
 
@@ -23,6 +24,11 @@ pub struct Args {
     /// Seed of the fresh draws (not the training run's).
     #[arg(long)]
     seed: Option<u64>,
+    /// Which requests the fresh draws are: `paper` (the paper's sampler, first plans),
+    /// `box` (first plans uniform over the bounding box of its boxes) or `flight` (in-flight
+    /// re-planning states at their current mass, and a fifth of box first plans).
+    #[arg(long, value_enum, default_value_t = Distribution::Paper, requires = "n")]
+    distribution: Distribution,
     /// Write results.json, table.md and the plots (SVG) here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -60,7 +66,14 @@ pub fn run(args: &Args) -> Result<ExitCode> {
             limit: args.limit,
             full_search_samples: args.full_samples,
         },
-        (None, Some(n), Some(seed)) => EvalInput::Fresh { n, seed },
+        (None, Some(n), Some(seed)) => match args.distribution {
+            Distribution::Paper => EvalInput::Fresh { n, seed },
+            distribution => EvalInput::Drawn {
+                distribution,
+                n,
+                seed,
+            },
+        },
         _ => anyhow::bail!("give --data DIR or --n COUNT --seed S"),
     };
     let (r, cases) = evaluate(&config, &models, &input, args.block)?;

@@ -6,7 +6,7 @@ use anyhow::Result;
 use tpdg::Theta;
 use tpdg::api::Mode;
 use tpdg::client::Client;
-use tpdg::sim::{CLIENT_TIMEOUT, SimSettings, fly};
+use tpdg::sim::{BatchSettings, CLIENT_TIMEOUT, SimSettings, fly, fly_batch};
 
 use super::{ConfigArgs, print_report, read_theta};
 
@@ -41,6 +41,17 @@ pub struct Args {
     /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
     #[arg(long, value_name = "HOST:PORT")]
     grpc: Option<String>,
+    /// Batch mode: fly this many fresh draws of the paper's sampler (with --seed), each with a
+    /// random constant disturbance up to --max-disturbance, and report re-plan paths,
+    /// latencies and touchdown errors as a table.
+    #[arg(long = "n", value_name = "COUNT", requires = "seed", conflicts_with_all = ["theta", "disturbance"])]
+    n: Option<u64>,
+    /// Seed of the batch's draws and disturbances.
+    #[arg(long, requires = "n")]
+    seed: Option<u64>,
+    /// Batch mode: largest constant unmodelled acceleration, m/s^2.
+    #[arg(long, default_value_t = 0.05)]
+    max_disturbance: f64,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -70,6 +81,20 @@ pub fn run(args: &Args) -> Result<ExitCode> {
         mode: args.mode,
     };
     let rt = tokio::runtime::Runtime::new()?;
+    if let (Some(n), Some(seed)) = (args.n, args.seed) {
+        let batch = BatchSettings {
+            n,
+            seed,
+            max_disturbance_mps2: args.max_disturbance,
+            position_tolerance_m: 1.0,
+            velocity_tolerance_mps: 0.3,
+        };
+        let report = rt.block_on(async {
+            let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?;
+            anyhow::Ok(fly_batch(&client, &config, &settings, &batch).await?)
+        })?;
+        return print_report(&report, args.json);
+    }
     // Inside the runtime: the gRPC channel spawns its worker on creation.
     let report = rt.block_on(async {
         let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?;

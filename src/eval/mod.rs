@@ -26,9 +26,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use crate::config::Config;
-use crate::dataset::ThetaSampler;
 use crate::dataset::store::{self, Samples};
+use crate::dataset::{Distribution, Draw, Drawer, ThetaSampler};
 use crate::predict::{ModelSource, OnnxPredictor, Strategy};
 use crate::problem::features::theta_row_f32;
 use crate::problem::{Catalogue, Family, Problem, Theta};
@@ -136,10 +138,19 @@ pub enum EvalInput<'a> {
         /// Seed.
         seed: u64,
     },
+    /// `n` fresh requests of a [`Distribution`] (`paper`, `box`, `flight`) with `seed`.
+    Drawn {
+        /// Which requests.
+        distribution: Distribution,
+        /// Draws.
+        n: u64,
+        /// Seed.
+        seed: u64,
+    },
 }
 
 struct Reference {
-    theta: Theta,
+    draw: Draw,
     /// None when infeasible.
     label: Option<Label>,
     full_ms: Option<f64>,
@@ -159,7 +170,7 @@ pub fn evaluate(
     let models = models.into();
     let predictor = OnnxPredictor::from_source(&models, config)?;
     // What to run: theta, the dataset's label if any, whether to time the full search.
-    let (source, pending): (Source, Vec<(Theta, Option<Label>, bool)>) = match *input {
+    let (source, pending): (Source, Vec<(Draw, Option<Label>, bool)>) = match *input {
         EvalInput::TestSplit {
             data,
             limit,
@@ -179,7 +190,11 @@ pub fn evaluate(
                         fuel_kg: samples.fuel_kg[r],
                         tight: samples.strategy_row(r).iter().map(|&b| b != 0).collect(),
                     };
-                    (samples.theta_of(r), Some(label), i < full_search_samples)
+                    let draw = Draw {
+                        theta: samples.theta_of(r),
+                        m0_kg: None,
+                    };
+                    (draw, Some(label), i < full_search_samples)
                 })
                 .collect();
             (
@@ -194,8 +209,33 @@ pub fn evaluate(
                 return Err(EvalError::TrainingSeed(seed));
             }
             let sampler = ThetaSampler::paper(seed);
-            let refs = (0..n).map(|i| (sampler.draw(i), None, true)).collect();
+            let refs = (0..n)
+                .map(|i| {
+                    let theta = sampler.draw(i);
+                    (Draw { theta, m0_kg: None }, None, true)
+                })
+                .collect();
             (Source::Fresh { n, seed }, refs)
+        }
+        EvalInput::Drawn {
+            distribution,
+            n,
+            seed,
+        } => {
+            if training_seed(&models) == Some(seed) {
+                return Err(EvalError::TrainingSeed(seed));
+            }
+            // Flight draws fly a planned descent each (a full search): made in parallel, and
+            // before any timing.
+            let drawer = Drawer::new(distribution, seed, config);
+            let draws: Vec<Draw> = (0..n).into_par_iter().map(|i| drawer.draw(i)).collect();
+            let refs = draws.into_iter().map(|d| (d, None, true)).collect();
+            let source = Source::Drawn {
+                distribution: distribution.as_str().to_string(),
+                n,
+                seed,
+            };
+            (source, refs)
         }
     };
 
@@ -229,20 +269,20 @@ pub fn evaluate(
         let time_block = || -> Vec<Option<(f64, usize, Option<Label>)>> {
             chunk
                 .iter()
-                .map(|(theta, _, timed)| timed.then(|| time_full(config, theta)))
+                .map(|(draw, _, timed)| timed.then(|| time_full(config, draw)))
                 .collect()
         };
         let full_first = b % 2 == 1;
         let before = full_first.then(time_block);
         let resps: Vec<_> = chunk
             .iter()
-            .map(|(theta, _, _)| solve_tpdg(&problem_of(config, theta), &predictor, None))
+            .map(|(draw, _, _)| solve_tpdg(&problem_of(config, draw), &predictor, None))
             .collect();
         let fulls = before.unwrap_or_else(time_block);
         runs.extend(resps.into_iter().zip(fulls));
     }
-    for (i, ((theta, label, _), (resp, full))) in pending.into_iter().zip(runs).enumerate() {
-        let problem = problem_of(config, &theta);
+    for (i, ((draw, label, _), (resp, full))) in pending.into_iter().zip(runs).enumerate() {
+        let problem = problem_of(config, &draw);
         let (full_ms, full_solves, full_label) = match full {
             Some((ms, solves, l)) => (Some(ms), Some(solves), l),
             None => (None, None, None),
@@ -250,7 +290,7 @@ pub fn evaluate(
         // A dataset label is the reference; fresh draws take the full search's answer.
         let label = if label.is_some() { label } else { full_label };
         refs.push(Reference {
-            theta,
+            draw,
             label,
             full_ms,
             full_solves,
@@ -327,7 +367,7 @@ pub fn evaluate(
             }
         }
         cases.push(Case {
-            theta: rf.theta.clone(),
+            theta: rf.draw.theta.clone(),
             reference: rf.label.clone(),
             tpdg_ms: tm.total,
             full_ms: rf.full_ms,
@@ -389,9 +429,9 @@ pub fn evaluate(
     ))
 }
 
-/// Times the full search on `theta`: (ms, solves, reference label when feasible).
-fn time_full(config: &Config, theta: &Theta) -> (f64, usize, Option<Label>) {
-    let problem = problem_of(config, theta);
+/// Times the full search on a request: (ms, solves, reference label when feasible).
+fn time_full(config: &Config, draw: &Draw) -> (f64, usize, Option<Label>) {
+    let problem = problem_of(config, draw);
     let t = Instant::now();
     let res = solve_free_tf(&problem, None);
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -417,7 +457,7 @@ fn score(
 ) -> Result<Accuracy, EvalError> {
     let labelled: Vec<(&Theta, &Label)> = refs
         .iter()
-        .filter_map(|r| r.label.as_ref().map(|l| (&r.theta, l)))
+        .filter_map(|r| r.label.as_ref().map(|l| (&r.draw.theta, l)))
         .collect();
     let rows: Vec<[f32; 9]> = labelled.iter().map(|(t, _)| theta_row_f32(t)).collect();
     let preds = predictor.predict_rows(&rows)?;
@@ -497,9 +537,7 @@ pub fn write_outputs(report: &EvalReport, cases: &[Case], dir: &Path) -> Result<
     Ok(())
 }
 
-fn problem_of(config: &Config, theta: &Theta) -> Problem {
-    let si = theta
-        .validate(&config.limits)
-        .expect("dataset and sampler theta are valid");
-    Problem::new(config, &si)
+fn problem_of(config: &Config, draw: &Draw) -> Problem {
+    draw.problem(config)
+        .expect("dataset, sampler and drawer requests are valid")
 }

@@ -72,6 +72,15 @@ pub enum Source {
         /// Seed.
         seed: u64,
     },
+    /// Fresh requests of a named distribution (`paper`, `box`, `flight`).
+    Drawn {
+        /// The distribution.
+        distribution: String,
+        /// Draws.
+        n: u64,
+        /// Seed.
+        seed: u64,
+    },
 }
 
 /// The evaluation table.
@@ -183,6 +192,11 @@ impl std::fmt::Display for EvalReport {
             Source::Fresh { n, seed } => {
                 format!("{n} fresh draws of the paper's sampler, seed {seed}")
             }
+            Source::Drawn {
+                distribution,
+                n,
+                seed,
+            } => format!("{n} fresh requests of the {distribution} distribution, seed {seed}"),
         };
         writeln!(
             f,

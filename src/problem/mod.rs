@@ -8,6 +8,7 @@
 pub mod assemble;
 pub mod catalogue;
 pub mod discretise;
+pub mod dynamics;
 pub mod features;
 pub mod theta;
 

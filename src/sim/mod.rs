@@ -23,6 +23,7 @@ use serde::Serialize;
 use crate::api::{Mode, SolveRequest};
 use crate::client::{Client, ClientError};
 use crate::config::Config;
+use crate::problem::dynamics::{Plan, Vehicle, VehicleState};
 use crate::problem::{Problem, Theta};
 
 /// Why a simulation could not run.
@@ -115,6 +116,8 @@ pub struct PlanLog {
     pub fuel_kg: Option<f64>,
     /// Round trip, ms.
     pub latency_ms: f64,
+    /// The service's own time for it (`timings_ms.total`), ms, when answered.
+    pub server_ms: Option<f64>,
     /// Whether the simulator switched to this plan.
     pub accepted: bool,
 }
@@ -151,108 +154,13 @@ pub struct SimReport {
     pub plans: Vec<PlanLog>,
 }
 
-/// A plan being flown: node times (from its start) and the acceleration per interval.
-struct Plan {
-    start_s: f64,
-    t: Vec<f64>,
-    accel: Vec<Vector3<f64>>,
-}
-
-impl Plan {
-    fn from_answer(body: &serde_json::Value, start_s: f64) -> Option<Plan> {
-        let tr = body.get("trajectory")?;
-        let t: Vec<f64> = serde_json::from_value(tr.get("t_s")?.clone()).ok()?;
-        let mass: Vec<f64> = serde_json::from_value(tr.get("mass_kg")?.clone()).ok()?;
-        let thrust: Vec<[f64; 3]> = serde_json::from_value(tr.get("thrust_n")?.clone()).ok()?;
-        if t.len() < 2 || thrust.len() + 1 != t.len() || mass.len() != t.len() {
-            return None;
-        }
-        let accel = thrust
-            .iter()
-            .zip(&mass)
-            .map(|(f, &m)| Vector3::from(*f) / m)
-            .collect();
-        Some(Plan { start_s, t, accel })
-    }
-
-    fn end_s(&self) -> f64 {
-        self.start_s + self.t[self.t.len() - 1]
-    }
-}
-
-/// State of the vehicle.
-#[derive(Debug, Clone, Copy)]
-struct State {
-    r: Vector3<f64>,
-    v: Vector3<f64>,
-    m: f64,
-}
-
-/// The vehicle model: the problem's constants (gravity, rotation, engine limits, mass flow).
-struct Vehicle {
-    g: Vector3<f64>,
-    w: Vector3<f64>,
-    alpha: f64,
-    rho_min: f64,
-    rho_max: f64,
-    d: Vector3<f64>,
-}
-
-impl Vehicle {
-    /// Engine thrust for commanded acceleration `u` at mass `m`, clipped to the engine range;
-    /// whether it was clipped.
-    fn thrust(&self, u: &Vector3<f64>, m: f64) -> (Vector3<f64>, bool) {
-        let t = u * m;
-        let n = t.norm();
-        // Relative slack: the plan sits on the bounds to solver accuracy.
-        let tol = 1e-6 * self.rho_max;
-        if n > self.rho_max + tol {
-            (t * (self.rho_max / n), true)
-        } else if n < self.rho_min - tol {
-            if n > 0.0 {
-                (t * (self.rho_min / n), true)
-            } else {
-                (Vector3::new(0.0, 0.0, self.rho_min), true)
-            }
-        } else {
-            (t, false)
-        }
-    }
-
-    fn deriv(&self, s: &State, thrust: &Vector3<f64>) -> State {
-        let w = &self.w;
-        State {
-            r: s.v,
-            v: thrust / s.m + self.g - 2.0 * w.cross(&s.v) - w.cross(&w.cross(&s.r)) + self.d,
-            m: -self.alpha * thrust.norm(),
-        }
-    }
-
-    /// One RK4 step of length h with acceleration command `u` (thrust re-derived from the
-    /// current mass at every stage, as an acceleration-commanding autopilot does).
-    fn step(&self, s: &State, u: &Vector3<f64>, h: f64) -> (State, bool) {
-        let add = |a: &State, k: &State, c: f64| State {
-            r: a.r + k.r * c,
-            v: a.v + k.v * c,
-            m: a.m + k.m * c,
-        };
-        let (t1, sat) = self.thrust(u, s.m);
-        let k1 = self.deriv(s, &t1);
-        let s2 = add(s, &k1, h / 2.0);
-        let k2 = self.deriv(&s2, &self.thrust(u, s2.m).0);
-        let s3 = add(s, &k2, h / 2.0);
-        let k3 = self.deriv(&s3, &self.thrust(u, s3.m).0);
-        let s4 = add(s, &k3, h);
-        let k4 = self.deriv(&s4, &self.thrust(u, s4.m).0);
-        (
-            State {
-                r: s.r + (k1.r + 2.0 * k2.r + 2.0 * k3.r + k4.r) * (h / 6.0),
-                v: s.v + (k1.v + 2.0 * k2.v + 2.0 * k3.v + k4.v) * (h / 6.0),
-                m: s.m + (k1.m + 2.0 * k2.m + 2.0 * k3.m + k4.m) * (h / 6.0),
-            },
-            sat,
-        )
-    }
+/// The plan of an answer's trajectory.
+fn plan_of(body: &serde_json::Value, start_s: f64) -> Option<Plan> {
+    let tr = body.get("trajectory")?;
+    let t: Vec<f64> = serde_json::from_value(tr.get("t_s")?.clone()).ok()?;
+    let mass: Vec<f64> = serde_json::from_value(tr.get("mass_kg")?.clone()).ok()?;
+    let thrust: Vec<[f64; 3]> = serde_json::from_value(tr.get("thrust_n")?.clone()).ok()?;
+    Plan::from_nodes(start_s, &t, &thrust, &mass)
 }
 
 fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> PlanLog {
@@ -278,6 +186,9 @@ fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> 
         tf_s: get_f("tf_s"),
         fuel_kg: get_f("fuel_kg"),
         latency_ms,
+        server_ms: body
+            .and_then(|b| b.pointer("/timings_ms/total"))
+            .and_then(|v| v.as_f64()),
         accepted: false,
     }
 }
@@ -293,18 +204,11 @@ pub async fn fly(
     settings.validate()?;
     let si = theta.validate(&config.limits)?;
     let problem = Problem::new(config, &si);
-    let vehicle = Vehicle {
-        g: problem.gravity,
-        w: problem.omega,
-        alpha: problem.alpha,
-        rho_min: problem.rho_min,
-        rho_max: problem.rho_max,
-        d: Vector3::from(settings.disturbance_mps2),
-    };
+    let vehicle = Vehicle::of(&problem, Vector3::from(settings.disturbance_mps2));
     let tan_gs = si.glideslope.tan();
     let margin = |r: &Vector3<f64>| r.z - r.xy().norm() / tan_gs;
 
-    let mut state = State {
+    let mut state = VehicleState {
         r: Vector3::from(si.r0),
         v: Vector3::from(si.v0),
         m: problem.m_wet,
@@ -332,7 +236,7 @@ pub async fn fly(
     let (first, ms) = request(theta.clone(), None).await;
     let first = first?;
     let mut log = log_of(0.0, Some(&first), ms);
-    let mut plan = match (first.status, Plan::from_answer(&first.body, 0.0)) {
+    let mut plan = match (first.status, plan_of(&first.body, 0.0)) {
         (200, Some(p)) if log.status == "optimal" => p,
         _ => {
             return Err(SimError::NoPlan(format!(
@@ -361,16 +265,12 @@ pub async fn fly(
             break;
         }
         // Fly interval k of the current plan.
-        let (a, b) = (plan.start_s + plan.t[k], plan.start_s + plan.t[k + 1]);
-        let steps = ((b - a) / settings.step_s).ceil().max(1.0) as usize;
-        let h = (b - a) / steps as f64;
-        for _ in 0..steps {
-            let (s, sat) = vehicle.step(&state, &plan.accel[k], h);
-            state = s;
-            saturated += usize::from(sat);
-            min_margin = min_margin.min(margin(&state.r));
-        }
-        t = b;
+        let (s, sat) = plan.fly_interval(&vehicle, state, k, settings.step_s, |s| {
+            min_margin = min_margin.min(margin(&s.r));
+        });
+        state = s;
+        saturated += sat;
+        t = plan.start_s + plan.t[k + 1];
         k += 1;
 
         let remaining = plan.end_s() - t;
@@ -389,7 +289,7 @@ pub async fn fly(
             match ans
                 .ok()
                 .filter(|a| a.status == 200 && log.status == "optimal")
-                .and_then(|a| Plan::from_answer(&a.body, t))
+                .and_then(|a| plan_of(&a.body, t))
             {
                 Some(p) => {
                     plan = p;
@@ -418,6 +318,186 @@ pub async fn fly(
         min_glideslope_margin_m: min_margin,
         plans: logs,
     })
+}
+
+/// Settings of a batch of descents (`tpdg sim --n`).
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchSettings {
+    /// Descents to fly: draws 0..n of the paper's sampler.
+    pub n: u64,
+    /// Seed of the draws and of the disturbances.
+    pub seed: u64,
+    /// Largest constant unmodelled acceleration, m/s^2: each descent gets one of uniform random
+    /// direction and magnitude up to this.
+    pub max_disturbance_mps2: f64,
+    /// Touchdown tolerance counted in the report: position error, m.
+    pub position_tolerance_m: f64,
+    /// Touchdown tolerance counted in the report: velocity error, m/s.
+    pub velocity_tolerance_mps: f64,
+}
+
+/// What a batch of descents measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchReport {
+    /// The batch settings.
+    pub batch: BatchSettings,
+    /// The settings of every descent (its disturbance aside).
+    pub settings: SimSettings,
+    /// Descents flown (the service planned their first plan).
+    pub flown: usize,
+    /// Draws the service had no first plan for (infeasible targets), skipped.
+    pub no_plan: usize,
+    /// Re-plan requests by outcome: `optimal/reduced`, `optimal/fallback`, ..., errors by code.
+    pub replans_by_path: std::collections::BTreeMap<String, usize>,
+    /// Re-plans answered on the fast path (reduced or repaired), of all re-plan requests.
+    pub replan_fast_path_fraction: f64,
+    /// Re-plan round trips, ms.
+    pub replan_latency_ms: crate::summary::Summary,
+    /// The service's own time for the re-plans (`timings_ms.total`), ms.
+    pub replan_server_ms: crate::summary::Summary,
+    /// First-plan service time, ms.
+    pub first_plan_server_ms: crate::summary::Summary,
+    /// Touchdown position errors, m.
+    pub position_error_m: crate::summary::Summary,
+    /// Touchdown velocity errors, m/s.
+    pub velocity_error_mps: crate::summary::Summary,
+    /// Descents that touched down within both tolerances.
+    pub within_tolerance: usize,
+    /// Lowest glideslope margin over all descents, m (negative: violated).
+    pub min_glideslope_margin_m: f64,
+}
+
+/// Flies `batch.n` draws of the paper's sampler, each with its own random disturbance, on the
+/// guidance of the service behind `client`; every descent as [`fly`] does.
+pub async fn fly_batch(
+    client: &Client,
+    config: &Config,
+    settings: &SimSettings,
+    batch: &BatchSettings,
+) -> Result<BatchReport, SimError> {
+    use rand::{Rng, SeedableRng};
+    if !(batch.max_disturbance_mps2.is_finite() && batch.max_disturbance_mps2 >= 0.0) {
+        return Err(SimError::Setting {
+            field: "max_disturbance",
+            rule: "must be finite and >= 0 m/s^2".into(),
+        });
+    }
+    let sampler = crate::dataset::ThetaSampler::paper(batch.seed);
+    let mut by_path = std::collections::BTreeMap::<String, usize>::new();
+    let (mut flown, mut no_plan, mut within) = (0usize, 0usize, 0usize);
+    let (mut latency, mut server, mut first, mut pos, mut vel) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut min_margin = f64::INFINITY;
+    for i in 0..batch.n {
+        let theta = sampler.draw(i);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(batch.seed ^ 0x0073_696d);
+        rng.set_stream(i);
+        let z: f64 = 2.0 * rng.random::<f64>() - 1.0;
+        let phi = 2.0 * std::f64::consts::PI * rng.random::<f64>();
+        let s = (1.0 - z * z).max(0.0).sqrt();
+        let mag = batch.max_disturbance_mps2 * rng.random::<f64>();
+        let one = SimSettings {
+            disturbance_mps2: [mag * s * phi.cos(), mag * s * phi.sin(), mag * z],
+            ..settings.clone()
+        };
+        let r = match fly(client, config, &theta, &one).await {
+            Ok(r) => r,
+            Err(SimError::NoPlan(_)) => {
+                no_plan += 1;
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        flown += 1;
+        first.extend(r.plans[0].server_ms);
+        for p in &r.plans[1..] {
+            let key = match &p.path {
+                Some(path) => format!("{}/{path}", p.status),
+                None => p.status.clone(),
+            };
+            *by_path.entry(key).or_default() += 1;
+            latency.push(p.latency_ms);
+            server.extend(p.server_ms);
+        }
+        pos.push(r.position_error_m);
+        vel.push(r.velocity_error_mps);
+        within += usize::from(
+            r.position_error_m <= batch.position_tolerance_m
+                && r.velocity_error_mps <= batch.velocity_tolerance_mps,
+        );
+        min_margin = min_margin.min(r.min_glideslope_margin_m);
+    }
+    let total: usize = by_path.values().sum();
+    let fast: usize = by_path
+        .iter()
+        .filter(|(k, _)| k.ends_with("/reduced") || k.ends_with("/repaired"))
+        .map(|(_, v)| v)
+        .sum();
+    use crate::summary::Summary;
+    Ok(BatchReport {
+        batch: batch.clone(),
+        settings: settings.clone(),
+        flown,
+        no_plan,
+        replans_by_path: by_path,
+        replan_fast_path_fraction: if total > 0 {
+            fast as f64 / total as f64
+        } else {
+            0.0
+        },
+        replan_latency_ms: Summary::of(&latency),
+        replan_server_ms: Summary::of(&server),
+        first_plan_server_ms: Summary::of(&first),
+        position_error_m: Summary::of(&pos),
+        velocity_error_mps: Summary::of(&vel),
+        within_tolerance: within,
+        min_glideslope_margin_m: min_margin,
+    })
+}
+
+impl std::fmt::Display for BatchReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "{} descents flown ({} draws of the paper's sampler, seed {}; {} without a first plan), re-planning every {} s, disturbances up to {} m/s^2",
+            self.flown,
+            self.batch.n,
+            self.batch.seed,
+            self.no_plan,
+            self.settings.replan_every_s,
+            self.batch.max_disturbance_mps2
+        )?;
+        writeln!(
+            f,
+            "re-plans: {:?}; fast path (reduced or repaired) {:.1} %",
+            self.replans_by_path,
+            100.0 * self.replan_fast_path_fraction
+        )?;
+        writeln!(f, "| | count | p50 | p90 | p99 | max |")?;
+        writeln!(f, "|---|---|---|---|---|---|")?;
+        for (name, s) in [
+            ("re-plan round trip, ms", &self.replan_latency_ms),
+            ("re-plan at the service, ms", &self.replan_server_ms),
+            ("first plan at the service, ms", &self.first_plan_server_ms),
+            ("touchdown position error, m", &self.position_error_m),
+            ("touchdown velocity error, m/s", &self.velocity_error_mps),
+        ] {
+            writeln!(
+                f,
+                "| {name} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                s.count, s.p50, s.p90, s.p99, s.max
+            )?;
+        }
+        writeln!(
+            f,
+            "touchdowns within {} m and {} m/s: {} of {}; lowest glideslope margin {:.2} m",
+            self.batch.position_tolerance_m,
+            self.batch.velocity_tolerance_mps,
+            self.within_tolerance,
+            self.flown,
+            self.min_glideslope_margin_m
+        )
+    }
 }
 
 impl std::fmt::Display for SimReport {
