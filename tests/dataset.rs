@@ -20,6 +20,7 @@ fn opts(seed: u64, count: u64, threads: usize, shard: Shard) -> SampleOptions {
     SampleOptions {
         count,
         sampler: ThetaSampler::paper(seed),
+        distribution: None,
         chunk_size: 6,
         shard,
         threads,
@@ -285,4 +286,65 @@ fn relabel_resolves_exactly_the_affected_draws_to_what_a_fresh_run_gives() {
     let e = tpdg::dataset::run::relabel(&other, &dir, 2, false).unwrap_err();
     assert!(e.to_string().contains("config"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `tpdg sample --distribution flight`: the run names its distribution, stores each draw's
+/// initial mass (re-plans below the wet mass, first plans NaN), and stays deterministic and
+/// shardable: two shards merged equal the one-shard run in every column but wall time.
+#[test]
+fn flight_runs_store_the_current_mass_and_merge_to_the_single_run() {
+    use tpdg::dataset::Distribution;
+    let cfg = Config::default();
+    let base = std::env::temp_dir().join(format!("tpdg-flight-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let flight = |shard: Shard| SampleOptions {
+        distribution: Some(Distribution::Flight),
+        ..opts(4, 12, 2, shard)
+    };
+    let whole = base.join("whole");
+    let m =
+        tpdg::dataset::sample(&cfg, &flight(Shard { index: 0, count: 1 }), &whole, &stop).unwrap();
+    assert!(m.complete);
+    assert_eq!(m.distribution, Some(Distribution::Flight));
+    let (_, s) = tpdg::dataset::store::load(&whole).unwrap();
+    assert_eq!(s.m0_kg.len(), s.len());
+    let replans = s.m0_kg.iter().filter(|m| !m.is_nan()).count();
+    assert!(replans >= s.len() / 2, "{replans} re-plans of {}", s.len());
+    for &m0 in s.m0_kg.iter().filter(|m| !m.is_nan()) {
+        assert!(m0 < cfg.vehicle.wet_mass_kg && m0 > cfg.vehicle.dry_mass_kg);
+    }
+    let shards: Vec<_> = (0..2)
+        .map(|i| {
+            let d = base.join(format!("shard-{i}"));
+            tpdg::dataset::sample(&cfg, &flight(Shard { index: i, count: 2 }), &d, &stop).unwrap();
+            d
+        })
+        .collect();
+    let merged = base.join("merged");
+    let refs: Vec<&std::path::Path> = shards.iter().map(|p| p.as_path()).collect();
+    tpdg::dataset::merge(&refs, &merged, "test").unwrap();
+    let (mm, t) = tpdg::dataset::store::load(&merged).unwrap();
+    assert_eq!(mm.distribution, Some(Distribution::Flight));
+    assert_eq!(t.index, s.index);
+    assert_eq!(t.theta, s.theta);
+    assert_eq!(t.strategy, s.strategy);
+    assert_eq!(t.tf_s, s.tf_s);
+    let same_mass = t
+        .m0_kg
+        .iter()
+        .zip(&s.m0_kg)
+        .all(|(a, b)| a == b || (a.is_nan() && b.is_nan()));
+    assert!(same_mass);
+    // A paper run of the same seed is another run: resuming it into the flight directory is
+    // refused, naming the distribution.
+    let e = tpdg::dataset::sample(
+        &cfg,
+        &opts(4, 12, 2, Shard { index: 0, count: 1 }),
+        &whole,
+        &stop,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("distribution"), "{e}");
+    let _ = std::fs::remove_dir_all(&base);
 }

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use clap::ValueEnum;
-use tpdg::dataset::{BoxWidths, SampleOptions, SamplerKind, Shard, ThetaSampler};
+use tpdg::dataset::{BoxWidths, Distribution, SampleOptions, SamplerKind, Shard, ThetaSampler};
 
 use super::{ConfigArgs, invocation, print_json};
 
@@ -26,6 +26,11 @@ pub struct Args {
     /// Sampling region around the nominal theta.
     #[arg(long, value_enum, default_value = "box")]
     sampler: SamplerArg,
+    /// Draw this request distribution instead of the sampler's boxes (same --seed): `flight`
+    /// labels in-flight re-planning states at their current mass (and a fifth of first plans
+    /// over the box), `box` first plans over the bounding box of the paper's boxes.
+    #[arg(long, value_enum, conflicts_with = "widths")]
+    distribution: Option<Distribution>,
     /// Box full widths ANGLE_DEG/POSITION_M/VELOCITY_MPS, repeatable (each draw picks one);
     /// default: the paper's 20/500/200, 20/1000/100 and 10/100/10.
     #[arg(long, value_name = "A/P/V")]
@@ -89,6 +94,7 @@ pub fn run(args: &Args) -> Result<ExitCode> {
     let opts = SampleOptions {
         count: args.count,
         sampler,
+        distribution: args.distribution,
         chunk_size: args.chunk_size,
         shard: args.shard,
         threads: args.threads,

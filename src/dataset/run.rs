@@ -16,13 +16,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 
+use super::distribution::{Distribution, Draw, Drawer};
 use super::sampler::ThetaSampler;
 use super::store::{
     self, Counts, FORMAT, Manifest, Samples, Shard, StoreError, THETA_COLUMNS, chunk_ids,
     chunk_path, theta_row,
 };
 use crate::config::Config;
-use crate::problem::Problem;
 use crate::solve::{SearchOutcome, solve_free_tf};
 
 /// Parameters of one sampling run.
@@ -32,6 +32,9 @@ pub struct SampleOptions {
     pub count: u64,
     /// The sampler (kind, centre, boxes, seed).
     pub sampler: ThetaSampler,
+    /// Draw this request distribution (with the sampler's seed) instead of the sampler's
+    /// boxes: `flight` for in-flight re-planning states.
+    pub distribution: Option<Distribution>,
     /// Draws per chunk.
     pub chunk_size: u64,
     /// Which shard to compute.
@@ -73,6 +76,8 @@ enum Labelled {
         bound: f64,
         solves: u32,
         ms: f64,
+        /// Initial mass, kg (NaN: the configured wet mass).
+        m0: f64,
     },
     Infeasible,
     Failed,
@@ -89,10 +94,15 @@ impl Labelled {
             bound,
             solves,
             ms,
+            m0,
         } = self
         else {
             return;
         };
+        if !m0.is_nan() || !s.m0_kg.is_empty() {
+            s.m0_kg.resize(s.len(), f64::NAN);
+            s.m0_kg.push(*m0);
+        }
         s.index.push(index);
         s.theta.push(*theta);
         s.strategy.extend(bits);
@@ -104,12 +114,38 @@ impl Labelled {
     }
 }
 
-fn label(config: &Config, sampler: &ThetaSampler, index: u64) -> Labelled {
-    let theta = sampler.draw(index);
-    let Ok(si) = theta.validate(&config.limits) else {
+/// Where a run's draws come from: the sampler's boxes, or a named distribution with the
+/// sampler's seed.
+enum DrawSource {
+    Sampler(ThetaSampler),
+    Distribution(Box<Drawer>),
+}
+
+impl DrawSource {
+    fn new(config: &Config, sampler: &ThetaSampler, distribution: Option<Distribution>) -> Self {
+        match distribution {
+            None => DrawSource::Sampler(sampler.clone()),
+            Some(d) => DrawSource::Distribution(Box::new(Drawer::new(d, sampler.seed, config))),
+        }
+    }
+
+    fn draw(&self, index: u64) -> Draw {
+        match self {
+            DrawSource::Sampler(s) => Draw {
+                theta: s.draw(index),
+                m0_kg: None,
+            },
+            DrawSource::Distribution(d) => d.draw(index),
+        }
+    }
+}
+
+fn label(config: &Config, source: &DrawSource, index: u64) -> Labelled {
+    let draw = source.draw(index);
+    let theta = draw.theta.clone();
+    let Some(problem) = draw.problem(config) else {
         return Labelled::Failed;
     };
-    let problem = Problem::new(config, &si);
     let t = Instant::now();
     let res = solve_free_tf(&problem, None);
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -126,6 +162,7 @@ fn label(config: &Config, sampler: &ThetaSampler, index: u64) -> Labelled {
             bound: fuel_bound_kg,
             solves: res.solves as u32,
             ms,
+            m0: draw.m0_kg.unwrap_or(f64::NAN),
         },
         SearchOutcome::Infeasible { .. } => Labelled::Infeasible,
         SearchOutcome::Failed { .. } | SearchOutcome::Deadline { .. } => Labelled::Failed,
@@ -144,6 +181,7 @@ fn manifest_for(config: &Config, opts: &SampleOptions) -> Manifest {
         strategy_len: 8 * n - 3,
         theta_columns: THETA_COLUMNS.iter().map(|s| s.to_string()).collect(),
         sampler: opts.sampler.clone(),
+        distribution: opts.distribution,
         count: opts.count,
         chunk_size: opts.chunk_size,
         shard: opts.shard,
@@ -227,6 +265,7 @@ pub fn sample(
         .build()
         .map_err(|e| StoreError::Mismatch(format!("thread pool: {e}")))?;
     let (feasible_seen, drawn_seen) = (AtomicU64::new(0), AtomicU64::new(0));
+    let source = DrawSource::new(config, &opts.sampler, opts.distribution);
     let strategy_len = manifest.strategy_len;
 
     for &j in &pending {
@@ -242,7 +281,7 @@ pub fn sample(
                     if stop.load(Ordering::SeqCst) {
                         return None;
                     }
-                    let l = label(config, &opts.sampler, i);
+                    let l = label(config, &source, i);
                     if matches!(l, Labelled::Feasible { .. }) {
                         feasible_seen.fetch_add(1, Ordering::Relaxed);
                     }
@@ -410,6 +449,7 @@ pub fn relabel(
         .build()
         .map_err(|e| StoreError::Mismatch(format!("thread pool: {e}")))?;
     let mut report = RelabelReport::default();
+    let source = DrawSource::new(config, &manifest.sampler, manifest.distribution);
     let mut work: Vec<(u64, Samples, Counts, Vec<u64>)> = Vec::new();
     for id in chunk_ids(dir)?
         .into_iter()
@@ -441,7 +481,7 @@ pub fn relabel(
         let fresh: Vec<(u64, Labelled)> = pool.install(|| {
             redo.par_iter()
                 .map(|&i| {
-                    let l = label(config, &manifest.sampler, i);
+                    let l = label(config, &source, i);
                     bar.inc(1);
                     (i, l)
                 })

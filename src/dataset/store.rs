@@ -10,7 +10,9 @@
 //! `tf_s` f64 [n], `fuel_kg` f64 [n], `fuel_bound_kg` f64 [n] (the relaxation's best fuel;
 //! equal to `fuel_kg` unless the relaxation was not lossless at tf*), `solves` u32 [n] and
 //! `solve_time_ms` f64 [n] (of the full search), and `counts` u64 [4]: draws, feasible,
-//! infeasible, failed.
+//! infeasible, failed. Runs of the `flight` distribution add `m0_kg` f64 [n], the initial mass
+//! of each draw (NaN: the configured wet mass, a first plan); files without it hold first plans
+//! only.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -20,6 +22,7 @@ use ndarray::{Array1, Array2};
 use ndarray_npy::{NpzReader, NpzWriter};
 use serde::{Deserialize, Serialize};
 
+use super::distribution::{Distribution, Draw};
 use super::sampler::ThetaSampler;
 use crate::problem::Theta;
 pub use crate::problem::features::{THETA_COLUMNS, theta_row};
@@ -158,6 +161,10 @@ pub struct Manifest {
     pub theta_columns: Vec<String>,
     /// The sampler (kind, centre, boxes, seed).
     pub sampler: ThetaSampler,
+    /// The request distribution drawn instead of the sampler's boxes (same seed), when the run
+    /// named one (`tpdg sample --distribution`); absent: the sampler.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distribution: Option<Distribution>,
     /// Draws in the whole logical run.
     pub count: u64,
     /// Draws per chunk.
@@ -228,6 +235,13 @@ impl Manifest {
                 other.sampler.seed.to_string(),
             );
         }
+        if self.distribution != other.distribution {
+            return diff(
+                "distribution",
+                format!("{:?}", self.distribution),
+                format!("{:?}", other.distribution),
+            );
+        }
         if self.sampler != other.sampler {
             return diff(
                 "sampler",
@@ -294,6 +308,9 @@ pub struct Samples {
     pub solves: Vec<u32>,
     /// Wall time of the search, ms (the only non-deterministic column).
     pub solve_time_ms: Vec<f64>,
+    /// Initial mass of each draw, kg (NaN: the configured wet mass). Empty when every sample is
+    /// a first plan (files written without the column).
+    pub m0_kg: Vec<f64>,
 }
 
 impl Samples {
@@ -325,10 +342,19 @@ impl Samples {
         self.fuel_bound_kg.extend(&other.fuel_bound_kg);
         self.solves.extend(&other.solves);
         self.solve_time_ms.extend(&other.solve_time_ms);
+        if !(self.m0_kg.is_empty() && other.m0_kg.is_empty()) {
+            let before = self.len() - other.len();
+            self.m0_kg.resize(before, f64::NAN);
+            self.m0_kg.extend((0..other.len()).map(|r| other.m0(r)));
+        }
     }
 
     /// Appends sample `r` of `other`.
     pub fn push_from(&mut self, other: &Samples, r: usize) {
+        if !(self.m0_kg.is_empty() && other.m0_kg.is_empty()) {
+            self.m0_kg.resize(self.len(), f64::NAN);
+            self.m0_kg.push(other.m0(r));
+        }
         self.index.push(other.index[r]);
         self.theta.push(other.theta[r]);
         self.strategy.extend(other.strategy_row(r));
@@ -345,6 +371,21 @@ impl Samples {
     }
 
     /// theta of sample `i` as a request.
+    /// Initial mass of sample `i`, kg (NaN: the configured wet mass).
+    pub fn m0(&self, i: usize) -> f64 {
+        self.m0_kg.get(i).copied().unwrap_or(f64::NAN)
+    }
+
+    /// Sample `i` as the request it was: theta and, for a re-plan, its initial mass.
+    pub fn draw_of(&self, i: usize) -> Draw {
+        let m = self.m0(i);
+        Draw {
+            theta: self.theta_of(i),
+            m0_kg: (!m.is_nan()).then_some(m),
+        }
+    }
+
+    /// theta of sample `i`.
     pub fn theta_of(&self, i: usize) -> Theta {
         let t = self.theta[i];
         Theta {
@@ -382,6 +423,10 @@ pub fn write_npz(path: &Path, s: &Samples, counts: &Counts) -> Result<(), StoreE
         w.add_array("fuel_bound_kg", &Array1::from(s.fuel_bound_kg.clone()))?;
         w.add_array("solves", &Array1::from(s.solves.clone()))?;
         w.add_array("solve_time_ms", &Array1::from(s.solve_time_ms.clone()))?;
+        if !s.m0_kg.is_empty() {
+            let m0: Vec<f64> = (0..n).map(|r| s.m0(r)).collect();
+            w.add_array("m0_kg", &Array1::from(m0))?;
+        }
         w.add_array("counts", &c)?;
         w.finish()?;
         Ok(())
@@ -404,6 +449,17 @@ pub fn read_npz(path: &Path) -> Result<(Samples, Counts), StoreError> {
     let solves: Array1<u32> = r.by_name("solves").map_err(e)?;
     let solve_time_ms: Array1<f64> = r.by_name("solve_time_ms").map_err(e)?;
     let c: Array1<u64> = r.by_name("counts").map_err(e)?;
+    let has_m0 = r
+        .names()
+        .map_err(e)?
+        .iter()
+        .any(|n| n == "m0_kg" || n == "m0_kg.npy");
+    let m0_kg: Vec<f64> = if has_m0 {
+        let a: Array1<f64> = r.by_name("m0_kg").map_err(e)?;
+        a.to_vec()
+    } else {
+        Vec::new()
+    };
     if theta.ncols() != 9
         || c.len() != 4
         || strategy.nrows() != index.len()
@@ -425,6 +481,7 @@ pub fn read_npz(path: &Path) -> Result<(Samples, Counts), StoreError> {
         fuel_bound_kg: fuel_bound_kg.to_vec(),
         solves: solves.to_vec(),
         solve_time_ms: solve_time_ms.to_vec(),
+        m0_kg,
     };
     let counts = Counts {
         drawn: c[0],
