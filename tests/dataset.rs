@@ -336,6 +336,9 @@ fn flight_runs_store_the_current_mass_and_merge_to_the_single_run() {
         .zip(&s.m0_kg)
         .all(|(a, b)| a == b || (a.is_nan() && b.is_nan()));
     assert!(same_mass);
+    // Relabelling cannot keep a flight run's requests (they are made with the search): refused.
+    let e = tpdg::dataset::run::relabel(&cfg, &whole, 2, false).unwrap_err();
+    assert!(e.to_string().contains("flight distribution"), "{e}");
     // A paper run of the same seed is another run: resuming it into the flight directory is
     // refused, naming the distribution.
     let e = tpdg::dataset::sample(

@@ -278,6 +278,13 @@ fn the_page_is_small_and_cached_by_etag() {
             .unwrap();
         assert_eq!(again.status(), 304, "{path}");
         assert!(again.body_mut().read_to_vec().unwrap().is_empty());
+        // A compressing proxy hands the tag back weak: still the same file.
+        let weak = agent
+            .get(&s.url(path))
+            .header("If-None-Match", &format!("W/{etag}"))
+            .call()
+            .unwrap();
+        assert_eq!(weak.status(), 304, "{path}");
     }
     assert!(total < 2_000_000, "page and assets are {total} bytes");
     assert_eq!(total, tpdg::server::playground::total_bytes());

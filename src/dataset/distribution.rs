@@ -8,8 +8,8 @@
 //! - `flight`: the states a guidance computer re-plans from. A descent starts from a paper or
 //!   box draw and takes the full search's plan. A re-planning vehicle is on its last plan when
 //!   it re-plans, off it by what one re-plan period of unmodelled forces did: so the vehicle
-//!   flies the plan to a random time t_p, then one period (1 to 10 s, to no later than 3 s
-//!   before the planned touchdown) in the dynamics ([`crate::problem::dynamics`]) with a
+//!   flies the plan to a random time t_p, then one period (1 to 10 s, or all of a plan that
+//!   short, to no later than 3 s before the planned touchdown) in the dynamics ([`crate::problem::dynamics`]) with a
 //!   random constant unmodelled acceleration (up to 0.1 m/s^2) and a random thrust execution
 //!   error (magnitude within 2 %, pointing within 1 deg); its position, velocity and current
 //!   mass then become the request (same angles). A fifth of the draws are first plans uniform
@@ -95,6 +95,10 @@ pub struct Drawer {
     config: Config,
     paper: ThetaSampler,
     uniform: ThetaSampler,
+    /// The flight draws' descent starts: seeds of their own, so a start never repeats another
+    /// draw's first plan.
+    paper_starts: ThetaSampler,
+    uniform_starts: ThetaSampler,
 }
 
 impl Drawer {
@@ -110,11 +114,17 @@ impl Drawer {
             }],
             seed,
         };
+        let starts = seed ^ 0x7374_6172_7473;
         Drawer {
             distribution,
             seed,
             config: config.clone(),
             paper: ThetaSampler::paper(seed),
+            paper_starts: ThetaSampler::paper(starts),
+            uniform_starts: ThetaSampler {
+                seed: starts,
+                ..uniform.clone()
+            },
             uniform,
         }
     }
@@ -149,9 +159,9 @@ impl Drawer {
         for attempt in 0..8u64 {
             let sub = index.wrapping_mul(8).wrapping_add(attempt);
             let start = if rng.random::<bool>() {
-                self.paper.draw(sub)
+                self.paper_starts.draw(sub)
             } else {
-                self.uniform.draw(sub)
+                self.uniform_starts.draw(sub)
             };
             if let Some(d) = self.fly(&start, &mut rng) {
                 return d;
@@ -183,10 +193,13 @@ impl Drawer {
         let tilt = MAX_THRUST_POINTING_ERROR_DEG.to_radians() * rng.random::<f64>();
         let axis = Unit::new_normalize(unit_vector(rng));
         vehicle.execution = Rotation3::from_axis_angle(&axis, tilt).into_inner() * scale;
+        // The period first, then the re-plan time: the vehicle is off its plan for the whole
+        // period unless the plan is shorter than it (then for all of the plan up to `latest`).
         let latest = (plan.end_s() - LAST_REPLAN_BEFORE_TOUCHDOWN_S).max(0.0);
-        let t_replan = latest * rng.random::<f64>();
         let (lo, hi) = REPLAN_PERIOD_S;
-        let t_plan = (t_replan - (lo + (hi - lo) * rng.random::<f64>())).max(0.0);
+        let period = (lo + (hi - lo) * rng.random::<f64>()).min(latest);
+        let t_replan = period + (latest - period) * rng.random::<f64>();
+        let t_plan = t_replan - period;
         let start_state = VehicleState {
             r: Vector3::from(problem.theta.r0),
             v: Vector3::from(problem.theta.v0),

@@ -435,6 +435,16 @@ pub fn relabel(
     progress: bool,
 ) -> Result<RelabelReport, StoreError> {
     let manifest = Manifest::load(dir)?;
+    if let Some(d) = manifest.distribution {
+        // A flight draw's request is itself made with the full search (its descent's plan), so
+        // a search change changes the requests, not only their labels.
+        return Err(StoreError::Mismatch(format!(
+            "{} is a run of the {} distribution, whose draws depend on the search: run the same \
+             `tpdg sample` command into a new directory instead of relabelling",
+            dir.display(),
+            d.as_str()
+        )));
+    }
     let want = config_hash(config);
     if manifest.config_hash != want {
         return Err(StoreError::Mismatch(format!(

@@ -370,7 +370,6 @@ impl Samples {
         &self.strategy[i * self.strategy_len..(i + 1) * self.strategy_len]
     }
 
-    /// theta of sample `i` as a request.
     /// Initial mass of sample `i`, kg (NaN: the configured wet mass).
     pub fn m0(&self, i: usize) -> f64 {
         self.m0_kg.get(i).copied().unwrap_or(f64::NAN)
@@ -464,6 +463,7 @@ pub fn read_npz(path: &Path) -> Result<(Samples, Counts), StoreError> {
         || c.len() != 4
         || strategy.nrows() != index.len()
         || theta.nrows() != index.len()
+        || !(m0_kg.is_empty() || m0_kg.len() == index.len())
     {
         return Err(npz_err(path, "inconsistent array shapes"));
     }

@@ -67,15 +67,18 @@ fn mode_of(m: i32) -> Result<Mode, ApiError> {
     mode_from_proto(m).ok_or_else(|| invalid("mode", format!("unknown mode {m}")))
 }
 
+/// The client's `grpc-timeout`, when it set one.
+fn client_timeout<T>(req: &Request<T>) -> Option<std::time::Duration> {
+    req.metadata()
+        .get("grpc-timeout")
+        .and_then(|v| v.to_str().ok())
+        .and_then(parse_grpc_timeout)
+}
+
 /// The request's deadline: the gRPC `grpc-timeout` when the client set one, never later than
 /// `server.deadline_ms` from now.
 fn deadline_of<T>(req: &Request<T>, st: &AppState) -> std::time::Instant {
-    let client = req
-        .metadata()
-        .get("grpc-timeout")
-        .and_then(|v| v.to_str().ok())
-        .and_then(parse_grpc_timeout);
-    service::deadline(st, client)
+    service::deadline(st, client_timeout(req))
 }
 
 fn error_entry(e: &ApiError) -> proto::Error {
@@ -112,13 +115,14 @@ impl Guidance for GuidanceService {
         &self,
         req: Request<proto::BatchRequest>,
     ) -> Result<Response<proto::BatchResponse>, GrpcStatus> {
+        let client = client_timeout(&req);
         let r = req.into_inner();
         let include = r.include_trajectory.unwrap_or(true);
         let result = async {
             service::check_batch_len(&self.state, r.thetas.len())?;
             let mode = mode_of(r.mode)?;
             let thetas = r.thetas.into_iter().map(theta_from_proto).collect();
-            service::solve_batch(&self.state, thetas, mode).await
+            service::solve_batch(&self.state, thetas, mode, client).await
         }
         .await;
         let outs = result.map_err(|e| self.reject(&e))?;

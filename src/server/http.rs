@@ -207,7 +207,7 @@ async fn solve_batch(
     let ApiJson(req) = body?;
     let n = req.thetas.len();
     let include = req.include_trajectory;
-    let results = service::solve_batch(&st, req.thetas, req.mode)
+    let results = service::solve_batch(&st, req.thetas, req.mode, None)
         .await?
         .into_iter()
         .map(|o| match o {

@@ -85,7 +85,13 @@ fn serve(i: usize, headers: &HeaderMap) -> Response {
     let fresh = headers
         .get(header::IF_NONE_MATCH)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.split(',').any(|t| t.trim() == tag || t.trim() == "*"));
+        // Weak comparison (RFC 9110): a proxy that compressed the body sends the tag back as
+        // `W/"..."`.
+        .is_some_and(|v| {
+            v.split(',')
+                .map(str::trim)
+                .any(|t| t == "*" || t.strip_prefix("W/").unwrap_or(t) == tag)
+        });
     let etag = HeaderValue::from_str(tag).expect("hex etag is a header value");
     let cache = HeaderValue::from_static("no-cache");
     if fresh {

@@ -121,7 +121,7 @@ pub fn check_batch_len(st: &AppState, len: usize) -> Result<(), ApiError> {
 }
 
 /// Solves every theta of a batch on the pool, in order. Each entry gets the full deadline
-/// from when it is submitted; entries run in parallel on the pool, so a batch takes about
+/// (`server.deadline_ms`, or the client's when sooner: gRPC) from when it is submitted; entries run in parallel on the pool, so a batch takes about
 /// ceil(n / workers) solve times. An entry's error names it (`thetas[1].r0`) and is counted
 /// here, once, for both transports; if any entry was refused for overload, the whole batch is
 /// (the caller retries it as one).
@@ -129,12 +129,13 @@ pub async fn solve_batch(
     st: &Arc<AppState>,
     thetas: Vec<Theta>,
     mode: Mode,
+    client_deadline: Option<Duration>,
 ) -> Result<Vec<Result<SolveResponse, ApiError>>, ApiError> {
     check_batch_len(st, thetas.len())?;
     let futs = thetas.into_iter().enumerate().map(|(i, theta)| {
         let st = st.clone();
         async move {
-            let deadline = deadline(&st, None);
+            let deadline = deadline(&st, client_deadline);
             solve_one(&st, &theta, None, mode, deadline)
                 .await
                 .map_err(|mut e| {
