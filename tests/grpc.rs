@@ -197,8 +197,10 @@ fn cut_off_fallback_is_deadline_exceeded() {
         err.message()
     );
 
-    // A client deadline (the `grpc-timeout` header, 5 ms) under a generous server deadline:
-    // the full search takes tens of ms, so an OK answer would mean it was ignored. tonic's
+    // A client deadline (the `grpc-timeout` header, 2 ms) under a generous server deadline:
+    // the full search takes tens of ms and its first probe alone about 4 ms, so an OK answer
+    // would mean it was ignored. (At 5 ms a fast run could finish one feasible probe in time
+    // and answer with it: the cut-off search's best probe, issue 16.) tonic's
     // server layer may answer it itself (CANCELLED "Timeout expired") before the solve is cut
     // off by the same deadline (DEADLINE_EXCEEDED); both end the call on time.
     let s = TestServer::start_with_grpc(Config::default());
@@ -206,7 +208,7 @@ fn cut_off_fallback_is_deadline_exceeded() {
         .block_on(async {
             let mut req = tonic::Request::new(solve_req(&Theta::nominal(), proto::Mode::Full));
             req.metadata_mut()
-                .insert("grpc-timeout", "5m".parse().unwrap());
+                .insert("grpc-timeout", "2m".parse().unwrap());
             client(&s).await.solve(req).await
         })
         .unwrap_err();
