@@ -147,8 +147,8 @@ pub struct SimReport {
     pub replan_failures: usize,
     /// Integration steps where the commanded thrust was outside [rho_min, rho_max] and clipped.
     pub saturated_steps: usize,
-    /// Lowest altitude above the glideslope cone along the flight, m (negative = violated);
-    /// measured as z - |r_xy| / tan(glideslope).
+    /// Lowest altitude above the glideslope pyramid along the flight, m (negative = violated):
+    /// z - max(|x|, |y|) / tan(glideslope), the constraint's four facets.
     pub min_glideslope_margin_m: f64,
     /// Every request made.
     pub plans: Vec<PlanLog>,
@@ -206,7 +206,8 @@ pub async fn fly(
     let problem = Problem::new(config, &si);
     let vehicle = Vehicle::of(&problem, Vector3::from(settings.disturbance_mps2));
     let tan_gs = si.glideslope.tan();
-    let margin = |r: &Vector3<f64>| r.z - r.xy().norm() / tan_gs;
+    // The constraint's pyramid (facets h . r <= 0 on +-x and +-y), not its inscribed cone.
+    let margin = |r: &Vector3<f64>| r.z - r.x.abs().max(r.y.abs()) / tan_gs;
 
     let mut state = VehicleState {
         r: Vector3::from(si.r0),
