@@ -4,9 +4,8 @@
 //! form value changes, names the field of an API error next to it, and a screenshot is written
 //! (`$CARGO_TARGET_TMPDIR/playground.png`). The page's size and caching are checked over HTTP.
 
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -27,18 +26,7 @@ struct Serve {
 
 impl Serve {
     fn start() -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
-            .args(["serve", "--listen", "127.0.0.1:0"])
-            .env("TPDG__SERVER__GRPC_LISTEN", "")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap())
-            .read_line(&mut line)
-            .unwrap();
-        let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+        let (child, addr) = common::spawn_serve(&[("TPDG__SERVER__GRPC_LISTEN", "")]);
         Serve {
             child,
             base: format!("http://{addr}"),

@@ -1,9 +1,6 @@
 //! The real service on 127.0.0.1:0, over HTTP: solves, batch, every error case, overload,
 //! deadline, metrics, degraded mode, the OpenAPI snapshot, random bodies, and SIGTERM drain.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-
 use rand::{Rng, SeedableRng};
 use serde_json::{Value, json};
 use tpdg::server::AppState;
@@ -354,18 +351,7 @@ fn random_and_malformed_bodies_never_500() {
 
 #[test]
 fn sigterm_drains_in_flight_requests_and_exits_0() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
-        .args(["serve", "--listen", "127.0.0.1:0"])
-        .env("TPDG__SERVER__GRPC_LISTEN", "127.0.0.1:0")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+    let (mut child, addr) = common::spawn_serve(&[("TPDG__SERVER__GRPC_LISTEN", "127.0.0.1:0")]);
     // A batch of full searches takes a few hundred ms on this machine.
     let body =
         json!({ "thetas": vec![nominal_json(); 6], "mode": "full", "include_trajectory": false })

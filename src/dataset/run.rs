@@ -99,10 +99,7 @@ impl Labelled {
         else {
             return;
         };
-        if !m0.is_nan() || !s.m0_kg.is_empty() {
-            s.m0_kg.resize(s.len(), f64::NAN);
-            s.m0_kg.push(*m0);
-        }
+        s.set_m0(s.len(), *m0);
         s.index.push(index);
         s.theta.push(*theta);
         s.strategy.extend(bits);

@@ -342,19 +342,24 @@ impl Samples {
         self.fuel_bound_kg.extend(&other.fuel_bound_kg);
         self.solves.extend(&other.solves);
         self.solve_time_ms.extend(&other.solve_time_ms);
-        if !(self.m0_kg.is_empty() && other.m0_kg.is_empty()) {
-            let before = self.len() - other.len();
-            self.m0_kg.resize(before, f64::NAN);
-            self.m0_kg.extend((0..other.len()).map(|r| other.m0(r)));
+        let start = self.len() - other.len();
+        for r in 0..other.len() {
+            self.set_m0(start + r, other.m0(r));
+        }
+    }
+
+    /// Records the initial mass of sample `i`, the next one to append (NaN: the wet mass). The
+    /// column stays empty while every sample is a first plan, so such files keep their layout.
+    pub fn set_m0(&mut self, i: usize, m0: f64) {
+        if !m0.is_nan() || !self.m0_kg.is_empty() {
+            self.m0_kg.resize(i, f64::NAN);
+            self.m0_kg.push(m0);
         }
     }
 
     /// Appends sample `r` of `other`.
     pub fn push_from(&mut self, other: &Samples, r: usize) {
-        if !(self.m0_kg.is_empty() && other.m0_kg.is_empty()) {
-            self.m0_kg.resize(self.len(), f64::NAN);
-            self.m0_kg.push(other.m0(r));
-        }
+        self.set_m0(self.len(), other.m0(r));
         self.index.push(other.index[r]);
         self.theta.push(other.theta[r]);
         self.strategy.extend(other.strategy_row(r));

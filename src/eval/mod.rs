@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use crate::config::Config;
 use crate::dataset::store::{self, Samples};
-use crate::dataset::{Distribution, Draw, Drawer, ThetaSampler};
+use crate::dataset::{Distribution, Draw, Drawer};
 use crate::predict::{ModelSource, OnnxPredictor, Strategy};
 use crate::problem::features::theta_row_f32;
 use crate::problem::{Catalogue, Family, Problem, Theta};
@@ -190,11 +190,7 @@ pub fn evaluate(
                         fuel_kg: samples.fuel_kg[r],
                         tight: samples.strategy_row(r).iter().map(|&b| b != 0).collect(),
                     };
-                    let draw = Draw {
-                        theta: samples.theta_of(r),
-                        m0_kg: None,
-                    };
-                    (draw, Some(label), i < full_search_samples)
+                    (samples.draw_of(r), Some(label), i < full_search_samples)
                 })
                 .collect();
             (
@@ -204,37 +200,26 @@ pub fn evaluate(
                 refs,
             )
         }
-        EvalInput::Fresh { n, seed } => {
+        EvalInput::Fresh { n, seed } | EvalInput::Drawn { n, seed, .. } => {
             if training_seed(&models) == Some(seed) {
                 return Err(EvalError::TrainingSeed(seed));
             }
-            let sampler = ThetaSampler::paper(seed);
-            let refs = (0..n)
-                .map(|i| {
-                    let theta = sampler.draw(i);
-                    (Draw { theta, m0_kg: None }, None, true)
-                })
-                .collect();
-            (Source::Fresh { n, seed }, refs)
-        }
-        EvalInput::Drawn {
-            distribution,
-            n,
-            seed,
-        } => {
-            if training_seed(&models) == Some(seed) {
-                return Err(EvalError::TrainingSeed(seed));
-            }
+            let (distribution, source) = match *input {
+                EvalInput::Drawn { distribution, .. } => (
+                    distribution,
+                    Source::Drawn {
+                        distribution: distribution.as_str().to_string(),
+                        n,
+                        seed,
+                    },
+                ),
+                _ => (Distribution::Paper, Source::Fresh { n, seed }),
+            };
             // Flight draws fly a planned descent each (a full search): made in parallel, and
             // before any timing.
             let drawer = Drawer::new(distribution, seed, config);
             let draws: Vec<Draw> = (0..n).into_par_iter().map(|i| drawer.draw(i)).collect();
             let refs = draws.into_iter().map(|d| (d, None, true)).collect();
-            let source = Source::Drawn {
-                distribution: distribution.as_str().to_string(),
-                n,
-                seed,
-            };
             (source, refs)
         }
     };

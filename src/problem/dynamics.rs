@@ -168,12 +168,7 @@ impl Plan {
         for k in 0..self.accel.len() {
             let (a, b) = (self.t[k].max(from), self.t[k + 1].min(to));
             if b > a {
-                let part = Plan {
-                    start_s: 0.0,
-                    t: vec![a, b],
-                    accel: vec![self.accel[k]],
-                };
-                state = part.fly_interval(vehicle, state, 0, max_step, |_| {}).0;
+                state = fly_command(vehicle, state, &self.accel[k], b - a, max_step, |_| {}).0;
             }
         }
         state
@@ -187,18 +182,31 @@ impl Plan {
         state: VehicleState,
         k: usize,
         max_step: f64,
-        mut each: impl FnMut(&VehicleState),
+        each: impl FnMut(&VehicleState),
     ) -> (VehicleState, usize) {
-        let (a, b) = (self.t[k], self.t[k + 1]);
-        let steps = ((b - a) / max_step).ceil().max(1.0) as usize;
-        let h = (b - a) / steps as f64;
-        let (mut s, mut clipped) = (state, 0);
-        for _ in 0..steps {
-            let (next, sat) = vehicle.step(&s, &self.accel[k], h);
-            s = next;
-            clipped += usize::from(sat);
-            each(&s);
-        }
-        (s, clipped)
+        let duration = self.t[k + 1] - self.t[k];
+        fly_command(vehicle, state, &self.accel[k], duration, max_step, each)
     }
+}
+
+/// Holds command `u` for `duration` s from `state`, in equal RK4 steps of at most `max_step`;
+/// the state at the end and how many steps were clipped.
+fn fly_command(
+    vehicle: &Vehicle,
+    state: VehicleState,
+    u: &Vector3<f64>,
+    duration: f64,
+    max_step: f64,
+    mut each: impl FnMut(&VehicleState),
+) -> (VehicleState, usize) {
+    let steps = (duration / max_step).ceil().max(1.0) as usize;
+    let h = duration / steps as f64;
+    let (mut s, mut clipped) = (state, 0);
+    for _ in 0..steps {
+        let (next, sat) = vehicle.step(&s, u, h);
+        s = next;
+        clipped += usize::from(sat);
+        each(&s);
+    }
+    (s, clipped)
 }

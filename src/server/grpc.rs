@@ -119,7 +119,6 @@ impl Guidance for GuidanceService {
         let r = req.into_inner();
         let include = r.include_trajectory.unwrap_or(true);
         let result = async {
-            service::check_batch_len(&self.state, r.thetas.len())?;
             let mode = mode_of(r.mode)?;
             let thetas = r.thetas.into_iter().map(theta_from_proto).collect();
             service::solve_batch(&self.state, thetas, mode, client).await

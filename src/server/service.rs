@@ -106,8 +106,9 @@ pub fn deadline(st: &AppState, client: Option<Duration>) -> Instant {
     Instant::now() + client.map_or(cap, |c| c.min(cap))
 }
 
-/// Refuses a batch of `len` entries outside 1 ..= `server.batch_max`.
-pub fn check_batch_len(st: &AppState, len: usize) -> Result<(), ApiError> {
+/// Refuses a batch of `len` entries outside 1 ..= `server.batch_max` (both transports, through
+/// [`solve_batch`]).
+fn check_batch_len(st: &AppState, len: usize) -> Result<(), ApiError> {
     let max = st.config.server.batch_max;
     if len == 0 || len > max {
         return Err(ApiError::new(

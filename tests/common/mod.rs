@@ -9,6 +9,25 @@ use std::sync::Arc;
 use tpdg::Config;
 use tpdg::server::{AppState, serve_all};
 
+/// `tpdg serve --listen 127.0.0.1:0` as a process (the binary, as an operator runs it), with
+/// extra environment; returns it and the address of its first banner line.
+pub fn spawn_serve(envs: &[(&str, &str)]) -> (std::process::Child, String) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_tpdg"))
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .envs(envs.iter().copied())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let addr = line.trim().rsplit("http://").next().unwrap().to_string();
+    (child, addr)
+}
+
 /// A running service.
 pub struct TestServer {
     pub addr: SocketAddr,
