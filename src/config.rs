@@ -194,6 +194,17 @@ pub struct TpdgConfig {
     pub guard_slack_tol: f64,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
     pub tf_schedule_rel: Vec<f64>,
+    /// Move tf toward the fuel optimum when the accepted answer's fuel slope says it pays
+    /// (see `config/default.toml`).
+    pub tf_correction: bool,
+    /// Smallest predicted fuel saving, relative to the fuel, that triggers the correction.
+    pub tf_correction_min_gain_rel: f64,
+    /// Dimensionless curvature prior c of the fuel over tf: d2(fuel)/d(tf)2 ~ c fuel / tf^2.
+    pub tf_curvature: f64,
+    /// Reduced solves the correction may spend.
+    pub tf_correction_max_solves: usize,
+    /// Largest correction step, relative to tf.
+    pub tf_correction_max_step_rel: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,
     /// Half-width of the refinement bracket, relative to tf.
@@ -456,6 +467,23 @@ impl Config {
             });
         }
         positive("tpdg.reduced_tol", t.reduced_tol)?;
+        positive(
+            "tpdg.tf_correction_min_gain_rel",
+            t.tf_correction_min_gain_rel,
+        )?;
+        positive("tpdg.tf_curvature", t.tf_curvature)?;
+        if !(t.tf_correction_max_step_rel.is_finite()
+            && t.tf_correction_max_step_rel > 0.0
+            && t.tf_correction_max_step_rel < 1.0)
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.tf_correction_max_step_rel",
+                rule: format!(
+                    "must be within (0, 1) (got {})",
+                    t.tf_correction_max_step_rel
+                ),
+            });
+        }
         if t.refine && t.refine_max_solves < 2 {
             return Err(ConfigError::Invalid {
                 key: "tpdg.refine_max_solves",

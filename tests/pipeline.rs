@@ -165,3 +165,80 @@ fn no_predictor_is_the_full_search() {
     assert_eq!(r.path, Path::Full);
     assert!((r.solution.unwrap().tf_s - 46.585).abs() < 0.01);
 }
+
+/// The fuel slope a reduced solve reports (duals and one re-assembly, no solve) is the
+/// derivative of the fixed-tf optimum's fuel: it matches a central difference of two re-solves
+/// 0.05 s either side. Tolerance: the solver's 1e-9 objective tolerance puts ~1e-6 kg of noise
+/// on each fuel, 2e-5 kg/s on the difference quotient; its truncation error (F''' h^2 / 6) is
+/// far below that; 2 % relative plus 2e-3 kg/s absolute leaves room for both.
+#[test]
+fn fuel_slope_from_the_duals_matches_the_derivative_of_the_fuel() {
+    use tpdg::solve::solve_fixed_tf_reduced;
+    let mut checked = 0;
+    for (p, _, strategy) in feasible_cases(61, 6) {
+        let keep = vec![true; p.catalogue().len()];
+        let solver = p.config.reduced_solver();
+        let fuel_at = |tf: f64| {
+            solve_fixed_tf_reduced(&p, tf, &keep, &solver, 5.0)
+                .solution()
+                .cloned()
+        };
+        for rel in [0.93, 1.06] {
+            let tf = strategy.tf_s * rel;
+            let (Some(mid), Some(a), Some(b)) =
+                (fuel_at(tf), fuel_at(tf - 0.05), fuel_at(tf + 0.05))
+            else {
+                continue;
+            };
+            let slope = mid
+                .fuel_slope_kg_per_s
+                .expect("a verified reduced solve has a slope");
+            let fd = (b.fuel_kg - a.fuel_kg) / 0.1;
+            checked += 1;
+            assert!(
+                (slope - fd).abs() <= 0.02 * fd.abs() + 2e-3,
+                "tf {tf}: slope {slope} kg/s, finite difference {fd} kg/s"
+            );
+        }
+    }
+    assert!(
+        checked >= 2,
+        "only {checked} final times feasible on both sides"
+    );
+}
+
+/// A predicted tf off the optimum by 4 % (several times the models' typical error, 0.2 to
+/// 0.8 % of the fuel lost): the correction's few extra reduced solves bring the fuel to within
+/// 0.01 % of the full search's on most draws (21 of these 24 when written; the others start
+/// from a tf the schedule moved, or a steep fuel curve, and still gain), and never make it worse;
+/// at the exact tf* (the oracle test above) it spends nothing.
+#[test]
+fn a_final_time_off_the_optimum_is_corrected_by_the_fuel_slope() {
+    let (mut worse, mut n) = (0, 0);
+    for (p, fuel, strategy) in feasible_cases(67, 12) {
+        for rel in [0.96, 1.04] {
+            let off = Strategy {
+                tf_s: strategy.tf_s * rel,
+                ..strategy.clone()
+            };
+            let r = solve_tpdg(&p, &FixedPredictor(off.clone()), None);
+            let mut plain = p.clone();
+            plain.config.tpdg.tf_correction = false;
+            let r0 = solve_tpdg(&plain, &FixedPredictor(off), None);
+            let (Some(sol), Some(sol0)) = (r.solution.as_ref(), r0.solution.as_ref()) else {
+                continue;
+            };
+            assert!(sol.guard.passed);
+            let (gap, gap0) = ((sol.fuel_kg - fuel) / fuel, (sol0.fuel_kg - fuel) / fuel);
+            n += 1;
+            worse += usize::from(gap > 1e-4);
+            assert!(gap <= gap0 + 1e-9, "corrected {gap} vs uncorrected {gap0}");
+            assert!(r.solves <= r0.solves + p.config.tpdg.tf_correction_max_solves);
+        }
+    }
+    assert!(n >= 20, "{n} cases");
+    assert!(
+        worse * 6 <= n,
+        "{worse} of {n} corrected answers more than 0.01 % off the optimum"
+    );
+}

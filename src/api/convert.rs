@@ -230,6 +230,7 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
             check_time_ms: _,
             slacks: _,
             xi_mps2: _,
+            fuel_slope_kg_per_s: _,
         } = sol.as_ref();
         out.solver_status = match solver_status {
             solve::SolverStatus::Solved => proto::SolverStatus::Solved,

@@ -214,6 +214,81 @@ pub fn solve_fixed_tf_kept(
     solve_socp(problem, &socp, solver, time_limit_s, start)
 }
 
+/// [`solve_fixed_tf_kept`] for a reduced T-PDG solve: a verified solution also carries its
+/// fuel slope d(fuel)/d(tf) ([`Solution::fuel_slope_kg_per_s`], see [`fuel_slope`]), which the
+/// pipeline uses to decide whether moving tf pays.
+pub fn solve_fixed_tf_reduced(
+    problem: &Problem,
+    tf: f64,
+    keep: &[bool],
+    solver: &SolverConfig,
+    time_limit_s: f64,
+) -> FixedOutcome {
+    if !(tf.is_finite() && tf > 0.0) || tf > problem.tf_bounds().1 {
+        return solve_fixed_tf_kept(problem, tf, Some(keep), solver, time_limit_s);
+    }
+    let start = Instant::now();
+    let socp = assemble(problem, tf, Some(keep));
+    solve_socp_inner(problem, &socp, solver, time_limit_s, start, true)
+}
+
+/// Relative step of the final time in [`fuel_slope`]'s finite difference of the constraint
+/// data (1e-6 of tf: the data are smooth in tf, so the truncation error is ~1e-6 relative, far
+/// above f64 rounding of the differences).
+const SLOPE_STEP_REL: f64 = 1e-6;
+
+/// d(fuel)/d(tf) of the optimum of the fixed-tf problem `socp` at its solution (`x`, `z`),
+/// kg/s, by the envelope theorem: the optimal value J(tf) of min q'x s.t. A(tf) x + s = b(tf),
+/// s in K has dJ/dtf = z' (dA/dtf x - db/dtf) at the primal-dual optimum (Clarabel's dual `z`
+/// satisfies q + A'z = 0); dA and db are a finite difference of the assembled data, so nothing
+/// is re-solved (one assembly, about 0.1 ms). The solver objective is the mean xi_k in units of
+/// a_s, so the integral of xi is Phi = tf a_s J, ln(m0 / m_f) = alpha Phi and
+/// d(fuel)/d(tf) = alpha m_f a_s (J + tf dJ/dtf).
+///
+/// Why: at the predicted tf the answer is optimal for that tf but not necessarily for the free
+/// final time; the slope says, for the price of an assembly, which way and roughly how far the
+/// fuel optimum lies. At a reduced solution that passed the guard, the dropped constraints are
+/// inactive, so the slope is the full problem's. `None` when the perturbed data do not match
+/// in shape (never expected: the rows depend on the keep mask only).
+pub fn fuel_slope(
+    problem: &Problem,
+    socp: &Socp,
+    x: &[f64],
+    z: &[f64],
+    final_mass_kg: f64,
+) -> Option<f64> {
+    let h = SLOPE_STEP_REL * socp.tf;
+    let other = assemble_with(
+        problem,
+        socp.tf + h,
+        Some(&socp.kept),
+        socp.formulation,
+        &[],
+    );
+    let rows = socp.rows();
+    if other.rows() != rows || other.columns() != socp.columns() || z.len() != rows {
+        return None;
+    }
+    let (ax0, ax1) = (csc_times(&socp.a, x, rows), csc_times(&other.a, x, rows));
+    let dl: f64 = (0..rows)
+        .map(|i| z[i] * ((ax1[i] - ax0[i]) - (other.b[i] - socp.b[i])))
+        .sum();
+    let j: f64 = socp.q.iter().zip(x).map(|(q, x)| q * x).sum();
+    let dphi = socp.layout.a_s * (j + socp.tf * dl / h);
+    Some(problem.alpha * final_mass_kg * dphi)
+}
+
+/// A x for a CSC matrix with `rows` rows.
+fn csc_times(a: &clarabel::algebra::CscMatrix<f64>, x: &[f64], rows: usize) -> Vec<f64> {
+    let mut y = vec![0.0; rows];
+    for (j, xj) in x.iter().enumerate().take(a.n) {
+        for p in a.colptr[j]..a.colptr[j + 1] {
+            y[a.rowval[p]] += a.nzval[p] * xj;
+        }
+    }
+    y
+}
+
 /// Runs Clarabel on an assembled problem and interprets its status. `start` is when the
 /// caller began (so setup counts in the reported solve time).
 pub fn solve_socp(
@@ -222,6 +297,18 @@ pub fn solve_socp(
     sc: &SolverConfig,
     time_limit_s: f64,
     start: Instant,
+) -> FixedOutcome {
+    solve_socp_inner(problem, socp, sc, time_limit_s, start, false)
+}
+
+/// [`solve_socp`], computing the fuel slope of a verified solution when `slope` is set.
+fn solve_socp_inner(
+    problem: &Problem,
+    socp: &Socp,
+    sc: &SolverConfig,
+    time_limit_s: f64,
+    start: Instant,
+    slope: bool,
 ) -> FixedOutcome {
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -269,6 +356,10 @@ pub fn solve_socp(
     };
     let x = extract(socp, &sol.x);
     let mut solution = build_solution(problem, &x, status);
+    if slope && solution.guard.passed {
+        solution.fuel_slope_kg_per_s =
+            fuel_slope(problem, socp, &sol.x, &sol.z, solution.final_mass_kg);
+    }
     solution.iterations = iterations;
     solution.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
     if status == SolverStatus::AlmostSolved && !solution.guard.passed {
@@ -354,5 +445,6 @@ pub fn build_solution(problem: &Problem, x: &Primal, status: SolverStatus) -> So
         check_time_ms,
         slacks: s,
         xi_mps2: x.xi.clone(),
+        fuel_slope_kg_per_s: None,
     }
 }

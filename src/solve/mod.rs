@@ -16,6 +16,7 @@ pub mod trajectory;
 pub use check::{CheckReport, MaxViolation, check};
 pub use fixed::{
     FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
+    solve_fixed_tf_reduced,
 };
 pub use pipeline::{keep_mask, solve_tpdg};
 pub use response::{Path, PipelineReport, SolveResponse, Status, Timings, solve_full};

@@ -25,7 +25,7 @@
 
 use std::time::Instant;
 
-use super::fixed::{FixedOutcome, solve_fixed_tf_kept};
+use super::fixed::{FixedOutcome, solve_fixed_tf_reduced};
 use super::response::{Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
@@ -114,7 +114,7 @@ impl Run<'_> {
     fn reduced(&mut self, tf: f64, keep: &[bool], first: bool) -> Reduced {
         let t = Instant::now();
         let solver = self.problem.config.reduced_solver();
-        let out = solve_fixed_tf_kept(self.problem, tf, Some(keep), &solver, self.time_limit());
+        let out = solve_fixed_tf_reduced(self.problem, tf, keep, &solver, self.time_limit());
         self.solves += 1;
         let elapsed = ms(t);
         match out {
@@ -145,6 +145,63 @@ impl Run<'_> {
                 Reduced::NoSolution
             }
         }
+    }
+
+    /// The final-time correction: from the accepted solution's fuel slope g (duals, no solve),
+    /// the saving a step would bring is about g^2 / (2 k) with the curvature prior
+    /// k = `tf_curvature` fuel / tf^2; only when that exceeds `tf_correction_min_gain_rel` of the
+    /// fuel, a Newton step tf - g / k (capped), then, with the curvature the two slopes measure,
+    /// a secant step, each one reduced solve with the same keep mask and guard. Keeps the best
+    /// verified solution.
+    ///
+    /// Why: the predicted tf is off tf* by the model's error; the fuel is flat near tf* (the
+    /// loss is quadratic in the error), so most answers gain nothing and pay nothing (one
+    /// assembly for the slope), and the few far enough off to matter get one or two solves.
+    fn correct_tf(&mut self, mut best: Box<Solution>, keep: &[bool]) -> Box<Solution> {
+        let cfg = &self.problem.config.tpdg;
+        let (lo, hi) = self.problem.tf_bounds();
+        let t = Instant::now();
+        let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
+        let worth =
+            |g: f64, k: f64, fuel: f64| g * g / (2.0 * k) > cfg.tf_correction_min_gain_rel * fuel;
+        let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
+        let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
+        let cap = cfg.tf_correction_max_step_rel * best.tf_s;
+        // A step that found no verified solution (typically past the shortest feasible tf) is
+        // halved and tried again from the same point.
+        let mut backtrack: Option<f64> = None;
+        for _ in 0..cfg.tf_correction_max_solves {
+            let Some(g) = g_a else { break };
+            if !worth(g, k, best.fuel_kg) || self.expired() {
+                break;
+            }
+            let step = backtrack.unwrap_or(-(g / k).clamp(-cap, cap));
+            let tf = (tf_a + step).clamp(lo, hi);
+            if (tf - tf_a).abs() < 1e-9 * tf_a {
+                break;
+            }
+            let Reduced::Passed(sol) = self.reduced(tf, keep, false) else {
+                backtrack = Some(step / 2.0);
+                continue;
+            };
+            backtrack = None;
+            // The curvature the two slopes measure, when it is a convex one.
+            if let Some(g_new) = sol.fuel_slope_kg_per_s {
+                let measured = (g_new - g) / (tf - tf_a);
+                if measured.is_finite() && measured > 0.0 {
+                    k = measured;
+                }
+            }
+            (tf_a, g_a) = (sol.tf_s, sol.fuel_slope_kg_per_s);
+            if sol.fuel_kg < best.fuel_kg {
+                best = sol;
+            }
+        }
+        // Correction solves and their guards are accounted as refine only.
+        self.timings.repair = repair_before;
+        self.timings.guard = guard_before;
+        self.timings.refine += ms(t);
+        best
     }
 
     /// Golden-section refinement of tf around `sol` with reduced solves; keeps the best
@@ -310,6 +367,9 @@ pub fn solve_tpdg(
             } else {
                 Path::Repaired
             };
+            if cfg.tf_correction && !run.expired() {
+                sol = run.correct_tf(sol, &keep);
+            }
             if cfg.refine && !run.expired() {
                 sol = run.refine(sol, &keep);
             }

@@ -60,6 +60,10 @@ pub struct Solution {
     /// The LCvx slack xi_k on each interval, m/s^2; not serialised.
     #[serde(skip)]
     pub xi_mps2: Vec<f64>,
+    /// d(fuel)/d(tf) at this final time, kg/s, from the solver's duals (reduced T-PDG solves
+    /// only, see [`super::fixed::fuel_slope`]); not serialised.
+    #[serde(skip)]
+    pub fuel_slope_kg_per_s: Option<f64>,
 }
 
 impl Solution {
