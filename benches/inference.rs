@@ -4,15 +4,15 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tpdg::predict::OnnxPredictor;
-use tpdg::predict::onnx::theta_row_f32;
 use tpdg::{Config, Theta};
 
 fn benches(c: &mut Criterion) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
-    let p = OnnxPredictor::load(&dir, &Config::default()).expect("shipped models");
-    let row = theta_row_f32(&Theta::nominal());
+    let cfg = Config::default();
+    let p = OnnxPredictor::load(&dir, &cfg).expect("shipped models");
+    let row = p.input_row(&Theta::nominal(), cfg.vehicle.wet_mass_kg);
     c.bench_function("models_both_batch1", |b| {
-        b.iter(|| p.predict_rows(&[row]).expect("predict"))
+        b.iter(|| p.predict_rows(std::slice::from_ref(&row)).expect("predict"))
     });
     let rows = vec![row; 64];
     c.bench_function("models_both_batch64", |b| {

@@ -37,7 +37,9 @@ class TrainSmoke(unittest.TestCase):
             self.assertEqual(m["format"], "tpdg-models-v1")
             self.assertEqual(m["layout_fingerprint"], data["layout_fingerprint"])
             self.assertEqual(m["strategy_len"], 397)
-            self.assertEqual(m["inputs"]["columns"], data["theta_columns"])
+            self.assertEqual(m["inputs"]["columns"], data["theta_columns"] + ["m0_kg"])
+            # The fixture's first plans all start at the configured wet mass.
+            self.assertEqual(m["inputs"]["range"]["min"][9], m["inputs"]["range"]["max"][9])
             self.assertTrue(0 < m["constraints"]["threshold"] < 1)
             split = m["dataset"]["split"]
             self.assertEqual(split["train"] + split["validation"] + split["test"], m["dataset"]["samples"])

@@ -4,14 +4,19 @@
 Two models, as in the paper: one predicts which of the 8N-3 inequality constraints are tight
 (per-bit probabilities, binary cross-entropy), the other the optimal final time tf* (MSE).
 
-Unlike the published code, each of the nine theta parameters is its own token (a learned
-per-parameter embedding of its standardised value), so self-attention has nine keys to attend
-over, and every feature is standardised with its own mean and standard deviation. The
-standardisation (and tf's de-standardisation) is part of the exported graph: the service feeds
-raw theta in the dataset's units (degrees, metres, m/s) and reads probabilities and seconds.
+The inputs are the nine theta parameters and the current mass m0_kg (a re-planning vehicle is
+lighter than at its first plan; the datasets' m0_kg column, NaN for first plans, which start at
+the wet mass). Derived features a guidance engineer would compute (horizontal distance, speed,
+closing speed, elevation, a time-to-go scale) are computed inside the graph from those ten.
+Unlike the published code, each feature is its own token (a learned per-feature embedding of
+its standardised value), so self-attention has a key per feature to attend over, and every
+feature is standardised with its own mean and standard deviation. The features, the
+standardisation (and tf's de-standardisation) are part of the exported graph: the service feeds
+the raw ten columns in the dataset's units (degrees, metres, m/s, kg) and reads probabilities
+and seconds.
 
-Usage (the shipped models):
-    scripts/train.py --data data/train-60k --out models
+Usage (the shipped models: several datasets are concatenated, each split on its own):
+    scripts/train.py --data data/paper-40k data/flight-11 --out models
 Smoke test (tiny, seconds):
     scripts/train.py --data tests/data/fixture-dataset --out /tmp/m --smoke
 
@@ -32,6 +37,35 @@ import torch
 import torch.nn as nn
 
 FORMAT = "tpdg-models-v1"
+MASS_COLUMN = "m0_kg"
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def default_wet_mass():
+    """The configured wet mass (config/default.toml, vehicle.wet_mass_kg): the mass of every
+    first plan, whose m0_kg is stored as NaN."""
+    import tomllib
+    with open(ROOT / "config" / "default.toml", "rb") as f:
+        return float(tomllib.load(f)["vehicle"]["wet_mass_kg"])
+
+
+# ----------------------------------------------------------------------------- features
+DERIVED = ["r_horizontal_m", "speed_mps", "v_horizontal_mps", "closing_speed_mps",
+           "sin_elevation", "time_scale_s"]
+
+
+def features(x):
+    """[B, 10] raw inputs (theta columns, m0_kg) -> [B, 16]: the inputs and the derived
+    features in DERIVED order. Only ops every ONNX runtime has (Mul, Add, Sqrt, Div)."""
+    r, v = x[:, 3:6], x[:, 6:9]
+    rh = torch.sqrt(r[:, 0:1] ** 2 + r[:, 1:2] ** 2 + 1e-6)
+    rn = torch.sqrt((r * r).sum(-1, keepdim=True) + 1e-6)
+    vn = torch.sqrt((v * v).sum(-1, keepdim=True) + 1e-6)
+    vh = torch.sqrt(v[:, 0:1] ** 2 + v[:, 1:2] ** 2 + 1e-6)
+    closing = -(r * v).sum(-1, keepdim=True) / (rn + 1.0)
+    sin_elev = r[:, 2:3] / (rn + 1.0)
+    tscale = rn / (vn + 1.0)
+    return torch.cat([x, rh, vn, vh, closing, sin_elev, tscale], dim=-1)
 
 
 # ----------------------------------------------------------------------------- model pieces
@@ -75,7 +109,8 @@ class Block(nn.Module):
 
 
 class ThetaTransformer(nn.Module):
-    """theta [B, 9] (raw units) -> [B, out]: one token per parameter plus a summary token."""
+    """inputs [B, 10] (raw units) -> [B, out]: one token per feature plus a summary token.
+    mean/std are the features' (see `features`)."""
 
     def __init__(self, mean, std, out, d=64, heads=4, layers=3, ffn=128):
         super().__init__()
@@ -90,8 +125,8 @@ class ThetaTransformer(nn.Module):
         self.head = nn.Linear(d, out)
 
     def forward(self, theta):
-        z = (theta - self.mean) / self.std
-        tok = z.unsqueeze(-1) * self.w + self.b  # [B, 9, d]
+        z = (features(theta) - self.mean) / self.std
+        tok = z.unsqueeze(-1) * self.w + self.b  # [B, features, d]
         x = torch.cat([self.cls.expand(theta.shape[0], -1, -1), tok], dim=1)
         for blk in self.blocks:
             x = blk(x)
@@ -113,7 +148,7 @@ class ThetaMLP(nn.Module):
         self.net = nn.Sequential(*layers)
 
     def forward(self, theta):
-        return self.net((theta - self.mean) / self.std)
+        return self.net((features(theta) - self.mean) / self.std)
 
 
 class Probabilities(nn.Module):
@@ -141,14 +176,19 @@ class Seconds(nn.Module):
 
 
 # ----------------------------------------------------------------------------- data
-def load_dataset(path: Path):
+def load_dataset(path: Path, wet_mass_kg: float):
+    """One dataset: its manifest, manifest hash, inputs [n, 10] (theta and the current mass,
+    NaN replaced by the wet mass), tight bits, tf* and draw numbers."""
     manifest_bytes = (path / "manifest.json").read_bytes()
     manifest = json.loads(manifest_bytes)
     d = np.load(path / "dataset.npz")
-    theta = d["theta"].astype(np.float32)
+    theta = d["theta"].astype(np.float64)
+    m0 = d["m0_kg"].astype(np.float64) if "m0_kg" in d.files else np.full(len(theta), np.nan)
+    m0 = np.where(np.isnan(m0), wet_mass_kg, m0)
+    x = np.concatenate([theta, m0[:, None]], axis=1).astype(np.float32)
     bits = d["strategy"].astype(np.float32)
     tf = d["tf_s"].astype(np.float32)
-    return manifest, hashlib.sha256(manifest_bytes).hexdigest()[:16], theta, bits, tf
+    return manifest, hashlib.sha256(manifest_bytes).hexdigest()[:16], x, bits, tf, d["index"]
 
 
 def split(n, seed, val_frac=0.1, test_frac=0.1):
@@ -218,6 +258,22 @@ def train(model, loss_fn, x_tr, y_tr, x_va, y_va, epochs, lr, batch, budget_s, l
     return time.time() - t0
 
 
+def fit(job):
+    """Builds and trains one model (a picklable job, so it can run in its own process):
+    (which, feature mean, feature std, outputs, args, x_train, y_train, x_val, y_val, epochs)
+    -> (trained weights, seconds). Weights, not the module: they unpickle in any process."""
+    which, mean, std, out, args, x_tr, y_tr, x_va, y_va, epochs = job
+    torch.manual_seed(args.seed)
+    if args.parallel and args.threads >= 2:
+        torch.set_num_threads(max(1, args.threads // 2))
+    log = lambda s: print(f"[{which}] {s}", file=sys.stderr, flush=True)  # noqa: E731
+    log(f"{which} model")
+    model = build(args.arch, mean, std, out, args, which)
+    loss = nn.BCEWithLogitsLoss() if which == "constraints" else nn.MSELoss()
+    secs = train(model, loss, x_tr, y_tr, x_va, y_va, epochs, args.lr, args.batch, 60 * args.minutes, log)
+    return model.state_dict(), secs
+
+
 def choose_threshold(p_val, y_val, target_recall):
     """Largest threshold whose validation recall of tight bits reaches the target (the
     pipeline prefers keeping a constraint: a missed one costs a repair round)."""
@@ -244,7 +300,7 @@ def bit_metrics(p, y, thr):
 
 
 def export(module, path, opset):
-    dummy = torch.zeros(2, 9)
+    dummy = torch.ones(2, 9 + 1)
     torch.onnx.export(
         module, (dummy,), str(path), input_names=["theta"], output_names=["output"],
         dynamic_axes={"theta": {0: "batch"}, "output": {0: "batch"}}, opset_version=opset,
@@ -254,7 +310,10 @@ def export(module, path, opset):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, required=True, help="dataset directory (manifest.json, dataset.npz)")
+    ap.add_argument("--data", type=Path, nargs="+", required=True,
+                    help="dataset directories (manifest.json, dataset.npz), concatenated; each is split on its own")
+    ap.add_argument("--wet-mass-kg", type=float, default=None,
+                    help="mass of first plans (NaN m0_kg); default: config/default.toml's vehicle.wet_mass_kg")
     ap.add_argument("--out", type=Path, required=True, help="output directory for the ONNX models")
     ap.add_argument("--arch", choices=["transformer", "mlp"], default="transformer")
     ap.add_argument("--d-model", type=int, default=64)
@@ -277,6 +336,8 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--opset", type=int, default=17)
+    ap.add_argument("--parallel", action=argparse.BooleanOptionalAction, default=True,
+                    help="train the two models in two processes (with --threads >= 2)")
     ap.add_argument("--smoke", action="store_true", help="tiny model, two epochs (tests)")
     args = ap.parse_args()
     if args.smoke:
@@ -292,26 +353,55 @@ def main():
     torch.set_num_threads(args.threads)
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
 
-    manifest, data_hash, theta, bits, tf = load_dataset(args.data)
+    wet = args.wet_mass_kg if args.wet_mass_kg is not None else default_wet_mass()
+    parts, offset = [], 0
+    for path in args.data:
+        manifest, data_hash, x, b, t, index = load_dataset(path, wet)
+        ptr, pva, pte = split(len(x), args.split_seed)
+        parts.append({"path": path, "manifest": manifest, "hash": data_hash, "x": x, "bits": b, "tf": t,
+                      "index": index, "split": (ptr + offset, pva + offset, pte + offset), "local_test": pte})
+        offset += len(x)
+        log(f"{path}: {len(x)} samples ({manifest.get('distribution', 'paper')})")
+    fingerprints = {p["manifest"]["layout_fingerprint"] for p in parts}
+    if len(fingerprints) != 1:
+        sys.exit(f"datasets of different constraint layouts: {sorted(fingerprints)}")
+    manifest = parts[0]["manifest"]
+    theta = np.concatenate([p["x"] for p in parts])
+    bits = np.concatenate([p["bits"] for p in parts])
+    tf = np.concatenate([p["tf"] for p in parts])
+    tr, va, te = (np.concatenate([p["split"][i] for p in parts]) for i in range(3))
     n, m = bits.shape
-    tr, va, te = split(n, args.split_seed)
     log(f"{n} samples x {m} bits: train {len(tr)}, validation {len(va)}, test {len(te)}")
-    mean = theta[tr].mean(axis=0)
-    std = np.maximum(theta[tr].std(axis=0), 1e-6)
+    with torch.no_grad():
+        feats = features(torch.from_numpy(theta[tr])).numpy().astype(np.float64)
+    mean = feats.mean(axis=0)
+    std = np.maximum(feats.std(axis=0), 1e-6)
     tf_mean, tf_std = float(tf[tr].mean()), float(max(tf[tr].std(), 1e-6))
 
     X = torch.from_numpy(theta)
     Y = torch.from_numpy(bits)
     T = torch.from_numpy((tf - tf_mean) / tf_std).unsqueeze(1)
 
-    log("constraint model")
+    jobs = [("constraints", mean, std, m, args, X[tr], Y[tr], X[va], Y[va], args.epochs),
+            ("tf", mean, std, 1, args, X[tr], T[tr], X[va], T[va], tf_epochs)]
+    if args.parallel and args.threads >= 2:
+        # The two models are independent: one process each, the threads shared out, which on a
+        # small CPU beats two threads per model one after the other (the matmuls are small).
+        import concurrent.futures
+        import multiprocessing
+        log(f"training both models in parallel, {args.threads // 2} thread(s) each")
+        with concurrent.futures.ProcessPoolExecutor(
+                max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
+            results = list(pool.map(fit, jobs))
+    else:
+        results = [fit(j) for j in jobs]
+    (c_state, c_time), (t_state, t_time) = results
     cm = build(args.arch, mean, std, m, args, "constraints")
-    bce = nn.BCEWithLogitsLoss()
-    c_time = train(cm, bce, X[tr], Y[tr], X[va], Y[va], args.epochs, args.lr, args.batch, 60 * args.minutes, log)
-    log("final-time model")
+    cm.load_state_dict(c_state)
     tm = build(args.arch, mean, std, 1, args, "tf")
-    mse = nn.MSELoss()
-    t_time = train(tm, mse, X[tr], T[tr], X[va], T[va], tf_epochs, args.lr, args.batch, 60 * args.minutes, log)
+    tm.load_state_dict(t_state)
+    cm.eval()
+    tm.eval()
 
     prob_model, tf_model = Probabilities(cm).eval(), Seconds(tm, tf_mean, tf_std).eval()
     with torch.no_grad():
@@ -330,6 +420,15 @@ def main():
         "tf_mae_s": float(np.abs(err).mean()),
         "tf_max_abs_error_s": float(np.abs(err).max()),
     }
+    with torch.no_grad():
+        by = {}
+        for p in parts:
+            idx = p["split"][2]
+            pp = prob_model(X[idx]).numpy()
+            e = tf_model(X[idx]).numpy()[:, 0] - tf[idx]
+            by[str(p["path"])] = {"test_samples": int(len(idx)), **bit_metrics(pp, bits[idx], thr),
+                                  "tf_rmse_s": float(np.sqrt((e ** 2).mean())) if len(idx) else None}
+    metrics["by_dataset"] = by
     log(json.dumps(metrics, indent=1))
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -345,31 +444,45 @@ def main():
             "tf_s": tf_model(fx).numpy()[:, 0].astype(float).tolist(),
         }
     (args.out / "fixture.json").write_text(json.dumps(fixture))
-    # The held-out draws, by draw number, for `tpdg eval` (never used in training or selection).
-    index = np.load(args.data / "dataset.npz")["index"]
-    (args.out / "test_split.json").write_text(json.dumps({"index": [int(i) for i in index[te]]}))
+    # The held-out draws, by draw number, for `tpdg eval` (never used in training or selection):
+    # `index` for the first dataset, `datasets` for each (matched by manifest hash).
+    split_json = {
+        "index": [int(i) for i in parts[0]["index"][parts[0]["local_test"]]],
+        "datasets": [{"path": str(p["path"]), "manifest_sha256_16": p["hash"],
+                      "index": [int(i) for i in p["index"][p["local_test"]]]} for p in parts],
+    }
+    (args.out / "test_split.json").write_text(json.dumps(split_json))
 
     def arch(which):
         if args.arch == "mlp":
             return {"kind": "mlp", "width": args.mlp_width, "depth": args.mlp_depth}
         p = (args.d_model, args.heads, args.layers, args.ffn) if which == "c" else (
             args.tf_d_model, args.tf_heads, args.tf_layers, args.tf_ffn)
-        return {"kind": "transformer", "tokens": "one per theta parameter + summary token",
+        return {"kind": "transformer", "tokens": "one per feature (inputs and derived) + summary token",
                 "d_model": p[0], "heads": p[1], "layers": p[2], "ffn": p[3]}
 
     out_manifest = {
         "format": FORMAT,
         "layout_fingerprint": manifest["layout_fingerprint"],
         "strategy_len": m,
-        "inputs": {"name": "theta", "shape": ["batch", 9], "columns": manifest["theta_columns"],
-                   "dtype": "float32", "units": "raw: degrees, metres, m/s (standardisation is inside the graph)",
+        "inputs": {"name": "theta", "shape": ["batch", theta.shape[1]],
+                   "columns": manifest["theta_columns"] + [MASS_COLUMN],
+                   "dtype": "float32",
+                   "units": "raw: degrees, metres, m/s, kg (features and standardisation are inside the graph)",
+                   "derived_features": DERIVED, "first_plan_mass_kg": wet,
                    "range": input_range(theta[tr])},
         "constraints": {"file": "constraints.onnx", "output": "per-entry probability of being tight, catalogue order",
                         "threshold": thr, "architecture": arch("c"),
                         "parameters": sum(p.numel() for p in cm.parameters()), "train_seconds": round(c_time, 1)},
         "tf": {"file": "tf.onnx", "output": "optimal final time tf*, s", "architecture": arch("t"),
                "parameters": sum(p.numel() for p in tm.parameters()), "train_seconds": round(t_time, 1)},
-        "dataset": {"path": str(args.data), "manifest_sha256_16": data_hash, "samples": int(n),
+        "dataset": {"path": " ".join(str(p["path"]) for p in parts),
+                    "manifest_sha256_16": parts[0]["hash"], "samples": int(n),
+                    "parts": [{"path": str(p["path"]), "manifest_sha256_16": p["hash"],
+                               "distribution": p["manifest"].get("distribution", "paper"),
+                               "seed": (p["manifest"].get("sampler") or {}).get("seed"),
+                               "samples": int(len(p["x"])), "test": int(len(p["local_test"]))}
+                              for p in parts],
                     "split": {"train": int(len(tr)), "validation": int(len(va)), "test": int(len(te)),
                               "seed": args.split_seed}},
         "training_command": " ".join(["scripts/train.py"] + sys.argv[1:]),

@@ -58,7 +58,7 @@ fn fresh_draws_with_the_training_seed_are_refused() {
 
 /// `tpdg eval --distribution box|flight`: fresh requests of the other distributions, each
 /// answered and verified like the paper's; flight requests are mostly re-plans at their current
-/// mass, which today's models (trained at the wet mass) leave to the full search.
+/// mass, which the models (trained over the flight envelope) answer on the fast path.
 #[test]
 fn other_distributions_evaluate_with_every_answer_verified() {
     use tpdg::dataset::Distribution;
@@ -83,8 +83,8 @@ fn other_distributions_evaluate_with_every_answer_verified() {
             text.contains(&format!("the {} distribution", distribution.as_str())),
             "{text}"
         );
-        if distribution == Distribution::Flight {
-            assert!(r.fallback > 0.5, "re-plans fall back today: {r}");
-        }
+        // 10 draws: at the measured 3 % fallback rate on flight (BENCHMARKS.md) more than 2
+        // fallbacks would be a regression, not chance.
+        assert!(r.fallback <= 0.2, "{r}");
     }
 }

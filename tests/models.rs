@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 
-use tpdg::predict::onnx::theta_row_f32;
 use tpdg::predict::{ModelError, OnnxPredictor, StrategyPredictor};
 use tpdg::solve::{Path as SolvePath, Status, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
@@ -26,7 +25,7 @@ fn copy_models(name: &str) -> PathBuf {
 
 #[derive(serde::Deserialize)]
 struct Fixture {
-    theta: Vec<[f32; 9]>,
+    theta: Vec<Vec<f32>>,
     tight_prob: Vec<Vec<f32>>,
     tf_s: Vec<f32>,
 }
@@ -69,7 +68,7 @@ fn models_predict_and_drive_the_pipeline_on_nominal() {
     assert_eq!(r.status, Status::Optimal);
     assert_ne!(r.path, SolvePath::Fallback);
     assert!(r.solution.unwrap().guard.passed);
-    let row = theta_row_f32(&Theta::nominal());
+    let row = p.input_row(&Theta::nominal(), cfg.vehicle.wet_mass_kg);
     assert_eq!(p.predict_rows(&[row]).unwrap().len(), 1);
 }
 
@@ -121,43 +120,43 @@ fn loader_refuses_corrupt_files() {
     }
 }
 
-/// The models' domain (`inputs.range` in the manifest): a re-planning state far below the
-/// training box, or a vehicle that is no longer full, is not predicted but answered by the
-/// full search, with the reason; a theta inside the box is predicted as usual.
+/// The models' domain (`inputs.range` in the manifest, over theta and the current mass): a
+/// state outside it (here a mass below any the training descents reached) is not predicted but
+/// answered by the full search, with the reason; a re-planning state inside it, at its current
+/// mass, is predicted (whether the reduced solve then passes is the pipeline's business:
+/// `tests/server.rs` and `tests/clients.rs` check re-plans take the fast path).
 #[test]
 fn out_of_domain_problems_fall_back_with_the_reason() {
     use tpdg::predict::PredictError;
     let cfg = Config::default();
     let p = OnnxPredictor::load(&shipped(), &cfg).unwrap();
+    assert!(p.reads_mass(), "the shipped models read the current mass");
     let low = Theta {
         r0: vec![300.0, 200.0, 150.0],
         v0: vec![-5.0, -4.0, -10.0],
         ..Theta::nominal()
     };
-    let problem = Problem::new(&cfg, &low.validate(&cfg.limits).unwrap());
+    let low_si = low.validate(&cfg.limits).unwrap();
+    // 1510 kg: 5 kg of propellant left, far below the lightest training state.
+    let problem = Problem::with_initial_mass(&cfg, &low_si, 1510.0).unwrap();
     match p.predict(&problem) {
-        Err(PredictError::OutOfDomain(m)) => assert!(m.contains("r0_x_m"), "{m}"),
+        Err(PredictError::OutOfDomain(m)) => assert!(m.contains("m0_kg"), "{m}"),
         other => panic!("expected out of domain, got {other:?}"),
     }
+    // The full search answers it (5 kg of propellant cannot land it: a certified infeasible).
     let resp = solve_tpdg(&problem, &p, None);
-    assert_eq!(resp.status, Status::Optimal);
     assert_eq!(resp.path, SolvePath::Fallback);
-    assert!(
-        resp.reason
-            .as_deref()
-            .unwrap_or("")
-            .contains("training range"),
-        "{:?}",
-        resp.reason
-    );
+    assert_eq!(resp.status, Status::Infeasible, "{:?}", resp.reason);
+    assert_eq!(resp.pipeline.as_ref().map(|p| p.tf_attempts), Some(0));
 
     let si = Theta::nominal().validate(&cfg.limits).unwrap();
-    let lighter = Problem::with_initial_mass(&cfg, &si, 1800.0).unwrap();
-    assert!(matches!(
-        p.predict(&lighter),
-        Err(PredictError::OutOfDomain(m)) if m.contains("wet mass")
-    ));
     assert!(p.predict(&Problem::new(&cfg, &si)).unwrap().is_some());
+    // A re-plan 300 m out at 1,850 kg (about 55 kg burnt): inside the envelope.
+    let replan = Problem::with_initial_mass(&cfg, &low_si, 1850.0).unwrap();
+    assert!(p.predict(&replan).unwrap().is_some());
+    let r = solve_tpdg(&replan, &p, None);
+    assert_eq!(r.status, Status::Optimal);
+    assert!(r.solution.unwrap().guard.passed);
     // Masses outside (dry, wet] are refused with the rule.
     for bad in [1505.0, 1905.5, f64::NAN] {
         let e = Problem::with_initial_mass(&cfg, &si, bad).unwrap_err();

@@ -175,8 +175,17 @@ fn no_predictor_is_the_full_search() {
 fn fuel_slope_from_the_duals_matches_the_derivative_of_the_fuel() {
     use tpdg::solve::solve_fixed_tf_reduced;
     let mut checked = 0;
-    for (p, _, strategy) in feasible_cases(61, 6) {
-        let keep = vec![true; p.catalogue().len()];
+    for ((p, _, strategy), reduced) in feasible_cases(61, 6)
+        .into_iter()
+        .zip([false, true].into_iter().cycle())
+    {
+        // Both formulations: the full problem (sparse) and the strategy's reduced one
+        // (condensed).
+        let keep = if reduced {
+            tpdg::solve::keep_mask(&p.catalogue(), &strategy, 1)
+        } else {
+            vec![true; p.catalogue().len()]
+        };
         let solver = p.config.reduced_solver();
         let fuel_at = |tf: f64| {
             solve_fixed_tf_reduced(&p, tf, &keep, &solver, 5.0)
@@ -190,10 +199,20 @@ fn fuel_slope_from_the_duals_matches_the_derivative_of_the_fuel() {
             else {
                 continue;
             };
+            if !(mid.guard.passed && a.guard.passed && b.guard.passed) {
+                // The strategy of tf* need not hold this far from it (the pipeline would
+                // repair); only verified solutions carry a slope.
+                assert!(mid.guard.passed || mid.fuel_slope_kg_per_s.is_none());
+                continue;
+            }
             let slope = mid
                 .fuel_slope_kg_per_s
                 .expect("a verified reduced solve has a slope");
             let fd = (b.fuel_kg - a.fuel_kg) / 0.1;
+            eprintln!(
+                "reduced {reduced} tf {tf:.3} (tf* {:.3}): slope {slope:.6} fd {fd:.6}",
+                strategy.tf_s
+            );
             checked += 1;
             assert!(
                 (slope - fd).abs() <= 0.02 * fd.abs() + 2e-3,

@@ -370,9 +370,9 @@ fn sigterm_drains_in_flight_requests_and_exits_0() {
     assert_eq!(status.code(), Some(0));
 }
 
-/// A re-planning vehicle sends its current mass: accepted in (dry, wet], answered with the
-/// full search (the models were trained full) and a trajectory starting at that mass; anything
-/// else is a 422 naming `m0_kg`.
+/// A re-planning vehicle sends its current mass: accepted in (dry, wet], predicted (the mass
+/// is a model input) and answered on the fast path with a trajectory starting at that mass;
+/// anything else is a 422 naming `m0_kg`.
 #[test]
 fn current_mass_is_validated_and_used() {
     let s = TestServer::start(Config::default());
@@ -382,7 +382,10 @@ fn current_mass_is_validated_and_used() {
     );
     assert_eq!(code, 200, "{v}");
     assert_eq!(v["status"], "optimal");
-    assert_eq!(v["path"], "fallback");
+    assert!(
+        matches!(v["path"].as_str(), Some("reduced" | "repaired")),
+        "{v}"
+    );
     let m0 = v["trajectory"]["mass_kg"][0].as_f64().unwrap();
     assert!((m0 - 1850.0).abs() < 1e-6, "{m0}");
     for bad in [json!(1400.0), json!(2000.0), json!("heavy")] {

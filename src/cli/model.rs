@@ -26,7 +26,7 @@ pub enum Command {
 /// The training script's reference outputs on fixed theta rows.
 #[derive(serde::Deserialize)]
 struct Fixture {
-    theta: Vec<[f32; 9]>,
+    theta: Vec<Vec<f32>>,
     tight_prob: Vec<Vec<f32>>,
     tf_s: Vec<f32>,
 }

@@ -25,8 +25,9 @@ pub struct Args {
     /// Largest integration step, s.
     #[arg(long, default_value_t = 0.01)]
     step: f64,
-    /// No re-plan in the last this many seconds of the plan.
-    #[arg(long, default_value_t = 5.0)]
+    /// No re-plan in the last this many seconds of the plan (3 s: the shortest time to go of
+    /// the models' flight-envelope training data).
+    #[arg(long, default_value_t = 3.0)]
     final_hold: f64,
     /// Constant unmodelled acceleration "x,y,z" in m/s^2 (e.g. 0.02,0,-0.01).
     #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]

@@ -32,8 +32,7 @@ use crate::config::Config;
 use crate::dataset::store::{self, Samples};
 use crate::dataset::{Distribution, Draw, Drawer};
 use crate::predict::{ModelSource, OnnxPredictor, Strategy};
-use crate::problem::features::theta_row_f32;
-use crate::problem::{Catalogue, Family, Problem, Theta};
+use crate::problem::{Catalogue, Family, Problem};
 use crate::solve::{Path as SolvePath, SearchOutcome, Status, check, solve_free_tf, solve_tpdg};
 pub use crate::summary::{Summary, percentile};
 
@@ -65,21 +64,39 @@ pub enum EvalError {
     },
 }
 
-/// Rows of `samples` whose draw numbers are listed in the models' `test_split.json`.
+/// Rows of `samples` whose draw numbers are listed in the models' `test_split.json`: the list
+/// of the training dataset whose manifest hash is `manifest_sha256_16` (models trained on
+/// several datasets list each under `datasets`), else the first dataset's `index`.
 pub fn test_rows(
     samples: &Samples,
     models: impl Into<ModelSource>,
+    manifest_sha256_16: Option<&str>,
 ) -> Result<Vec<usize>, EvalError> {
     let models = models.into();
     let text = models
         .read("test_split.json")
         .map_err(|e| EvalError::Split(format!("{}: {e}", models.location("test_split.json"))))?;
     #[derive(serde::Deserialize)]
-    struct Split {
+    struct Part {
+        manifest_sha256_16: String,
         index: Vec<u64>,
     }
-    let split: Split =
+    #[derive(serde::Deserialize)]
+    struct Split {
+        index: Vec<u64>,
+        #[serde(default)]
+        datasets: Vec<Part>,
+    }
+    let mut split: Split =
         serde_json::from_slice(&text).map_err(|e| EvalError::Split(e.to_string()))?;
+    if let Some(part) = manifest_sha256_16.and_then(|h| {
+        split
+            .datasets
+            .iter_mut()
+            .find(|p| p.manifest_sha256_16 == h)
+    }) {
+        split.index = std::mem::take(&mut part.index);
+    }
     let by_index: std::collections::HashMap<u64, usize> = samples
         .index
         .iter()
@@ -98,12 +115,36 @@ pub fn test_rows(
         .collect()
 }
 
-/// The seed of the dataset the models were trained on, when its manifest can be found (the
-/// models' manifest names the dataset directory; its manifest is also committed under
-/// `datasets/NAME/`).
-fn training_seed(models: &ModelSource) -> Option<u64> {
-    let text = models.read("manifest.json").ok()?;
-    let m: serde_json::Value = serde_json::from_slice(&text).ok()?;
+/// The first 16 hex digits of the SHA-256 of a dataset's `manifest.json` (how the training
+/// script names the datasets it split).
+pub fn manifest_hash(data: &Path) -> Option<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(data.join("manifest.json")).ok()?;
+    let d = sha2::Sha256::digest(&bytes);
+    Some(d.iter().take(8).map(|b| format!("{b:02x}")).collect())
+}
+
+/// The seeds of the datasets the models were trained on: `dataset.parts[].seed` in the models'
+/// manifest, or for older manifests the seed in the named dataset's manifest when it can be
+/// found (also committed under `datasets/NAME/`).
+fn training_seeds(models: &ModelSource) -> Vec<u64> {
+    let Some(m) = models
+        .read("manifest.json")
+        .ok()
+        .and_then(|t| serde_json::from_slice::<serde_json::Value>(&t).ok())
+    else {
+        return Vec::new();
+    };
+    if let Some(parts) = m.pointer("/dataset/parts").and_then(|p| p.as_array()) {
+        return parts
+            .iter()
+            .filter_map(|p| p.get("seed").and_then(|s| s.as_u64()))
+            .collect();
+    }
+    training_seed(&m).into_iter().collect()
+}
+
+fn training_seed(m: &serde_json::Value) -> Option<u64> {
     let data = std::path::PathBuf::from(m.pointer("/dataset/path")?.as_str()?);
     let name = data.file_name()?.to_owned();
     [
@@ -177,7 +218,7 @@ pub fn evaluate(
             full_search_samples,
         } => {
             let (_, samples) = store::load(data)?;
-            let mut rows = test_rows(&samples, models.clone())?;
+            let mut rows = test_rows(&samples, models.clone(), manifest_hash(data).as_deref())?;
             if let Some(l) = limit {
                 rows.truncate(l);
             }
@@ -201,7 +242,7 @@ pub fn evaluate(
             )
         }
         EvalInput::Fresh { n, seed } | EvalInput::Drawn { n, seed, .. } => {
-            if training_seed(&models) == Some(seed) {
+            if training_seeds(&models).contains(&seed) {
                 return Err(EvalError::TrainingSeed(seed));
             }
             let (distribution, source) = match *input {
@@ -363,7 +404,7 @@ pub fn evaluate(
     }
     gaps.sort_by(f64::total_cmp);
     let cat = Catalogue::new(config.discretisation.nodes);
-    let accuracy = score(&predictor, &cat, &refs)?;
+    let accuracy = score(&predictor, &cat, &refs, config.vehicle.wet_mass_kg)?;
     let feasible = refs.iter().filter(|r| r.label.is_some()).count();
     let nf = feasible.max(1) as f64;
     let t_full: Vec<f64> = refs
@@ -439,12 +480,16 @@ fn score(
     predictor: &OnnxPredictor,
     cat: &Catalogue,
     refs: &[Reference],
+    wet_kg: f64,
 ) -> Result<Accuracy, EvalError> {
-    let labelled: Vec<(&Theta, &Label)> = refs
+    let labelled: Vec<(&Draw, &Label)> = refs
         .iter()
-        .filter_map(|r| r.label.as_ref().map(|l| (&r.draw.theta, l)))
+        .filter_map(|r| r.label.as_ref().map(|l| (&r.draw, l)))
         .collect();
-    let rows: Vec<[f32; 9]> = labelled.iter().map(|(t, _)| theta_row_f32(t)).collect();
+    let rows: Vec<Vec<f32>> = labelled
+        .iter()
+        .map(|(d, _)| predictor.input_row(&d.theta, d.m0_kg.unwrap_or(wet_kg)))
+        .collect();
     let preds = predictor.predict_rows(&rows)?;
     let thr = predictor.threshold();
     let nbits = cat.len();

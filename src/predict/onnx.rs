@@ -1,9 +1,12 @@
 //! The trained strategy models (ONNX, run with tract): the predictor the service ships with.
 //!
 //! A model set ([`ModelSource`]: embedded in the binary, or a directory) holds `manifest.json` (written by `scripts/train.py`), `constraints.onnx`
-//! (theta [B, 9] -> per-entry tight probability [B, 8N-3]) and `tf.onnx` (theta [B, 9] ->
-//! tf* in seconds [B, 1]). theta is fed raw, in the dataset's column order and units
-//! (`problem::features::THETA_COLUMNS`): the standardisation is inside the graphs.
+//! (inputs [B, C] -> per-entry tight probability [B, 8N-3]) and `tf.onnx` (inputs [B, C] ->
+//! tf* in seconds [B, 1]). The C input columns are the manifest's `inputs.columns`: theta raw,
+//! in the dataset's column order and units (`problem::features::THETA_COLUMNS`), then, for
+//! models trained over the flight envelope, the current mass [`MASS_COLUMN`] (a re-planning
+//! vehicle is lighter than at its first plan). The standardisation and any derived features
+//! are inside the graphs.
 //!
 //! Loading refuses, with the reason, a manifest of another format, a model trained for another
 //! constraint layout (fingerprint), a file that is not a loadable ONNX graph, and a graph whose
@@ -19,13 +22,16 @@ use tract_onnx::prelude::*;
 
 use super::source::ModelSource;
 use crate::config::Config;
-pub use crate::problem::features::theta_row_f32;
 use crate::problem::features::{THETA_COLUMNS, theta_row};
 use crate::problem::{Catalogue, Problem, Theta};
 use crate::solve::strategy::{PredictError, Strategy, StrategyPredictor};
 
 /// Format tag of a model manifest.
 pub const MODEL_FORMAT: &str = "tpdg-models-v1";
+
+/// Name of the current-mass input column (kg): the problem's initial mass, which is below the
+/// wet mass for every in-flight re-plan.
+pub const MASS_COLUMN: &str = "m0_kg";
 
 /// Why a model set could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -162,12 +168,27 @@ impl Graph {
         })
     }
 
-    /// Runs theta rows [B, 9] and returns the output as rows of `width` values.
-    fn run(&self, rows: &[[f32; 9]], width: usize) -> Result<Vec<Vec<f32>>, ModelError> {
+    /// Runs input rows [B, C] and returns the output as rows of `width` values.
+    fn run<R: AsRef<[f32]>>(
+        &self,
+        rows: &[R],
+        columns: usize,
+        width: usize,
+    ) -> Result<Vec<Vec<f32>>, ModelError> {
         let b = rows.len();
-        let input =
-            tract_ndarray::Array2::from_shape_vec((b, 9), rows.iter().flatten().copied().collect())
-                .map_err(|e| ModelError::Inference(e.to_string()))?;
+        let mut flat = Vec::with_capacity(b * columns);
+        for r in rows {
+            let r = r.as_ref();
+            if r.len() != columns {
+                return Err(ModelError::Inference(format!(
+                    "input row has {} values, the models read {columns}",
+                    r.len()
+                )));
+            }
+            flat.extend_from_slice(r);
+        }
+        let input = tract_ndarray::Array2::from_shape_vec((b, columns), flat)
+            .map_err(|e| ModelError::Inference(e.to_string()))?;
         let inputs = tvec!(Tensor::from(input).into());
         let out = if b == 1 {
             let idle = self.idle.lock().ok().and_then(|mut v| v.pop());
@@ -215,10 +236,20 @@ pub struct Prediction {
     pub tf_s: f32,
 }
 
+/// Where an input column's value comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Column {
+    /// theta, at this index of [`THETA_COLUMNS`].
+    Theta(usize),
+    /// The problem's initial (current) mass, kg.
+    Mass,
+}
+
 /// The trained predictor: both ONNX graphs and their manifest.
 pub struct OnnxPredictor {
     source: ModelSource,
     manifest: ModelManifest,
+    columns: Vec<Column>,
     manifest_json: serde_json::Value,
     fingerprint: String,
     constraints: Graph,
@@ -280,23 +311,31 @@ impl OnnxPredictor {
                 8 * n - 3
             )));
         }
-        if manifest.inputs.columns != THETA_COLUMNS {
+        let cols = &manifest.inputs.columns;
+        let columns: Vec<Column> = if cols[..] == THETA_COLUMNS {
+            (0..9).map(Column::Theta).collect()
+        } else if cols.len() == 10 && cols[..9] == THETA_COLUMNS && cols[9] == MASS_COLUMN {
+            (0..9)
+                .map(Column::Theta)
+                .chain(std::iter::once(Column::Mass))
+                .collect()
+        } else {
             return Err(bad(format!(
-                "input columns {:?} are not {THETA_COLUMNS:?}",
-                manifest.inputs.columns
+                "input columns {cols:?} are neither {THETA_COLUMNS:?} nor those and {MASS_COLUMN:?}"
             )));
-        }
+        };
         if let Some(r) = &manifest.inputs.range {
-            if r.min.len() != 9
-                || r.max.len() != 9
+            let c = columns.len();
+            if r.min.len() != c
+                || r.max.len() != c
                 || r.min
                     .iter()
                     .zip(&r.max)
                     .any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt()))
             {
-                return Err(bad(
-                    "inputs.range needs 9 min and 9 max values with min <= max".into(),
-                ));
+                return Err(bad(format!(
+                    "inputs.range needs {c} min and {c} max values (one per input column) with min <= max"
+                )));
             }
         }
         if !(manifest.constraints.threshold > 0.0 && manifest.constraints.threshold < 1.0) {
@@ -310,14 +349,18 @@ impl OnnxPredictor {
         let p = OnnxPredictor {
             source: source.clone(),
             manifest,
+            columns,
             manifest_json,
             fingerprint: expected,
             constraints,
             tf,
         };
         // Self-check on the nominal theta: shapes and finiteness, at batch 1 and 2.
-        let row = theta_row_f32(&Theta::nominal());
-        for got in [p.predict_rows(&[row])?, p.predict_rows(&[row, row])?] {
+        let row = p.input_row(&Theta::nominal(), config.vehicle.wet_mass_kg);
+        for got in [
+            p.predict_rows(std::slice::from_ref(&row))?,
+            p.predict_rows(&[row.clone(), row])?,
+        ] {
             if got
                 .iter()
                 .any(|q| !q.tf_s.is_finite() || q.tight_prob.iter().any(|x| !x.is_finite()))
@@ -345,13 +388,40 @@ impl OnnxPredictor {
         self.manifest.constraints.threshold
     }
 
-    /// Runs both models on theta rows (raw units, [`THETA_COLUMNS`] order).
-    pub fn predict_rows(&self, rows: &[[f32; 9]]) -> Result<Vec<Prediction>, ModelError> {
+    /// Whether the current mass is a model input (models trained over the flight envelope).
+    pub fn reads_mass(&self) -> bool {
+        self.columns.contains(&Column::Mass)
+    }
+
+    /// The input columns' values (f64) for theta and the current mass, in manifest order.
+    fn input_values(&self, theta: &Theta, m0_kg: f64) -> Vec<f64> {
+        let t = theta_row(theta);
+        self.columns
+            .iter()
+            .map(|c| match c {
+                Column::Theta(i) => t[*i],
+                Column::Mass => m0_kg,
+            })
+            .collect()
+    }
+
+    /// The model input row for theta (request units) and the current mass `m0_kg`.
+    pub fn input_row(&self, theta: &Theta, m0_kg: f64) -> Vec<f32> {
+        self.input_values(theta, m0_kg)
+            .into_iter()
+            .map(|x| x as f32)
+            .collect()
+    }
+
+    /// Runs both models on input rows (raw units, the manifest's column order; see
+    /// [`Self::input_row`]).
+    pub fn predict_rows<R: AsRef<[f32]>>(&self, rows: &[R]) -> Result<Vec<Prediction>, ModelError> {
         if rows.is_empty() {
             return Ok(Vec::new());
         }
-        let probs = self.constraints.run(rows, self.manifest.strategy_len)?;
-        let tfs = self.tf.run(rows, 1)?;
+        let c = self.columns.len();
+        let probs = self.constraints.run(rows, c, self.manifest.strategy_len)?;
+        let tfs = self.tf.run(rows, c, 1)?;
         Ok(probs
             .into_iter()
             .zip(tfs)
@@ -375,23 +445,24 @@ impl OnnxPredictor {
 }
 
 impl OnnxPredictor {
-    /// Refuses a problem the models were not trained for: a theta column outside
-    /// `inputs.range`, or an initial mass other than the configured wet mass (the mass is not
-    /// a model input; every training label starts full).
+    /// Refuses a problem the models were not trained for: an input column (theta, or the
+    /// current mass where it is an input) outside `inputs.range`, or, for models without the
+    /// mass input (every label of theirs starts full), an initial mass other than the wet mass.
     pub fn check_domain(&self, problem: &Problem, theta: &Theta) -> Result<(), PredictError> {
         let wet = problem.config.vehicle.wet_mass_kg;
-        if (problem.m_wet - wet).abs() > 1e-9 * wet {
+        if !self.reads_mass() && (problem.m_wet - wet).abs() > 1e-9 * wet {
             return Err(PredictError::OutOfDomain(format!(
                 "initial mass {:.3} kg is not the wet mass {wet} kg the models were trained at",
                 problem.m_wet
             )));
         }
         if let Some(r) = &self.manifest.inputs.range {
-            for (i, x) in theta_row(theta).iter().enumerate() {
+            let values = self.input_values(theta, problem.m_wet);
+            for (i, x) in values.iter().enumerate() {
                 if !(r.min[i]..=r.max[i]).contains(x) {
                     return Err(PredictError::OutOfDomain(format!(
                         "{} = {x:.3} is outside the models' training range [{:.3}, {:.3}]",
-                        THETA_COLUMNS[i], r.min[i], r.max[i]
+                        self.manifest.inputs.columns[i], r.min[i], r.max[i]
                     )));
                 }
             }
@@ -408,7 +479,7 @@ impl StrategyPredictor for OnnxPredictor {
     fn predict(&self, problem: &Problem) -> Result<Option<Strategy>, PredictError> {
         let theta = Theta::from_si(&problem.theta);
         self.check_domain(problem, &theta)?;
-        let row = theta_row_f32(&theta);
+        let row = self.input_row(&theta, problem.m_wet);
         let mut p = self
             .predict_rows(&[row])
             .map_err(|e| PredictError::Failed(e.to_string()))?;

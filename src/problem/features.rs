@@ -34,8 +34,3 @@ pub fn theta_row(t: &Theta) -> [f64; 9] {
         t.v0[2],
     ]
 }
-
-/// theta as an f32 model input row (the models' input type).
-pub fn theta_row_f32(t: &Theta) -> [f32; 9] {
-    theta_row(t).map(|x| x as f32)
-}

@@ -55,7 +55,9 @@ pub struct SimSettings {
     pub replan_every_s: f64,
     /// Largest RK4 step, s.
     pub step_s: f64,
-    /// No re-plan when less than this much of the plan remains, s.
+    /// No re-plan when less than this much of the plan remains, s. The default, 3 s, is the
+    /// shortest time to go the flight-envelope training data holds (`dataset::distribution`):
+    /// closer to touchdown a re-plan would leave the models' domain and take the full search.
     pub final_hold_s: f64,
     /// Constant unmodelled acceleration, m/s^2, landing frame.
     pub disturbance_mps2: [f64; 3],
@@ -68,7 +70,7 @@ impl Default for SimSettings {
         SimSettings {
             replan_every_s: 5.0,
             step_s: 0.01,
-            final_hold_s: 5.0,
+            final_hold_s: crate::dataset::distribution::LAST_REPLAN_BEFORE_TOUCHDOWN_S,
             disturbance_mps2: [0.0; 3],
             mode: Mode::Tpdg,
         }

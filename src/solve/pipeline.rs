@@ -167,22 +167,51 @@ impl Run<'_> {
         let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
         let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
         let cap = cfg.tf_correction_max_step_rel * best.tf_s;
-        // A step that found no verified solution (typically past the shortest feasible tf) is
-        // halved and tried again from the same point.
+        // What the slopes have shown: tf* lies above every point with a negative slope and
+        // below every point with a positive one. Steps stay inside that bracket (the fuel
+        // curve is far from quadratic near the shortest feasible tf, where Newton and secant
+        // steps overshoot).
+        let (mut above, mut below) = (None::<f64>, None::<f64>);
+        // A step whose solution violates dropped constraints is repaired like the first solve
+        // (they are added and the same tf re-solved); one that found no solution (typically
+        // past the shortest feasible tf) is halved and tried again from the same point.
+        let mut keep = keep.to_vec();
         let mut backtrack: Option<f64> = None;
+        let mut retry: Option<f64> = None;
         for _ in 0..cfg.tf_correction_max_solves {
             let Some(g) = g_a else { break };
+            if g < 0.0 {
+                above = Some(above.map_or(tf_a, |a| a.max(tf_a)));
+            } else {
+                below = Some(below.map_or(tf_a, |b| b.min(tf_a)));
+            }
             if !worth(g, k, best.fuel_kg) || self.expired() {
                 break;
             }
             let step = backtrack.unwrap_or(-(g / k).clamp(-cap, cap));
-            let tf = (tf_a + step).clamp(lo, hi);
+            let mut tf = (tf_a + step).clamp(lo, hi);
+            if let (Some(a), Some(b)) = (above, below) {
+                // Both sides seen: stay well inside the bracket.
+                let margin = 0.1 * (b - a).abs();
+                tf = tf.clamp(a.min(b) + margin, a.max(b) - margin);
+            }
+            let tf = retry.take().unwrap_or(tf);
             if (tf - tf_a).abs() < 1e-9 * tf_a {
                 break;
             }
-            let Reduced::Passed(sol) = self.reduced(tf, keep, false) else {
-                backtrack = Some(step / 2.0);
-                continue;
+            let sol = match self.reduced(tf, &keep, false) {
+                Reduced::Passed(sol) => sol,
+                Reduced::Violated(v) if !v.is_empty() => {
+                    for i in v {
+                        keep[i] = true;
+                    }
+                    retry = Some(tf);
+                    continue;
+                }
+                _ => {
+                    backtrack = Some((tf - tf_a) / 2.0);
+                    continue;
+                }
             };
             backtrack = None;
             // The curvature the two slopes measure, when it is a convex one.
