@@ -49,6 +49,22 @@ class TrainSmoke(unittest.TestCase):
             self.assertLessEqual(report["max_abs_diff_prob"], 1e-4)
             self.assertLessEqual(report["max_abs_diff_tf_s"], 1e-4)
 
+    def test_several_datasets_are_split_each_and_listed(self):
+        with tempfile.TemporaryDirectory() as out:
+            data = str(ROOT / "tests/data/fixture-dataset")
+            cmd = [sys.executable, str(ROOT / "scripts/train.py"), "--data", data, data, "--out", out,
+                   "--smoke", "--threads", "2"]
+            subprocess.run(cmd, check=True, capture_output=True)
+            m = json.loads((Path(out) / "manifest.json").read_text())
+            parts = m["dataset"]["parts"]
+            self.assertEqual(len(parts), 2)
+            self.assertEqual(sum(p["samples"] for p in parts), m["dataset"]["samples"])
+            self.assertEqual(parts[0]["seed"], 20261213)
+            split = json.loads((Path(out) / "test_split.json").read_text())
+            self.assertEqual(len(split["datasets"]), 2)
+            self.assertEqual(split["datasets"][0]["index"], split["index"])
+            self.assertEqual(sum(p["test"] for p in parts), m["dataset"]["split"]["test"])
+
     def test_split_is_disjoint_and_deterministic(self):
         sys.path.insert(0, str(ROOT / "scripts"))
         import train  # noqa: E402
