@@ -203,8 +203,10 @@ pub struct TpdgConfig {
     pub tf_curvature: f64,
     /// Reduced solves the correction may spend.
     pub tf_correction_max_solves: usize,
-    /// Largest correction step, relative to tf.
+    /// Largest correction step, relative to tf ...
     pub tf_correction_max_step_rel: f64,
+    /// ... or this many seconds, whichever is larger (short re-plans near touchdown).
+    pub tf_correction_max_step_s: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,
     /// Half-width of the refinement bracket, relative to tf.
@@ -472,6 +474,7 @@ impl Config {
             t.tf_correction_min_gain_rel,
         )?;
         positive("tpdg.tf_curvature", t.tf_curvature)?;
+        positive("tpdg.tf_correction_max_step_s", t.tf_correction_max_step_s)?;
         if !(t.tf_correction_max_step_rel.is_finite()
             && t.tf_correction_max_step_rel > 0.0
             && t.tf_correction_max_step_rel < 1.0)

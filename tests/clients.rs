@@ -57,11 +57,11 @@ fn sim_lands_the_nominal_case_with_replanning() {
     assert_eq!(report.replan_failures, 0);
     // Each fast-path re-plan is optimal at its own tf, which the models predict and the
     // correction moves toward tf*; what remains of the tf error costs fuel, most on the last
-    // re-plans (BENCHMARKS.md, flight fuel gap). Measured: 212.48 kg against the first plan's
-    // 210.24 kg (+1.07 %) over 8 re-plans; with the full search re-planning it was 0.03 %.
+    // re-plans (BENCHMARKS.md, flight fuel gap). Measured: 211.16 kg against the first plan's
+    // 210.24 kg (+0.44 %) over 8 re-plans; with the full search re-planning it was 0.03 %.
     let rel = (report.fuel_used_kg - report.first_plan_fuel_kg).abs() / report.first_plan_fuel_kg;
     assert!(
-        rel < 2e-2,
+        rel < 1e-2,
         "fuel {} kg vs plan {} kg",
         report.fuel_used_kg,
         report.first_plan_fuel_kg
@@ -294,7 +294,7 @@ fn sim_batch_flies_fresh_draws_and_tables_the_replans() {
     assert!(replans >= 10 * r.flown, "{r}");
     assert_eq!(r.position_error_m.count, r.flown);
     assert_eq!(r.within_tolerance, r.flown, "{r}");
-    // 97.9 % over `tpdg sim --n 50 --seed 5 --replan-every 2` (BENCHMARKS.md); on these few
+    // 98.3 % over `tpdg sim --n 50 --seed 5 --replan-every 2` (BENCHMARKS.md); on these few
     // dozen re-plans anything under 80 % is a regression.
     assert!(r.replan_fast_path_fraction >= 0.8, "{r}");
     assert!(

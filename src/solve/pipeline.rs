@@ -166,7 +166,7 @@ impl Run<'_> {
             |g: f64, k: f64, fuel: f64| g * g / (2.0 * k) > cfg.tf_correction_min_gain_rel * fuel;
         let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
         let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
-        let cap = cfg.tf_correction_max_step_rel * best.tf_s;
+        let cap = (cfg.tf_correction_max_step_rel * best.tf_s).max(cfg.tf_correction_max_step_s);
         // What the slopes have shown: tf* lies above every point with a negative slope and
         // below every point with a positive one. Steps stay inside that bracket (the fuel
         // curve is far from quadratic near the shortest feasible tf, where Newton and secant
