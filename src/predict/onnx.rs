@@ -449,6 +449,11 @@ impl OnnxPredictor {
     /// current mass where it is an input) outside `inputs.range`, or, for models without the
     /// mass input (every label of theirs starts full), an initial mass other than the wet mass.
     pub fn check_domain(&self, problem: &Problem, theta: &Theta) -> Result<(), PredictError> {
+        self.check_values(problem, &self.input_values(theta, problem.m_wet))
+    }
+
+    /// [`Self::check_domain`] on the input values already built for `problem`.
+    fn check_values(&self, problem: &Problem, values: &[f64]) -> Result<(), PredictError> {
         let wet = problem.config.vehicle.wet_mass_kg;
         if !self.reads_mass() && (problem.m_wet - wet).abs() > 1e-9 * wet {
             return Err(PredictError::OutOfDomain(format!(
@@ -457,7 +462,6 @@ impl OnnxPredictor {
             )));
         }
         if let Some(r) = &self.manifest.inputs.range {
-            let values = self.input_values(theta, problem.m_wet);
             for (i, x) in values.iter().enumerate() {
                 if !(r.min[i]..=r.max[i]).contains(x) {
                     return Err(PredictError::OutOfDomain(format!(
@@ -478,8 +482,9 @@ impl StrategyPredictor for OnnxPredictor {
 
     fn predict(&self, problem: &Problem) -> Result<Option<Strategy>, PredictError> {
         let theta = Theta::from_si(&problem.theta);
-        self.check_domain(problem, &theta)?;
-        let row = self.input_row(&theta, problem.m_wet);
+        let values = self.input_values(&theta, problem.m_wet);
+        self.check_values(problem, &values)?;
+        let row: Vec<f32> = values.into_iter().map(|x| x as f32).collect();
         let mut p = self
             .predict_rows(&[row])
             .map_err(|e| PredictError::Failed(e.to_string()))?;

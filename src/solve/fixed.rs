@@ -193,6 +193,18 @@ pub fn solve_fixed_tf_kept(
     solver: &SolverConfig,
     time_limit_s: f64,
 ) -> FixedOutcome {
+    solve_kept(problem, tf, keep, solver, time_limit_s, false)
+}
+
+/// [`solve_fixed_tf_kept`], computing the fuel slope of a verified solution when `slope` is set.
+fn solve_kept(
+    problem: &Problem,
+    tf: f64,
+    keep: Option<&[bool]>,
+    solver: &SolverConfig,
+    time_limit_s: f64,
+    slope: bool,
+) -> FixedOutcome {
     let (_, tf_max) = problem.tf_bounds();
     if !(tf.is_finite() && tf > 0.0) {
         return FixedOutcome::Infeasible {
@@ -211,7 +223,7 @@ pub fn solve_fixed_tf_kept(
     }
     let start = Instant::now();
     let socp = assemble(problem, tf, keep);
-    solve_socp(problem, &socp, solver, time_limit_s, start)
+    solve_socp_inner(problem, &socp, solver, time_limit_s, start, slope)
 }
 
 /// [`solve_fixed_tf_kept`] for a reduced T-PDG solve: a verified solution also carries its
@@ -224,12 +236,7 @@ pub fn solve_fixed_tf_reduced(
     solver: &SolverConfig,
     time_limit_s: f64,
 ) -> FixedOutcome {
-    if !(tf.is_finite() && tf > 0.0) || tf > problem.tf_bounds().1 {
-        return solve_fixed_tf_kept(problem, tf, Some(keep), solver, time_limit_s);
-    }
-    let start = Instant::now();
-    let socp = assemble(problem, tf, Some(keep));
-    solve_socp_inner(problem, &socp, solver, time_limit_s, start, true)
+    solve_kept(problem, tf, Some(keep), solver, time_limit_s, true)
 }
 
 /// Relative step of the final time in [`fuel_slope`]'s finite difference of the constraint

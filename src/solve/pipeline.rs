@@ -25,7 +25,7 @@
 
 use std::time::Instant;
 
-use super::fixed::{FixedOutcome, solve_fixed_tf_reduced};
+use super::fixed::{FixedOutcome, solve_fixed_tf_kept, solve_fixed_tf_reduced};
 use super::response::{Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
@@ -114,7 +114,12 @@ impl Run<'_> {
     fn reduced(&mut self, tf: f64, keep: &[bool], first: bool) -> Reduced {
         let t = Instant::now();
         let solver = self.problem.config.reduced_solver();
-        let out = solve_fixed_tf_reduced(self.problem, tf, keep, &solver, self.time_limit());
+        // The fuel slope (one assembly) only feeds the final-time correction.
+        let out = if self.problem.config.tpdg.tf_correction {
+            solve_fixed_tf_reduced(self.problem, tf, keep, &solver, self.time_limit())
+        } else {
+            solve_fixed_tf_kept(self.problem, tf, Some(keep), &solver, self.time_limit())
+        };
         self.solves += 1;
         let elapsed = ms(t);
         match out {
@@ -149,14 +154,16 @@ impl Run<'_> {
 
     /// The final-time correction: from the accepted solution's fuel slope g (duals, no solve),
     /// the saving a step would bring is about g^2 / (2 k) with the curvature prior
-    /// k = `tf_curvature` fuel / tf^2; only when that exceeds `tf_correction_min_gain_rel` of the
-    /// fuel, a Newton step tf - g / k (capped), then, with the curvature the two slopes measure,
-    /// a secant step, each one reduced solve with the same keep mask and guard. Keeps the best
-    /// verified solution.
+    /// k = `tf_curvature` fuel / tf^2; only while that exceeds `tf_correction_min_gain_rel` of
+    /// the fuel, up to `tf_correction_max_solves` reduced solves: a Newton step tf - g / k, then
+    /// secant steps with the curvature the last two slopes measure, each capped at
+    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`) and kept inside the
+    /// bracket the slopes' signs show; violated dropped constraints are added and the same tf
+    /// re-solved, a step that finds nothing is halved. Keeps the best verified solution.
     ///
     /// Why: the predicted tf is off tf* by the model's error; the fuel is flat near tf* (the
     /// loss is quadratic in the error), so most answers gain nothing and pay nothing (one
-    /// assembly for the slope), and the few far enough off to matter get one or two solves.
+    /// assembly for the slope), and the few far enough off to matter get a few solves.
     fn correct_tf(&mut self, mut best: Box<Solution>, keep: &[bool]) -> Box<Solution> {
         let cfg = &self.problem.config.tpdg;
         let (lo, hi) = self.problem.tf_bounds();
