@@ -149,6 +149,10 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
         include_trajectory: false,
         allow_remote: false,
         grpc: None,
+        nominal: false,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
     };
     let r = rt()
         .block_on(tpdg::loadgen::run(
@@ -188,6 +192,10 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
         include_trajectory: true,
         allow_remote: false,
         grpc: None,
+        nominal: false,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
     };
     let run = || {
         rt().block_on(tpdg::loadgen::run(
@@ -222,6 +230,10 @@ fn loadgen_refuses_remote_targets_and_bad_settings() {
         include_trajectory: false,
         allow_remote: false,
         grpc: None,
+        nominal: false,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
     };
     let rt = rt();
     let err = rt

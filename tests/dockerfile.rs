@@ -63,3 +63,31 @@ fn compose_runs_the_simulator_against_the_service() {
         assert!(text.contains(needle), "docker-compose.yml lacks {needle}");
     }
 }
+
+/// Every `TPDG__SECTION__KEY` the compose file sets (the production profile's tokens, TLS and
+/// admin listener) is a real configuration key, so the setting shown is one the service reads.
+#[test]
+fn compose_environment_names_real_config_keys() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("docker-compose.yml")).unwrap();
+    let config: toml::Value = tpdg::config::DEFAULT_TOML.parse().unwrap();
+    let mut seen = 0;
+    for line in text.lines().map(str::trim) {
+        let Some(rest) = line.strip_prefix("TPDG__") else {
+            continue;
+        };
+        let key = rest.split(':').next().unwrap();
+        let (section, name) = key.split_once("__").unwrap();
+        let (section, name) = (section.to_ascii_lowercase(), name.to_ascii_lowercase());
+        assert!(
+            config.get(&section).and_then(|s| s.get(&name)).is_some(),
+            "docker-compose.yml sets {line}, which is not a key of config/default.toml"
+        );
+        seen += 1;
+    }
+    assert!(
+        seen >= 4,
+        "the production profile sets its keys ({seen} seen)"
+    );
+    assert!(text.contains("profiles: [\"production\"]"));
+}

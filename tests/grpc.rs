@@ -175,9 +175,12 @@ fn overload_is_resource_exhausted_and_the_server_survives() {
     assert_eq!(after.into_inner().status, proto::Status::Optimal as i32);
 }
 
+/// Deadlines no full search can meet, the server's (3 ms) or the client's (`grpc-timeout`
+/// 2 ms under a generous server deadline), are refused at admission: RESOURCE_EXHAUSTED with
+/// a `retry-after`, not a worker spent on a late answer. tonic's own layer may answer the
+/// client deadline first (CANCELLED "Timeout expired"); both end the call on time.
 #[test]
-fn cut_off_fallback_is_deadline_exceeded() {
-    // The server's own deadline (3 ms) cuts the full search off.
+fn deadlines_no_search_can_meet_are_refused_at_admission() {
     let mut cfg = Config::default();
     cfg.server.deadline_ms = 3;
     let s = TestServer::start_with_grpc(cfg);
@@ -190,19 +193,10 @@ fn cut_off_fallback_is_deadline_exceeded() {
                 .await
         })
         .unwrap_err();
-    assert_eq!(err.code(), Code::DeadlineExceeded, "{err}");
-    assert!(
-        err.message().contains("deadline_exceeded"),
-        "{}",
-        err.message()
-    );
+    assert_eq!(err.code(), Code::ResourceExhausted, "{err}");
+    assert!(err.message().starts_with("overloaded"), "{}", err.message());
+    assert!(err.metadata().get("retry-after").is_some());
 
-    // A client deadline (the `grpc-timeout` header, 2 ms) under a generous server deadline:
-    // the full search takes tens of ms and its first probe alone about 4 ms, so an OK answer
-    // would mean it was ignored. (At 5 ms a fast run could finish one feasible probe in time
-    // and answer with it: the cut-off search's best probe, issue 16.) tonic's
-    // server layer may answer it itself (CANCELLED "Timeout expired") before the solve is cut
-    // off by the same deadline (DEADLINE_EXCEEDED); both end the call on time.
     let s = TestServer::start_with_grpc(Config::default());
     let err = rt
         .block_on(async {
@@ -213,7 +207,7 @@ fn cut_off_fallback_is_deadline_exceeded() {
         })
         .unwrap_err();
     assert!(
-        matches!(err.code(), Code::DeadlineExceeded | Code::Cancelled),
+        matches!(err.code(), Code::ResourceExhausted | Code::Cancelled),
         "{err}"
     );
 }
@@ -455,6 +449,10 @@ fn loadgen_over_grpc_overload_is_only_ok_and_resource_exhausted() {
         include_trajectory: false,
         allow_remote: false,
         grpc: Some(s.grpc_addr.unwrap().to_string()),
+        nominal: false,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
     };
     let r = rt()
         .block_on(tpdg::loadgen::run(

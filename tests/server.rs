@@ -195,17 +195,23 @@ fn overload_gives_503_with_retry_after_and_no_crash() {
     assert_eq!(c, 200, "{v}");
 }
 
+/// A deadline no full search can meet (3 ms) is refused at admission, at once, instead of
+/// spending a worker on an answer that would come too late (issue 16); the 504 of a search the
+/// deadline cuts before any feasible probe is `tests/truncation.rs`'s sweep.
 #[test]
-fn deadline_cuts_the_full_search_off() {
+fn a_deadline_no_search_can_meet_is_refused_at_admission() {
     let mut cfg = Config::default();
     cfg.server.deadline_ms = 3;
     let s = TestServer::start(cfg);
+    let t = std::time::Instant::now();
     let (c, v) = post_json(
         &s.url("/solve"),
         &json!({ "theta": nominal_json(), "mode": "full" }),
     );
-    assert_eq!(c, 504, "{v}");
-    assert_eq!(v["error"]["code"], "deadline_exceeded");
+    assert_eq!(c, 503, "{v}");
+    assert_eq!(v["error"]["code"], "overloaded");
+    assert!(v["error"]["message"].as_str().unwrap().contains("deadline"));
+    assert!(t.elapsed() < std::time::Duration::from_millis(500));
 }
 
 fn metric(text: &str, name: &str) -> f64 {
@@ -431,7 +437,8 @@ fn model_info_names_the_models_in_use() {
 fn the_service_serves_an_injected_predictor() {
     use std::sync::Arc;
     use tpdg::predict::OraclePredictor;
-    let state = AppState::with_predictor(Config::default(), Some(Arc::new(OraclePredictor)), None);
+    let state =
+        AppState::with_predictor(Config::default(), Some(Arc::new(OraclePredictor)), None).unwrap();
     let s = TestServer::start_state(state);
     let (c, v) = post_json(&s.url("/solve"), &json!({ "theta": nominal_json() }));
     assert_eq!(c, 200);

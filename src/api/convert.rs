@@ -76,6 +76,7 @@ pub fn grpc_code(status: u16) -> tonic::Code {
     match status {
         200 => tonic::Code::Ok,
         400 | 422 => tonic::Code::InvalidArgument,
+        401 => tonic::Code::Unauthenticated,
         503 => tonic::Code::ResourceExhausted,
         504 => tonic::Code::DeadlineExceeded,
         _ => tonic::Code::Internal,
@@ -88,6 +89,7 @@ pub fn http_status(code: tonic::Code) -> u16 {
     match code {
         tonic::Code::Ok => 200,
         tonic::Code::InvalidArgument => 422,
+        tonic::Code::Unauthenticated => 401,
         tonic::Code::ResourceExhausted => 503,
         tonic::Code::DeadlineExceeded => 504,
         _ => 500,
@@ -155,6 +157,7 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
     let SolveResponse {
         status,
         path,
+        optimality,
         reason,
         solves,
         fuel_bound_kg,
@@ -183,6 +186,14 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
             solve::Path::Repaired => proto::Path::Repaired,
             solve::Path::Fallback => proto::Path::Fallback,
             solve::Path::Full => proto::Path::Full,
+        } as i32,
+        optimality: match optimality {
+            None => proto::Optimality::Unspecified,
+            Some(solve::Optimality::Converged) => proto::Optimality::Converged,
+            Some(solve::Optimality::Deadline) => proto::Optimality::Deadline,
+            Some(solve::Optimality::MaxSolves) => proto::Optimality::MaxSolves,
+            Some(solve::Optimality::PredictedTf) => proto::Optimality::PredictedTf,
+            Some(solve::Optimality::FixedTf) => proto::Optimality::FixedTf,
         } as i32,
         reason: reason.clone(),
         solves: *solves as u32,
@@ -340,6 +351,15 @@ pub fn proto_json(p: &proto::SolveResponse) -> serde_json::Value {
         v["tf_s"] = p.tf_s.into();
         v["fuel_kg"] = p.fuel_kg.into();
         v["final_mass_kg"] = p.final_mass_kg.into();
+        v["optimality"] = match proto::Optimality::try_from(p.optimality) {
+            Ok(proto::Optimality::Converged) => "converged",
+            Ok(proto::Optimality::Deadline) => "deadline",
+            Ok(proto::Optimality::MaxSolves) => "max_solves",
+            Ok(proto::Optimality::PredictedTf) => "predicted_tf",
+            Ok(proto::Optimality::FixedTf) => "fixed_tf",
+            _ => "unspecified",
+        }
+        .into();
     }
     if let Some(t) = &p.timings_ms {
         v["timings_ms"] = serde_json::json!({
@@ -371,7 +391,7 @@ mod tests {
 
     #[test]
     fn status_tables_agree_and_names_are_canonical() {
-        for status in [200, 422, 503, 504, 500] {
+        for status in [200, 401, 422, 503, 504, 500] {
             assert_eq!(http_status(grpc_code(status)), status);
         }
         assert_eq!(

@@ -5,9 +5,9 @@ use std::time::Duration;
 
 use anyhow::Result;
 use tpdg::api::Mode;
-use tpdg::loadgen::{Load, LoadSettings};
+use tpdg::loadgen::{Burst, Load, LoadSettings};
 
-use super::print_report;
+use super::{TokenArgs, print_report};
 
 /// Arguments of `tpdg loadgen`.
 #[derive(clap::Args)]
@@ -46,6 +46,24 @@ pub struct Args {
     /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
     #[arg(long, value_name = "HOST:PORT")]
     grpc: Option<String>,
+    /// Send the nominal theta with every request (a feasible T-PDG probe) instead of sampler
+    /// draws.
+    #[arg(long)]
+    nominal: bool,
+    /// Open loop: a burst every this many seconds (at the middle of each period).
+    #[arg(long, requires_all = ["burst_rate", "burst_seconds", "rate"])]
+    burst_every: Option<f64>,
+    /// Requests per second during a burst.
+    #[arg(long, requires = "burst_every")]
+    burst_rate: Option<f64>,
+    /// Length of a burst, s.
+    #[arg(long, requires = "burst_every")]
+    burst_seconds: Option<f64>,
+    /// Also report status counts and the 200 latency per interval of this many seconds.
+    #[arg(long, default_value_t = 0.0)]
+    interval: f64,
+    #[command(flatten)]
+    token: TokenArgs,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -75,6 +93,17 @@ pub fn run(args: &Args) -> Result<ExitCode> {
         include_trajectory: !args.no_trajectory,
         allow_remote: args.allow_remote,
         grpc: args.grpc.clone(),
+        nominal: args.nominal,
+        burst: match (args.burst_every, args.burst_rate, args.burst_seconds) {
+            (Some(every_s), Some(rate), Some(seconds)) => Some(Burst {
+                every_s,
+                rate,
+                seconds,
+            }),
+            _ => None,
+        },
+        interval_s: args.interval,
+        token: args.token.token()?,
     };
     let rt = tokio::runtime::Runtime::new()?;
     let report = rt.block_on(tpdg::loadgen::run(

@@ -91,6 +91,33 @@ pub struct ConfigArgs {
     pub config: Option<PathBuf>,
 }
 
+/// The bearer token of a client (`tpdg sim`, `tpdg loadgen`) of a service with authentication.
+#[derive(clap::Args)]
+pub struct TokenArgs {
+    /// File whose first line is the bearer token to send (a service with
+    /// server.auth_tokens_file or TPDG_AUTH_TOKENS); the token itself is never printed.
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
+}
+
+impl TokenArgs {
+    /// The token, when a file was given.
+    pub fn token(&self) -> Result<Option<String>> {
+        let Some(path) = &self.token_file else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading --token-file {}", path.display()))?;
+        let token = text.lines().next().unwrap_or("").trim().to_string();
+        anyhow::ensure!(
+            !token.is_empty(),
+            "--token-file {}: the first line is empty",
+            path.display()
+        );
+        Ok(Some(token))
+    }
+}
+
 impl ConfigArgs {
     /// Defaults < file < environment, validated.
     pub fn load(&self) -> Result<Config> {

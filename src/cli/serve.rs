@@ -13,9 +13,14 @@ use super::ConfigArgs;
 pub struct Args {
     #[command(flatten)]
     config: ConfigArgs,
-    /// Listen address, overriding server.listen (e.g. 127.0.0.1:0 for any free port).
+    /// Listen address, overriding server.listen (e.g. 127.0.0.1:0 for any free port). Without
+    /// --grpc-listen, gRPC follows it: the same host, the HTTP port + 10000 (0 stays 0), so two
+    /// instances on different ports start without more settings.
     #[arg(long)]
     listen: Option<String>,
+    /// gRPC listen address, overriding server.grpc_listen ("" switches gRPC off).
+    #[arg(long)]
+    grpc_listen: Option<String>,
 }
 
 /// Logs to stderr: JSON lines when `server.log_format = "json"`, colour only on a terminal.
@@ -48,10 +53,33 @@ async fn bind(addr: &str) -> Result<Option<TcpListener>> {
 /// Serves until a shutdown signal, then drains.
 pub fn run(args: Args) -> Result<ExitCode> {
     let mut config = args.config.load()?;
-    if let Some(l) = args.listen {
-        config.server.listen = l;
-        config.validate()?;
+    match (args.listen, args.grpc_listen) {
+        (Some(l), None) => {
+            config.server.grpc_listen = match config.server.grpc_following(&l) {
+                Some(g) => g,
+                // gRPC off stays off; a malformed --listen is named by validate() below.
+                None if config.server.grpc_listen.is_empty()
+                    || l.parse::<std::net::SocketAddr>().is_err() =>
+                {
+                    config.server.grpc_listen.clone()
+                }
+                None => anyhow::bail!(
+                    "--listen {l}: the gRPC port would be its port + {} (over 65535); pass --grpc-listen",
+                    tpdg::config::GRPC_PORT_OFFSET
+                ),
+            };
+            config.server.listen = l;
+        }
+        (l, g) => {
+            if let Some(l) = l {
+                config.server.listen = l;
+            }
+            if let Some(g) = g {
+                config.server.grpc_listen = g;
+            }
+        }
     }
+    config.validate()?;
     init_tracing(&config);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -8,7 +8,7 @@ use tpdg::api::Mode;
 use tpdg::client::Client;
 use tpdg::sim::{BatchSettings, CLIENT_TIMEOUT, SimSettings, fly, fly_batch};
 
-use super::{ConfigArgs, print_report, read_theta};
+use super::{ConfigArgs, TokenArgs, print_report, read_theta};
 
 /// Arguments of `tpdg sim`.
 #[derive(clap::Args)]
@@ -42,6 +42,8 @@ pub struct Args {
     /// Use the gRPC transport at this HOST:PORT instead of HTTP at --url.
     #[arg(long, value_name = "HOST:PORT")]
     grpc: Option<String>,
+    #[command(flatten)]
+    token: TokenArgs,
     /// Batch mode: fly this many fresh draws of the paper's sampler (with --seed), each with a
     /// random constant disturbance up to --max-disturbance, and report re-plan paths,
     /// latencies and touchdown errors as a table.
@@ -81,6 +83,7 @@ pub fn run(args: &Args) -> Result<ExitCode> {
         disturbance_mps2: args.disturbance,
         mode: args.mode,
     };
+    let token = args.token.token()?;
     let rt = tokio::runtime::Runtime::new()?;
     if let (Some(n), Some(seed)) = (args.n, args.seed) {
         let batch = BatchSettings {
@@ -91,14 +94,16 @@ pub fn run(args: &Args) -> Result<ExitCode> {
             velocity_tolerance_mps: 0.3,
         };
         let report = rt.block_on(async {
-            let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?;
+            let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?
+                .with_token(token.as_deref())?;
             anyhow::Ok(fly_batch(&client, &config, &settings, &batch).await?)
         })?;
         return print_report(&report, args.json);
     }
     // Inside the runtime: the gRPC channel spawns its worker on creation.
     let report = rt.block_on(async {
-        let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?;
+        let client = Client::new(&args.url, args.grpc.as_deref(), CLIENT_TIMEOUT)?
+            .with_token(token.as_deref())?;
         anyhow::Ok(fly(&client, &config, &theta, &settings).await?)
     })?;
     print_report(&report, args.json)

@@ -55,6 +55,17 @@ pub struct Answer {
 pub struct HttpClient {
     client: reqwest::Client,
     base: String,
+    token: Option<Secret>,
+}
+
+/// A bearer token that `Debug` does not print.
+#[derive(Clone)]
+struct Secret(String);
+
+impl std::fmt::Debug for Secret {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Secret(..)")
+    }
 }
 
 impl HttpClient {
@@ -81,6 +92,7 @@ impl HttpClient {
         Ok(HttpClient {
             client,
             base: base.trim_end_matches('/').to_string(),
+            token: None,
         })
     }
 
@@ -104,13 +116,11 @@ impl HttpClient {
             url: url.clone(),
             message: e.to_string(),
         };
-        let resp = self
-            .client
-            .post(&url)
-            .json(body)
-            .send()
-            .await
-            .map_err(transport)?;
+        let mut req = self.client.post(&url).json(body);
+        if let Some(Secret(t)) = &self.token {
+            req = req.bearer_auth(t);
+        }
+        let resp = req.send().await.map_err(transport)?;
         let status = resp.status().as_u16();
         let bytes = resp.bytes().await.map_err(transport)?;
         Ok(Answer {
@@ -127,6 +137,8 @@ pub struct GrpcClient {
     inner: GuidanceClient<tonic::transport::Channel>,
     target: String,
     timeout: Duration,
+    /// `Bearer <token>`; tonic's `Debug` of a sensitive value prints `Sensitive`.
+    authorization: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>,
 }
 
 impl GrpcClient {
@@ -149,6 +161,7 @@ impl GrpcClient {
             inner: GuidanceClient::new(endpoint.connect_lazy()),
             target: uri,
             timeout,
+            authorization: None,
         })
     }
 
@@ -169,6 +182,9 @@ impl GrpcClient {
             m0_kg: body.m0_kg,
         });
         req.set_timeout(self.timeout);
+        if let Some(a) = &self.authorization {
+            req.metadata_mut().insert("authorization", a.clone());
+        }
         match self.inner.clone().solve(req).await {
             Ok(r) => Ok(Answer {
                 status: 200,
@@ -215,6 +231,30 @@ impl Client {
         Ok(match grpc {
             Some(target) => Client::Grpc(GrpcClient::new(target, timeout)?),
             None => Client::Http(HttpClient::new(url, timeout)?),
+        })
+    }
+
+    /// The same client, sending `Authorization: Bearer <token>` with every request (a service
+    /// with `server.auth_tokens_file` or `TPDG_AUTH_TOKENS`).
+    pub fn with_token(self, token: Option<&str>) -> Result<Self, ClientError> {
+        let Some(t) = token else { return Ok(self) };
+        Ok(match self {
+            Client::Http(mut c) => {
+                c.token = Some(Secret(t.to_string()));
+                Client::Http(c)
+            }
+            Client::Grpc(mut c) => {
+                let mut v: tonic::metadata::MetadataValue<tonic::metadata::Ascii> =
+                    format!("Bearer {t}")
+                        .parse()
+                        .map_err(|_| ClientError::Url {
+                            url: c.target.clone(),
+                            rule: "the bearer token must be printable ASCII".into(),
+                        })?;
+                v.set_sensitive(true);
+                c.authorization = Some(v);
+                Client::Grpc(c)
+            }
         })
     }
 

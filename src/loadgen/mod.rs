@@ -10,7 +10,10 @@
 //!   the previous one is answered; this finds the capacity.
 //!
 //! Theta come from the sampler's distribution (the paper's box around the nominal case), one
-//! per request index and seed, so two runs with the same seed send the same bodies. Every run
+//! per request index and seed, so two runs with the same seed send the same bodies; or every
+//! request is the nominal case (`--nominal`: a feasible T-PDG probe beside other load). Open
+//! loop can add bursts (`--burst-every`, `--burst-rate`, `--burst-seconds`) and report per
+//! interval (`--interval`: status counts and the accepted p99 per minute of a soak run). Every run
 //! is bounded in time and in count, and by default only loopback targets are accepted (a load
 //! generator pointed at a shared service by mistake is an outage).
 
@@ -71,6 +74,47 @@ pub struct LoadSettings {
     pub allow_remote: bool,
     /// Load the gRPC transport at this `HOST:PORT` instead of HTTP at the URL.
     pub grpc: Option<String>,
+    /// Send the nominal theta every time instead of sampler draws.
+    pub nominal: bool,
+    /// Open loop: bursts at `burst.rate` for `burst.seconds` in the middle of every
+    /// `burst.every_s` seconds.
+    pub burst: Option<Burst>,
+    /// Report status counts and latency per interval of this length, s (0: no intervals).
+    pub interval_s: f64,
+    /// Bearer token to send (never serialised).
+    #[serde(skip)]
+    pub token: Option<String>,
+}
+
+/// Open-loop bursts: from `every_s / 2` into every period of `every_s` seconds, `seconds`
+/// seconds at `rate` requests/s instead of the base rate.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Burst {
+    /// Period, s.
+    pub every_s: f64,
+    /// Rate during a burst, requests/s.
+    pub rate: f64,
+    /// Length of a burst, s.
+    pub seconds: f64,
+}
+
+impl Burst {
+    fn active(&self, t_s: f64) -> bool {
+        let phase = t_s % self.every_s;
+        let start = 0.5 * self.every_s;
+        phase >= start && phase < start + self.seconds
+    }
+}
+
+/// One interval of a run (by due or send time).
+#[derive(Debug, Clone, Serialize)]
+pub struct IntervalReport {
+    /// Start of the interval, s from the run's start.
+    pub start_s: f64,
+    /// Answers by the transport's code.
+    pub by_status: BTreeMap<String, u64>,
+    /// Latency of the 200 answers, ms.
+    pub latency_ok_ms: Summary,
 }
 
 /// What a load run measured.
@@ -93,6 +137,13 @@ pub struct LoadReport {
     pub by_status: BTreeMap<String, u64>,
     /// 200 answers by verdict (`optimal`, `infeasible`, ...) and path.
     pub by_outcome: BTreeMap<String, u64>,
+    /// 200 answers of a search cut short (`optimality` `deadline` or `max_solves`): verified
+    /// trajectories not known to be optimal.
+    pub truncated: u64,
+    /// Latency of the 200 answers by verdict and path, ms.
+    pub latency_by_outcome_ms: BTreeMap<String, Summary>,
+    /// Per interval (`--interval`), in order.
+    pub intervals: Vec<IntervalReport>,
     /// Error codes of non-200 answers (`overloaded`, `deadline_exceeded`, ...).
     pub error_codes: BTreeMap<String, u64>,
     /// Latency of every answered request, ms (open loop: from its due time).
@@ -110,6 +161,9 @@ pub struct LoadReport {
 }
 
 struct Sample {
+    /// Due (open loop) or send (closed loop) time, s from the start.
+    at_s: f64,
+    truncated: bool,
     status: Option<u16>,
     code: String,
     outcome: Option<String>,
@@ -127,7 +181,11 @@ fn is_loopback(host: &str) -> bool {
 }
 
 async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
-    let theta = sampler.draw(i);
+    let theta = if s.nominal {
+        crate::problem::Theta::nominal()
+    } else {
+        sampler.draw(i)
+    };
     let body = SolveRequest {
         theta,
         mode: s.mode,
@@ -139,6 +197,11 @@ async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) 
             let b = &a.body;
             let text = |p: &str| b.pointer(p).and_then(|v| v.as_str()).map(str::to_string);
             Sample {
+                at_s: 0.0,
+                truncated: matches!(
+                    text("/optimality").as_deref(),
+                    Some("deadline" | "max_solves")
+                ),
                 status: Some(a.status),
                 code: a.code.clone(),
                 outcome: (a.status == 200).then(|| {
@@ -154,6 +217,8 @@ async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) 
             }
         }
         Err(_) => Sample {
+            at_s: 0.0,
+            truncated: false,
             status: None,
             code: "transport".into(),
             outcome: None,
@@ -189,7 +254,25 @@ pub async fn run(
     if settings.max_requests == 0 {
         return Err(bad("max_requests", "must be >= 1"));
     }
-    let client = Client::new(url, settings.grpc.as_deref(), timeout)?;
+    if !(settings.interval_s.is_finite() && settings.interval_s >= 0.0) {
+        return Err(bad("interval", "must be >= 0 s"));
+    }
+    if let Some(b) = settings.burst {
+        if !matches!(settings.load, Load::Rate(_)) {
+            return Err(bad("burst_every", "bursts need the open loop (--rate)"));
+        }
+        if !(b.every_s.is_finite() && b.every_s > 0.0) {
+            return Err(bad("burst_every", "must be > 0 s"));
+        }
+        if !(b.rate.is_finite() && b.rate > 0.0 && b.rate <= 100_000.0) {
+            return Err(bad("burst_rate", "must be in (0, 100000] requests/s"));
+        }
+        if !(b.seconds.is_finite() && b.seconds > 0.0 && b.seconds <= 0.5 * b.every_s) {
+            return Err(bad("burst_seconds", "must be in (0, burst_every / 2] s"));
+        }
+    }
+    let client = Client::new(url, settings.grpc.as_deref(), timeout)?
+        .with_token(settings.token.as_deref())?;
     if !settings.allow_remote && !is_loopback(&client.host()) {
         return Err(bad(
             "url",
@@ -210,17 +293,25 @@ pub async fn run(
         Load::Rate(rate) => {
             let mut tasks = tokio::task::JoinSet::new();
             let mut i = 0u64;
+            let mut t_s = 0.0f64;
             loop {
-                let due = start + Duration::from_secs_f64(i as f64 / rate);
+                let due = start + Duration::from_secs_f64(t_s);
                 if due >= end || i >= settings.max_requests {
                     break;
                 }
+                let at_s = t_s;
+                let r = match settings.burst {
+                    Some(b) if b.active(t_s) => b.rate,
+                    _ => rate,
+                };
+                t_s += 1.0 / r;
                 tokio::time::sleep_until(due.into()).await;
                 max_lag = max_lag.max(due.elapsed().as_secs_f64() * 1e3);
                 let (c, sm, st) = (client.clone(), sampler.clone(), settings_arc.clone());
                 tasks.spawn(async move {
                     let mut s = one(&c, &sm, &st, i).await;
                     s.latency_ms = due.elapsed().as_secs_f64() * 1e3;
+                    s.at_s = at_s;
                     s
                 });
                 i += 1;
@@ -258,6 +349,7 @@ pub async fn run(
                         let t = Instant::now();
                         let mut s = one(&cl, &sm, &st, i).await;
                         s.latency_ms = t.elapsed().as_secs_f64() * 1e3;
+                        s.at_s = (t - start).as_secs_f64();
                         out.push(s);
                     }
                     out
@@ -278,9 +370,18 @@ pub async fn run(
     let mut error_codes = BTreeMap::new();
     let (mut all, mut ok, mut refused) = (Vec::new(), Vec::new(), Vec::new());
     let mut server = Vec::new();
+    let mut by_outcome_lat: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut truncated = 0u64;
     for s in &samples {
         if s.status == Some(200) {
             server.extend(s.server_ms);
+            truncated += u64::from(s.truncated);
+            if let Some(o) = &s.outcome {
+                by_outcome_lat
+                    .entry(o.clone())
+                    .or_default()
+                    .push(s.latency_ms);
+            }
         }
         *by_status.entry(s.code.clone()).or_insert(0u64) += 1;
         if let Some(o) = &s.outcome {
@@ -298,6 +399,7 @@ pub async fn run(
             _ => {}
         }
     }
+    let intervals = intervals(&samples, settings.interval_s, elapsed_s);
     Ok(LoadReport {
         url: client.target(),
         settings: settings.clone(),
@@ -307,6 +409,12 @@ pub async fn run(
         throughput_rps: all.len() as f64 / elapsed_s,
         by_status,
         by_outcome,
+        truncated,
+        latency_by_outcome_ms: by_outcome_lat
+            .into_iter()
+            .map(|(k, v)| (k, Summary::of(&v)))
+            .collect(),
+        intervals,
         error_codes,
         latency_ms: Summary::of(&all),
         latency_ok_ms: Summary::of(&ok),
@@ -314,6 +422,33 @@ pub async fn run(
         server_total_ms: Summary::of(&server),
         max_send_lag_ms: max_lag,
     })
+}
+
+/// Status counts and accepted latency per interval of `len_s` seconds (none when 0).
+fn intervals(samples: &[Sample], len_s: f64, elapsed_s: f64) -> Vec<IntervalReport> {
+    if len_s <= 0.0 {
+        return Vec::new();
+    }
+    let n = (elapsed_s / len_s).ceil().max(1.0) as usize;
+    let mut statuses = vec![BTreeMap::new(); n];
+    let mut ok = vec![Vec::new(); n];
+    for s in samples {
+        let k = ((s.at_s / len_s) as usize).min(n - 1);
+        *statuses[k].entry(s.code.clone()).or_insert(0u64) += 1;
+        if s.status == Some(200) {
+            ok[k].push(s.latency_ms);
+        }
+    }
+    statuses
+        .into_iter()
+        .zip(ok)
+        .enumerate()
+        .map(|(k, (by_status, ok))| IntervalReport {
+            start_s: k as f64 * len_s,
+            by_status,
+            latency_ok_ms: Summary::of(&ok),
+        })
+        .collect()
 }
 
 impl std::fmt::Display for LoadReport {
@@ -329,6 +464,11 @@ impl std::fmt::Display for LoadReport {
         )?;
         writeln!(f, "by HTTP status: {:?}", self.by_status)?;
         writeln!(f, "200 answers: {:?}", self.by_outcome)?;
+        writeln!(
+            f,
+            "truncated searches (optimality deadline/max_solves): {}",
+            self.truncated
+        )?;
         if !self.error_codes.is_empty() {
             writeln!(f, "error codes: {:?}", self.error_codes)?;
         }
@@ -346,8 +486,29 @@ impl std::fmt::Display for LoadReport {
                 l.count, l.p50, l.p90, l.p99, l.max
             )?;
         }
+        for (name, l) in &self.latency_by_outcome_ms {
+            writeln!(
+                f,
+                "| 200 {name} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                l.count, l.p50, l.p90, l.p99, l.max
+            )?;
+        }
         if matches!(self.settings.load, Load::Rate(_)) {
             writeln!(f, "largest send lag {:.2} ms", self.max_send_lag_ms)?;
+        }
+        if !self.intervals.is_empty() {
+            writeln!(
+                f,
+                "| from s | answers by status | 200 p50 ms | 200 p99 ms |"
+            )?;
+            writeln!(f, "|---|---|---|---|")?;
+            for i in &self.intervals {
+                writeln!(
+                    f,
+                    "| {:.0} | {:?} | {:.2} | {:.2} |",
+                    i.start_s, i.by_status, i.latency_ok_ms.p50, i.latency_ok_ms.p99
+                )?;
+            }
         }
         Ok(())
     }

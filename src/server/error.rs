@@ -7,6 +7,7 @@ use axum::Json;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
+use super::pool::{Refused, retry_after_secs};
 pub use crate::api::{ErrorBody, ErrorDetail};
 
 /// An API error: HTTP status plus the body.
@@ -40,14 +41,23 @@ impl ApiError {
         self
     }
 
-    /// 503 with `Retry-After: 1`.
-    pub fn overloaded() -> Self {
+    /// 503 with `Retry-After` from the queue: the request was not admitted, because its lane's
+    /// queue is full or its expected completion would pass its deadline.
+    pub fn overloaded(r: &Refused) -> Self {
+        let why = if r.queue_full {
+            "the solver queue is full".to_string()
+        } else {
+            format!(
+                "the work queued ahead would not finish before the deadline (expected {:.0} ms)",
+                r.expected_s * 1e3
+            )
+        };
         let mut e = ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "overloaded",
-            "all solver workers are busy and the queue is full; retry shortly",
+            format!("{why}; retry after the Retry-After seconds"),
         );
-        e.retry_after_s = Some(1);
+        e.retry_after_s = Some(retry_after_secs(r));
         e
     }
 }
@@ -65,6 +75,11 @@ impl IntoResponse for ApiError {
         if let Some(s) = self.retry_after_s {
             r.headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        if self.status == StatusCode::REQUEST_TIMEOUT {
+            // The rest of the body may still be on its way: the connection cannot be reused.
+            r.headers_mut()
+                .insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
         r
     }

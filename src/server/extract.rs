@@ -1,9 +1,13 @@
 //! The JSON body extractor of every handler: the API's one error shape for every way a body
 //! can be wrong, without parsing by hand in each handler.
 //!
-//! 415 without a JSON content type, 413 over `server.max_body_bytes`, 400 when the body is not
-//! JSON, 422 when it is JSON of the wrong shape, naming the field (`theta.r0[1]`, `m0_kg`)
-//! where serde knows it.
+//! 415 without a JSON content type, 413 over `server.max_body_bytes`, 408 (and the connection
+//! closed) when the body does not arrive within `server.body_read_timeout_ms` of its headers,
+//! 400 when the body is not JSON, 422 when it is JSON of the wrong shape, naming the field
+//! (`theta.r0[1]`, `m0_kg`) where serde knows it.
+
+use std::sync::Arc;
+use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::{FromRequest, Request};
@@ -11,19 +15,19 @@ use axum::http::{StatusCode, header};
 use serde::de::DeserializeOwned;
 
 use super::error::ApiError;
+use super::state::AppState;
 
 /// A JSON body of type `T`, or an [`ApiError`] saying what is wrong with it.
 #[derive(Debug, Clone)]
 pub struct ApiJson<T>(pub T);
 
-impl<T, S> FromRequest<S> for ApiJson<T>
+impl<T> FromRequest<Arc<AppState>> for ApiJson<T>
 where
     T: DeserializeOwned,
-    S: Send + Sync,
 {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+    async fn from_request(req: Request, state: &Arc<AppState>) -> Result<Self, Self::Rejection> {
         let ct = req
             .headers()
             .get(header::CONTENT_TYPE)
@@ -43,7 +47,20 @@ where
                 format!("content-type must be application/json (got {ct:?})"),
             ));
         }
-        let body = Bytes::from_request(req, state).await.map_err(|e| {
+        let limit = Duration::from_millis(state.config.server.body_read_timeout_ms);
+        let read = tokio::time::timeout(limit, Bytes::from_request(req, state))
+            .await
+            .map_err(|_| {
+                ApiError::new(
+                    StatusCode::REQUEST_TIMEOUT,
+                    "request_timeout",
+                    format!(
+                        "the request body did not arrive within server.body_read_timeout_ms = {} ms",
+                        limit.as_millis()
+                    ),
+                )
+            })?;
+        let body = read.map_err(|e| {
             if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::new(
                     StatusCode::PAYLOAD_TOO_LARGE,

@@ -9,8 +9,11 @@
 use std::sync::Arc;
 
 use axum::http::StatusCode;
+use tonic::service::Interceptor;
+use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status as GrpcStatus};
 
+use super::auth;
 use super::error::ApiError;
 use super::service;
 use super::state::AppState;
@@ -30,10 +33,13 @@ pub struct GuidanceService {
 
 impl GuidanceService {
     /// The service over `state`, wrapped for tonic; requests are limited to
-    /// `server.max_body_bytes`, as over HTTP.
-    pub fn server(state: Arc<AppState>) -> GuidanceServer<Self> {
+    /// `server.max_body_bytes`, as over HTTP, and need a bearer token when tokens are
+    /// configured (UNAUTHENTICATED otherwise; the health service stays open to probes).
+    pub fn server(state: Arc<AppState>) -> InterceptedService<GuidanceServer<Self>, TokenCheck> {
         let limit = state.config.server.max_body_bytes;
-        GuidanceServer::new(GuidanceService { state }).max_decoding_message_size(limit)
+        let check = TokenCheck(state.clone());
+        let inner = GuidanceServer::new(GuidanceService { state }).max_decoding_message_size(limit);
+        InterceptedService::new(inner, check)
     }
 
     /// The one place gRPC error answers are counted and encoded: a status whose message
@@ -45,12 +51,39 @@ impl GuidanceService {
             None => format!("{}: {}", e.detail.code, e.detail.message),
         };
         let mut s = GrpcStatus::new(grpc_code(e.status.as_u16()), msg);
+        if let Some(secs) = e.retry_after_s {
+            s.metadata_mut().insert("retry-after", secs.into());
+        }
         if let Some(f) = &e.detail.field
             && let Ok(v) = f.parse()
         {
             s.metadata_mut().insert(FIELD_METADATA, v);
         }
         s
+    }
+}
+
+/// The gRPC side of [`super::auth`]: the `authorization` metadata must carry an accepted
+/// bearer token when tokens are configured.
+#[derive(Clone)]
+pub struct TokenCheck(Arc<AppState>);
+
+impl Interceptor for TokenCheck {
+    fn call(&mut self, req: Request<()>) -> Result<Request<()>, GrpcStatus> {
+        let Some(tokens) = &self.0.auth else {
+            return Ok(req);
+        };
+        let given = req.metadata().get("authorization").map(|v| v.as_bytes());
+        if tokens.accepts(given) {
+            Ok(req)
+        } else {
+            let e = auth::unauthorized();
+            self.0.count_error(e.detail.code);
+            Err(GrpcStatus::unauthenticated(format!(
+                "{}: {}",
+                e.detail.code, e.detail.message
+            )))
+        }
     }
 }
 

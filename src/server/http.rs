@@ -12,6 +12,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use utoipa::OpenApi;
 
+use super::auth;
 use super::error::{ApiError, ErrorBody, ErrorCode};
 use super::extract::ApiJson;
 use super::metrics::Metrics;
@@ -55,19 +56,26 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     ApiDoc::openapi()
 }
 
-/// The API router (with `/metrics` when `with_metrics`).
+/// The API router (with `/metrics` when `with_metrics`). With bearer tokens configured every
+/// route but the probes (`/livez`, `/readyz`) and the playground page needs one.
 pub fn router(state: Arc<AppState>, with_metrics: bool) -> Router {
-    let mut r = Router::new()
+    let mut api = Router::new()
         .route("/solve", post(solve))
         .route("/solve/batch", post(solve_batch))
-        .route("/livez", get(livez))
-        .route("/readyz", get(readyz))
         .route("/v1/model", get(model_info))
         .route("/v1/vehicle", get(vehicle))
         .route("/openapi.json", get(openapi_json));
     if with_metrics {
-        r = r.route("/metrics", get(metrics_text));
+        api = api.route("/metrics", get(metrics_text));
     }
+    let api = api.route_layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        auth::require_token,
+    ));
+    let mut r = Router::new()
+        .route("/livez", get(livez))
+        .route("/readyz", get(readyz))
+        .merge(api);
     if state.config.server.playground {
         r = r
             .route("/", get(playground::index))
@@ -156,8 +164,10 @@ impl Drop for InFlight<'_> {
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 413, description = "Body too large", body = ErrorBody),
         (status = 415, description = "Not application/json", body = ErrorBody),
+        (status = 401, description = "Bearer token missing or wrong (when tokens are configured)", body = ErrorBody),
+        (status = 408, description = "The body did not arrive within server.body_read_timeout_ms", body = ErrorBody),
         (status = 422, description = "Invalid theta or request field", body = ErrorBody),
-        (status = 503, description = "Overloaded; see Retry-After", body = ErrorBody),
+        (status = 503, description = "Not admitted: queue full or its deadline would pass; see Retry-After", body = ErrorBody),
         (status = 504, description = "Deadline passed", body = ErrorBody)))]
 async fn solve(
     State(st): State<Arc<AppState>>,
@@ -195,8 +205,10 @@ async fn solve(
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 413, description = "Body too large", body = ErrorBody),
         (status = 415, description = "Not application/json", body = ErrorBody),
+        (status = 401, description = "Bearer token missing or wrong (when tokens are configured)", body = ErrorBody),
+        (status = 408, description = "The body did not arrive within server.body_read_timeout_ms", body = ErrorBody),
         (status = 422, description = "Too many theta or a malformed field", body = ErrorBody),
-        (status = 503, description = "Overloaded; see Retry-After", body = ErrorBody)))]
+        (status = 503, description = "Not admitted: queue full or its deadline would pass; see Retry-After", body = ErrorBody)))]
 async fn solve_batch(
     State(st): State<Arc<AppState>>,
     body: Result<ApiJson<BatchRequest>, ApiError>,
@@ -282,7 +294,7 @@ async fn openapi_json() -> axum::Json<utoipa::openapi::OpenApi> {
 /// Prometheus metrics, text format.
 #[utoipa::path(get, path = "/metrics", responses((status = 200, description = "Prometheus text format", body = String)))]
 async fn metrics_text(State(st): State<Arc<AppState>>) -> Response {
-    st.metrics.queue_depth.set(st.pool.queued());
+    st.metrics.observe_pool(&st.pool);
     (
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
         st.metrics.render(),

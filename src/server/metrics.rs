@@ -4,17 +4,27 @@
 //!   `guard`, `repair`, `refine`, `fallback`, `total`), buckets 0.5 ms .. 2.5 s around the 1 s
 //!   budget.
 //! - `tpdg_requests_total{path, status}`: answered solves by path taken and verdict.
+//! - `tpdg_truncated_total{reason}`: verified answers of a search cut short (`deadline`,
+//!   `max_solves`): safe trajectories not known to be optimal.
 //! - `tpdg_over_budget_total`: answers whose total time exceeded `server.budget_ms`.
 //! - `tpdg_http_errors_total{code}`: error responses by error code.
 //! - `tpdg_in_flight`, `tpdg_queue_depth`: requests being handled, jobs waiting for a worker.
+//! - `tpdg_lane_queue_depth{lane}`, `tpdg_lane_running{lane}`: per lane (`fast`: T-PDG,
+//!   `full`: full searches); `tpdg_admission_service_seconds{lane}`: the service-time estimate
+//!   admission uses; `tpdg_admission_expected_seconds{lane}`: expected completion of a request
+//!   admitted now; `tpdg_refused_total{lane, reason}`: 503s (`deadline`, `queue_full`).
+//! - `tpdg_connections`, `tpdg_connections_refused_total`: open HTTP connections, and those
+//!   closed at once beyond `server.max_connections`.
 //! - `tpdg_degraded`: 1 when serving without models (full search only).
 
 use prometheus::{
-    Encoder, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge, Opts,
-    Registry, TextEncoder,
+    Encoder, GaugeVec, Histogram, HistogramOpts, HistogramVec, IntCounter, IntCounterVec, IntGauge,
+    IntGaugeVec, Opts, Registry, TextEncoder,
 };
 
-use crate::solve::Timings;
+use super::pool::{Lane, Pool};
+
+use crate::solve::SolveResponse;
 
 /// Histogram buckets, seconds.
 pub const BUCKETS: [f64; 13] = [
@@ -27,6 +37,8 @@ pub struct Metrics {
     phase: HistogramVec,
     /// Answered solves by path and status.
     pub requests: IntCounterVec,
+    /// Verified answers of a truncated search, by why it stopped.
+    pub truncated: IntCounterVec,
     /// Answers over the budget.
     pub over_budget: IntCounter,
     /// Error responses by code.
@@ -37,6 +49,17 @@ pub struct Metrics {
     pub queue_depth: IntGauge,
     /// 1 when degraded.
     pub degraded: IntGauge,
+    /// Per-lane gauges: queued, running, service estimate, expected completion.
+    lane_queued: IntGaugeVec,
+    lane_running: IntGaugeVec,
+    lane_service: GaugeVec,
+    lane_expected: GaugeVec,
+    /// Requests not admitted, by lane and reason.
+    pub refused: IntCounterVec,
+    /// Open HTTP connections.
+    pub connections: IntGauge,
+    /// Connections closed at once beyond the limit.
+    pub connections_refused: IntCounter,
 }
 
 impl Metrics {
@@ -54,6 +77,14 @@ impl Metrics {
             &["path", "status"],
         )
         .expect("valid counter");
+        let truncated = IntCounterVec::new(
+            Opts::new(
+                "tpdg_truncated_total",
+                "Verified answers of a search cut short (not known optimal), by reason",
+            ),
+            &["reason"],
+        )
+        .expect("valid counter");
         let over_budget = IntCounter::new(
             "tpdg_over_budget_total",
             "Answers slower than the guidance budget",
@@ -69,9 +100,48 @@ impl Metrics {
             IntGauge::new("tpdg_queue_depth", "Jobs waiting for a solver worker").expect("valid");
         let degraded =
             IntGauge::new("tpdg_degraded", "1 when serving without models").expect("valid");
+        let lane_gauge = |name: &str, help: &str| {
+            IntGaugeVec::new(Opts::new(name, help), &["lane"]).expect("valid gauge")
+        };
+        let lane_queued = lane_gauge("tpdg_lane_queue_depth", "Jobs waiting, by lane");
+        let lane_running = lane_gauge("tpdg_lane_running", "Jobs running, by lane");
+        let lane_fgauge = |name: &str, help: &str| {
+            GaugeVec::new(Opts::new(name, help), &["lane"]).expect("valid gauge")
+        };
+        let lane_service = lane_fgauge(
+            "tpdg_admission_service_seconds",
+            "Service-time estimate admission uses (recent mean + 2 deviations), by lane",
+        );
+        let lane_expected = lane_fgauge(
+            "tpdg_admission_expected_seconds",
+            "Expected completion of a request admitted now, by lane",
+        );
+        let refused = IntCounterVec::new(
+            Opts::new(
+                "tpdg_refused_total",
+                "Requests not admitted (503), by lane and reason",
+            ),
+            &["lane", "reason"],
+        )
+        .expect("valid counter");
+        let connections =
+            IntGauge::new("tpdg_connections", "Open HTTP connections").expect("valid");
+        let connections_refused = IntCounter::new(
+            "tpdg_connections_refused_total",
+            "HTTP connections closed at once beyond server.max_connections",
+        )
+        .expect("valid");
         for c in [
             Box::new(phase.clone()) as Box<dyn prometheus::core::Collector>,
+            Box::new(lane_queued.clone()),
+            Box::new(lane_running.clone()),
+            Box::new(lane_service.clone()),
+            Box::new(lane_expected.clone()),
+            Box::new(refused.clone()),
+            Box::new(connections.clone()),
+            Box::new(connections_refused.clone()),
             Box::new(requests.clone()),
+            Box::new(truncated.clone()),
             Box::new(over_budget.clone()),
             Box::new(errors.clone()),
             Box::new(in_flight.clone()),
@@ -84,11 +154,34 @@ impl Metrics {
             registry,
             phase,
             requests,
+            truncated,
             over_budget,
             errors,
             in_flight,
             queue_depth,
             degraded,
+            lane_queued,
+            lane_running,
+            lane_service,
+            lane_expected,
+            refused,
+            connections,
+            connections_refused,
+        }
+    }
+
+    /// Sets the queue and admission gauges from the pool.
+    pub fn observe_pool(&self, pool: &Pool) {
+        self.queue_depth.set(pool.queued());
+        for lane in [Lane::Fast, Lane::Full] {
+            let s = pool.snapshot(lane);
+            let l = [lane.as_str()];
+            self.lane_queued.with_label_values(&l).set(s.queued);
+            self.lane_running.with_label_values(&l).set(s.running);
+            self.lane_service
+                .with_label_values(&l)
+                .set(s.service_estimate_s);
+            self.lane_expected.with_label_values(&l).set(s.expected_s);
         }
     }
 
@@ -97,7 +190,11 @@ impl Metrics {
     }
 
     /// Records one answered solve.
-    pub fn record(&self, path: &str, status: &str, t: &Timings, budget_ms: u64) {
+    pub fn record(&self, resp: &SolveResponse, budget_ms: u64) {
+        let t = &resp.timings_ms;
+        if let Some(o) = resp.optimality.filter(|o| o.truncated()) {
+            self.truncated.with_label_values(&[o.as_str()]).inc();
+        }
         for (name, ms) in [
             ("predict", t.predict),
             ("reduced_solve", t.reduced_solve),
@@ -111,7 +208,9 @@ impl Metrics {
             }
         }
         self.phase("total").observe(t.total / 1e3);
-        self.requests.with_label_values(&[path, status]).inc();
+        self.requests
+            .with_label_values(&[resp.path.as_str(), resp.status.as_str()])
+            .inc();
         if t.total > budget_ms as f64 {
             self.over_budget.inc();
         }

@@ -7,16 +7,21 @@
 //! a deadline that the pipeline and its fallback honour. [`serve_all`] takes the listeners and a
 //! shutdown future (injected, as in mini-redis), so tests start the real server on 127.0.0.1:0 and stop it when they like;
 //! on shutdown the server stops accepting, finishes in-flight requests and returns.
+//! Connections are served by [`listen`] (connection limit, header and TLS handshake timeouts);
+//! bearer tokens ([`auth`]) and TLS ([`tls`]) are optional and apply to HTTP and gRPC alike.
 
+pub mod auth;
 pub mod error;
 pub mod extract;
 pub mod grpc;
 pub mod http;
+pub mod listen;
 pub mod metrics;
 pub mod playground;
 pub mod pool;
 pub mod service;
 pub mod state;
+pub mod tls;
 
 use std::future::Future;
 use std::sync::Arc;
@@ -49,14 +54,37 @@ pub async fn serve_all(
     let wait = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|v| *v).await;
     };
-    let app = router(state.clone(), admin.is_none());
-    let main = axum::serve(listener, app).with_graceful_shutdown(wait(rx.clone()));
+    let grace = Duration::from_millis(state.config.server.deadline_ms) + Duration::from_secs(1);
+    let sv = &state.config.server;
+    let limits = listen::ConnLimits {
+        header_read_timeout: Duration::from_millis(sv.header_read_timeout_ms),
+        max_connections: sv.max_connections,
+        tls: state.tls.as_ref().map(|t| t.acceptor.clone()),
+        drain_grace: grace,
+    };
+    let main = listen::serve_http(
+        listener,
+        router(state.clone(), admin.is_none()),
+        limits.clone(),
+        state.clone(),
+        wait(rx.clone()),
+    );
     let adm = async {
         match admin {
+            // The admin listener is for the cluster's scraper: plain HTTP, same limits.
             Some(a) => {
-                axum::serve(a, admin_router(state.clone()))
-                    .with_graceful_shutdown(wait(rx.clone()))
-                    .await
+                let limits = listen::ConnLimits {
+                    tls: None,
+                    ..limits.clone()
+                };
+                listen::serve_http(
+                    a,
+                    admin_router(state.clone()),
+                    limits,
+                    state.clone(),
+                    wait(rx.clone()),
+                )
+                .await
             }
             None => Ok(()),
         }
@@ -83,14 +111,23 @@ pub async fn serve_all(
                 Ok(c)
             })
         });
-        let server = tonic::transport::Server::builder()
+        let mut builder = tonic::transport::Server::builder()
+            .max_concurrent_streams(sv.grpc_max_concurrent_streams)
+            .http2_keepalive_interval(Some(Duration::from_secs(30)))
+            .http2_keepalive_timeout(Some(Duration::from_secs(10)));
+        if let Some(t) = &state.tls {
+            let identity = tonic::transport::Identity::from_pem(&t.cert_pem, &t.key_pem);
+            builder = builder
+                .tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))
+                .map_err(std::io::Error::other)?;
+        }
+        let server = builder
             .add_service(health)
             .add_service(grpc::GuidanceService::server(state.clone()))
             .serve_with_incoming_shutdown(incoming, stop);
         // HTTP/2 graceful shutdown waits for every client to acknowledge; a client that never
         // does (hung, or simply idle on a stalled runtime) must not hold the process. In-flight
         // calls end by their deadline, so deadline + 1 s is enough for them.
-        let grace = Duration::from_millis(state.config.server.deadline_ms) + Duration::from_secs(1);
         let mut rx3 = rx.clone();
         tokio::select! {
             r = server => r.map_err(std::io::Error::other),

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use axum::http::StatusCode;
 
 use super::error::ApiError;
+use super::pool::Lane;
 use super::state::AppState;
 use crate::api::Mode;
 use crate::problem::{Problem, Theta};
@@ -46,9 +47,13 @@ pub async fn solve_one(
         Mode::Tpdg => st.predictor.clone(),
         Mode::Full => None,
     };
-    let rx = st
+    let lane = match mode {
+        Mode::Tpdg => Lane::Fast,
+        Mode::Full => Lane::Full,
+    };
+    let submitted = st
         .pool
-        .submit(move || match (mode, predictor) {
+        .submit(lane, deadline, move || match (mode, predictor) {
             (Mode::Full, _) => solve_full(&problem, Some(deadline)),
             (Mode::Tpdg, Some(p)) => solve_tpdg(&problem, p.as_ref(), Some(deadline)),
             // Degraded: no models, the pipeline falls through to the full search.
@@ -57,9 +62,22 @@ pub async fn solve_one(
                 &NoPredictor as &dyn StrategyPredictor,
                 Some(deadline),
             ),
-        })
-        .map_err(|_| ApiError::overloaded())?;
-    st.metrics.queue_depth.set(st.pool.queued());
+        });
+    st.metrics.observe_pool(&st.pool);
+    let rx = submitted.map_err(|r| {
+        st.metrics
+            .refused
+            .with_label_values(&[
+                lane.as_str(),
+                if r.queue_full {
+                    "queue_full"
+                } else {
+                    "deadline"
+                },
+            ])
+            .inc();
+        ApiError::overloaded(&r)
+    })?;
     let out = rx.await.map_err(|_| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -67,7 +85,7 @@ pub async fn solve_one(
             "worker vanished",
         )
     })?;
-    st.metrics.queue_depth.set(st.pool.queued());
+    st.metrics.observe_pool(&st.pool);
     let resp = out.map_err(|p| {
         tracing::error!(panic = %p.0, "solver job panicked");
         ApiError::new(
@@ -76,12 +94,7 @@ pub async fn solve_one(
             "the solver failed on this request",
         )
     })?;
-    st.metrics.record(
-        resp.path.as_str(),
-        resp.status.as_str(),
-        &resp.timings_ms,
-        st.config.server.budget_ms,
-    );
+    st.metrics.record(&resp, st.config.server.budget_ms);
     if resp.status == Status::DeadlineExceeded {
         return Err(deadline_error(&resp));
     }
@@ -149,11 +162,11 @@ pub async fn solve_batch(
         }
     });
     let outs = join_all(futs).await;
-    if outs
+    if let Some(Err(e)) = outs
         .iter()
-        .any(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
+        .find(|o| matches!(o, Err(e) if e.detail.code == "overloaded"))
     {
-        return Err(ApiError::overloaded());
+        return Err(e.clone());
     }
     for e in outs.iter().filter_map(|o| o.as_ref().err()) {
         st.count_error(e.detail.code);

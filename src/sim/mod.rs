@@ -112,6 +112,9 @@ pub struct PlanLog {
     pub status: String,
     /// Path taken (`reduced`, `repaired`, `fallback`, `full`), when answered.
     pub path: Option<String>,
+    /// How far the plan is known to be optimal (`converged`, `predicted_tf`, or `deadline` /
+    /// `max_solves` for a search cut short), when answered with a plan.
+    pub optimality: Option<String>,
     /// Planned remaining flight time, s.
     pub tf_s: Option<f64>,
     /// Planned remaining fuel, kg.
@@ -185,6 +188,7 @@ fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> 
         http_status: answer.map_or(0, |a| a.status),
         status,
         path: get_str("path"),
+        optimality: get_str("optimality"),
         tf_s: get_f("tf_s"),
         fuel_kg: get_f("fuel_kg"),
         latency_ms,
@@ -354,6 +358,9 @@ pub struct BatchReport {
     pub replans_by_path: std::collections::BTreeMap<String, usize>,
     /// Re-plans answered on the fast path (reduced or repaired), of all re-plan requests.
     pub replan_fast_path_fraction: f64,
+    /// Plans (first plans and re-plans) from a search cut short (`optimality` `deadline` or
+    /// `max_solves`): verified, flown, not known to be optimal.
+    pub truncated_plans: usize,
     /// Re-plan round trips, ms.
     pub replan_latency_ms: crate::summary::Summary,
     /// The service's own time for the re-plans (`timings_ms.total`), ms.
@@ -391,6 +398,7 @@ pub async fn fly_batch(
     let (mut latency, mut server, mut first, mut pos, mut vel) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut min_margin = f64::INFINITY;
+    let mut truncated = 0usize;
     for i in 0..batch.n {
         let theta = sampler.draw(i);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(batch.seed ^ 0x0073_696d);
@@ -412,6 +420,11 @@ pub async fn fly_batch(
             Err(e) => return Err(e),
         };
         flown += 1;
+        truncated += r
+            .plans
+            .iter()
+            .filter(|p| matches!(p.optimality.as_deref(), Some("deadline" | "max_solves")))
+            .count();
         first.extend(r.plans[0].server_ms);
         for p in &r.plans[1..] {
             let key = match &p.path {
@@ -443,6 +456,7 @@ pub async fn fly_batch(
         flown,
         no_plan,
         replans_by_path: by_path,
+        truncated_plans: truncated,
         replan_fast_path_fraction: if total > 0 {
             fast as f64 / total as f64
         } else {
@@ -472,9 +486,10 @@ impl std::fmt::Display for BatchReport {
         )?;
         writeln!(
             f,
-            "re-plans: {:?}; fast path (reduced or repaired) {:.1} %",
+            "re-plans: {:?}; fast path (reduced or repaired) {:.1} %; plans from a search cut short: {}",
             self.replans_by_path,
-            100.0 * self.replan_fast_path_fraction
+            100.0 * self.replan_fast_path_fraction,
+            self.truncated_plans
         )?;
         writeln!(f, "| | count | p50 | p90 | p99 | max |")?;
         writeln!(f, "|---|---|---|---|---|---|")?;
@@ -522,17 +537,18 @@ impl std::fmt::Display for SimReport {
         )?;
         writeln!(
             f,
-            "| t s | HTTP | status | path | tf s | fuel kg | ms | flown |"
+            "| t s | HTTP | status | path | optimality | tf s | fuel kg | ms | flown |"
         )?;
-        writeln!(f, "|---|---|---|---|---|---|---|---|")?;
+        writeln!(f, "|---|---|---|---|---|---|---|---|---|")?;
         for p in &self.plans {
             writeln!(
                 f,
-                "| {:.2} | {} | {} | {} | {} | {} | {:.2} | {} |",
+                "| {:.2} | {} | {} | {} | {} | {} | {} | {:.2} | {} |",
                 p.t_s,
                 p.http_status,
                 p.status,
                 p.path.as_deref().unwrap_or("-"),
+                p.optimality.as_deref().unwrap_or("-"),
                 p.tf_s.map_or("-".into(), |x| format!("{x:.2}")),
                 p.fuel_kg.map_or("-".into(), |x| format!("{x:.2}")),
                 p.latency_ms,

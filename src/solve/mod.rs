@@ -19,7 +19,7 @@ pub use fixed::{
     solve_fixed_tf_reduced,
 };
 pub use pipeline::{keep_mask, solve_tpdg};
-pub use response::{Path, PipelineReport, SolveResponse, Status, Timings, solve_full};
+pub use response::{Optimality, Path, PipelineReport, SolveResponse, Status, Timings, solve_full};
 pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 pub use solution::{Solution, SolverStatus, StrategyReport};
 pub use strategy::{FixedPredictor, NoPredictor, PredictError, Strategy, StrategyPredictor};

@@ -26,7 +26,7 @@
 use std::time::Instant;
 
 use super::fixed::{FixedOutcome, solve_fixed_tf_kept, solve_fixed_tf_reduced};
-use super::response::{Path, PipelineReport, SolveResponse, Timings};
+use super::response::{Optimality, Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
 use super::strategy::{PredictError, Strategy, StrategyPredictor};
@@ -411,7 +411,8 @@ pub fn solve_tpdg(
             }
             sol.strategy.predicted_tf_s = Some(strategy.tf_s);
             sol.strategy.predicted_tight = Some(predicted_tight);
-            let mut r = SolveResponse::from_solution(sol, path, run.solves);
+            let mut r =
+                SolveResponse::from_solution(sol, path, Optimality::PredictedTf, run.solves);
             r.timings_ms = run.timings;
             r.pipeline = Some(report);
             r.finish(start)

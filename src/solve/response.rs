@@ -7,7 +7,7 @@
 use serde::Serialize;
 
 use super::fixed::{FixedOutcome, LosslessOutcome};
-use super::search::{SearchOutcome, SearchResult, solve_free_tf};
+use super::search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 use super::solution::Solution;
 use crate::problem::Problem;
 use crate::problem::assemble::ProblemSize;
@@ -34,6 +34,54 @@ impl Status {
             Status::Infeasible => "infeasible",
             Status::Failed => "failed",
             Status::DeadlineExceeded => "deadline_exceeded",
+        }
+    }
+}
+
+/// How far an `optimal` answer is known to be the fuel optimum over the final time: a search cut
+/// short returns its best verified trajectory, safe to fly but not known to be the optimum, and
+/// says so here rather than as a plain optimum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Optimality {
+    /// The full search's bracket shrank to `search.tf_tol_s`: the fuel-optimal final time.
+    Converged,
+    /// The request's deadline cut the full search after a feasible final time was found: the
+    /// best verified probe so far (`fuel_bound_kg` bounds the probed final times only).
+    Deadline,
+    /// `search.max_solves` cut the full search: the best verified probe so far.
+    MaxSolves,
+    /// The fast path: the optimum at the models' final time (after the final-time correction);
+    /// its distance to the full search's optimum is measured by `tpdg eval`, not certified.
+    PredictedTf,
+    /// One fixed-final-time solve at the final time the caller gave (`tpdg solve --tf`).
+    FixedTf,
+}
+
+impl Optimality {
+    /// The JSON name (`converged`, `deadline`, ...), for metric labels and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Optimality::Converged => "converged",
+            Optimality::Deadline => "deadline",
+            Optimality::MaxSolves => "max_solves",
+            Optimality::PredictedTf => "predicted_tf",
+            Optimality::FixedTf => "fixed_tf",
+        }
+    }
+
+    /// True for a search cut short (`deadline`, `max_solves`).
+    pub fn truncated(self) -> bool {
+        matches!(self, Optimality::Deadline | Optimality::MaxSolves)
+    }
+}
+
+impl From<SearchStop> for Optimality {
+    fn from(s: SearchStop) -> Self {
+        match s {
+            SearchStop::Converged => Optimality::Converged,
+            SearchStop::Deadline => Optimality::Deadline,
+            SearchStop::MaxSolves => Optimality::MaxSolves,
         }
     }
 }
@@ -107,6 +155,11 @@ pub struct SolveResponse {
     pub status: Status,
     /// Which algorithm produced it.
     pub path: Path,
+    /// How far the trajectory is known to be optimal (only when `status` is `optimal`):
+    /// `converged`, `deadline` or `max_solves` (a truncated search), `predicted_tf` (fast
+    /// path), `fixed_tf`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub optimality: Option<Optimality>,
     /// Why the problem is infeasible or the solve failed, or a note on the path taken.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
@@ -130,11 +183,17 @@ pub struct SolveResponse {
 impl SolveResponse {
     /// Turns an accepted solution into a response, refusing it when the full-problem checker
     /// did not pass: the service never returns an unverified trajectory.
-    pub fn from_solution(sol: Box<Solution>, path: Path, solves: usize) -> Self {
+    pub fn from_solution(
+        sol: Box<Solution>,
+        path: Path,
+        optimality: Optimality,
+        solves: usize,
+    ) -> Self {
         if sol.guard.passed {
             SolveResponse {
                 status: Status::Optimal,
                 path,
+                optimality: Some(optimality),
                 reason: None,
                 solves,
                 fuel_bound_kg: None,
@@ -157,6 +216,7 @@ impl SolveResponse {
         SolveResponse {
             status,
             path,
+            optimality: None,
             reason: Some(reason),
             solves,
             fuel_bound_kg: None,
@@ -172,9 +232,9 @@ impl SolveResponse {
             SearchOutcome::Optimal {
                 solution,
                 fuel_bound_kg,
-                ..
+                stop,
             } => {
-                let mut r = Self::from_solution(solution, path, res.solves);
+                let mut r = Self::from_solution(solution, path, stop.into(), res.solves);
                 if r.status == Status::Optimal {
                     r.fuel_bound_kg = Some(fuel_bound_kg);
                 }
@@ -205,7 +265,9 @@ impl SolveResponse {
         };
         let solves = lo.solves;
         let mut r = match lo.outcome {
-            FixedOutcome::Optimal(sol) => Self::from_solution(sol, Path::Full, solves),
+            FixedOutcome::Optimal(sol) => {
+                Self::from_solution(sol, Path::Full, Optimality::FixedTf, solves)
+            }
             FixedOutcome::Infeasible { reason, iterations } => Self::without_solution(
                 Status::Infeasible,
                 Path::Full,

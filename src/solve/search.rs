@@ -408,6 +408,9 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         .filter(|&t| t > best_tf)
         .fold(hi, f64::min);
     s.brent(a, b, best_tf, best_f, problem.config.search.tf_tol_s);
+    // Why the minimiser stopped: phase 3 below resets the flag, and an answer whose bracket was
+    // cut short must still say so.
+    let minimiser_stop = s.stop;
     let relaxed_optimum_verified = s.best.as_ref().is_some_and(|b| b.guard.passed);
     if !relaxed_optimum_verified && s.stop != Some(SearchStop::Deadline) {
         // Phase 3. The relaxation's optimum made lossless: its fuel g exceeds the relaxation's
@@ -428,7 +431,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
             }
         }
     }
-    let stop = s.stop.unwrap_or(SearchStop::Converged);
+    let stop = minimiser_stop.or(s.stop).unwrap_or(SearchStop::Converged);
     let solves = s.probes.len() + s.extra_solves;
     let best = s.best.expect("a feasible probe exists");
     let outcome = match s.best_verified {

@@ -10,8 +10,11 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+mod server;
+pub use server::{GRPC_PORT_OFFSET, ServerConfig};
+
 /// The shipped default configuration, reproducing `shared/reference/problem.md`.
-pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
 
 /// A configuration that could not be loaded or is invalid.
 #[derive(Debug, thiserror::Error)]
@@ -141,36 +144,6 @@ pub struct SearchConfig {
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search.
     pub max_solves: usize,
-}
-
-/// `tpdg serve` settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ServerConfig {
-    /// Listen address of the API.
-    pub listen: String,
-    /// Separate address for `/metrics` (empty: the main port).
-    pub admin_listen: String,
-    /// Address of the gRPC transport (empty: no gRPC).
-    pub grpc_listen: String,
-    /// Solver worker threads (0 = one per core).
-    pub workers: usize,
-    /// Requests allowed to wait for a worker; beyond that, 503.
-    pub queue: usize,
-    /// Per-request deadline, ms.
-    pub deadline_ms: u64,
-    /// Guidance budget for the over-budget counter, ms.
-    pub budget_ms: u64,
-    /// Largest accepted request body, bytes.
-    pub max_body_bytes: usize,
-    /// Most theta in one `/solve/batch` request.
-    pub batch_max: usize,
-    /// `text` or `json`.
-    pub log_format: String,
-    /// Start without usable models (full search only).
-    pub degraded_ok: bool,
-    /// Serve the playground page (`GET /` and `/assets/*`) on the main port.
-    pub playground: bool,
 }
 
 /// Which trained strategy models to load.
@@ -513,49 +486,7 @@ impl Config {
             positive(key, val)?;
         }
 
-        let sv = &self.server;
-        for (key, addr) in [
-            ("server.listen", &sv.listen),
-            ("server.admin_listen", &sv.admin_listen),
-            ("server.grpc_listen", &sv.grpc_listen),
-        ] {
-            if !(addr.is_empty() && key != "server.listen")
-                && addr.parse::<std::net::SocketAddr>().is_err()
-            {
-                return Err(ConfigError::Invalid {
-                    key,
-                    rule: format!("must be an IP:port address (got {addr:?})"),
-                });
-            }
-        }
-        if sv.deadline_ms == 0 || sv.budget_ms == 0 {
-            return Err(ConfigError::Invalid {
-                key: if sv.deadline_ms == 0 {
-                    "server.deadline_ms"
-                } else {
-                    "server.budget_ms"
-                },
-                rule: "must be >= 1".into(),
-            });
-        }
-        if sv.max_body_bytes < 256 {
-            return Err(ConfigError::Invalid {
-                key: "server.max_body_bytes",
-                rule: "must be >= 256".into(),
-            });
-        }
-        if sv.batch_max == 0 {
-            return Err(ConfigError::Invalid {
-                key: "server.batch_max",
-                rule: "must be >= 1".into(),
-            });
-        }
-        if sv.log_format != "text" && sv.log_format != "json" {
-            return Err(ConfigError::Invalid {
-                key: "server.log_format",
-                rule: format!("must be \"text\" or \"json\" (got {:?})", sv.log_format),
-            });
-        }
+        self.server.validate()?;
 
         positive("limits.r0_max_m", self.limits.r0_max_m)?;
         positive("limits.v0_max_mps", self.limits.v0_max_mps)?;
