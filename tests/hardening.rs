@@ -271,6 +271,10 @@ fn certificate(dir: &Path) -> (PathBuf, PathBuf) {
         ])
         .args(["-nodes", "-days", "1", "-subj", "/CN=localhost"])
         .args(["-addext", "subjectAltName=DNS:localhost"])
+        // An end-entity certificate (openssl's default for -x509 is a CA, which webpki
+        // refuses as a server's certificate).
+        .args(["-addext", "basicConstraints=critical,CA:FALSE"])
+        .args(["-addext", "extendedKeyUsage=serverAuth"])
         .arg("-keyout")
         .arg(&key)
         .arg("-out")

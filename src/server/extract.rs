@@ -88,7 +88,7 @@ fn parse<T: DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
         match e.classify() {
             Category::Data => {
                 let msg = e.to_string();
-                let mut err = ApiError::new(
+                let err = ApiError::new(
                     StatusCode::UNPROCESSABLE_ENTITY,
                     "invalid_request",
                     msg.clone(),
@@ -104,10 +104,13 @@ fn parse<T: DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
                 } else {
                     Some(path)
                 };
-                if let Some(f) = field {
-                    err = err.field(f);
-                }
-                err
+                // No field to name (the body is `null`, a number, an array; an unknown key that
+                // is the empty string): the body itself, or the object holding the empty key.
+                let field = field
+                    .map(|f| f.trim_end_matches('.').to_string())
+                    .filter(|f| !f.is_empty())
+                    .unwrap_or_else(|| "body".into());
+                err.field(field)
             }
             _ => ApiError::new(
                 StatusCode::BAD_REQUEST,

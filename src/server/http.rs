@@ -186,7 +186,13 @@ async fn solve(
         Ok(axum::Json(render(&resp, req.include_trajectory)))
     }
     .await;
-    if let Err(e) = &result {
+    // Refusals under overload are counted in the metrics, and logged only at debug level: a
+    // flood would otherwise write thousands of lines a second.
+    if let Err(e) = &result
+        && e.detail.code == "overloaded"
+    {
+        tracing::debug!(id, route = "/solve", code = e.detail.code, "rejected");
+    } else if let Err(e) = &result {
         tracing::info!(
             id,
             route = "/solve",

@@ -279,6 +279,24 @@ impl Pool {
         }
     }
 
+    /// Whether a job for `lane` would be admitted now with `deadline`: the expected completion
+    /// and wait, s, or the refusal. Cheap, so a handler can refuse before it builds the problem
+    /// (under a flood most requests are refused; [`Pool::submit`] checks again).
+    pub fn admit(&self, lane: Lane, deadline: Instant) -> Result<(f64, f64), Refused> {
+        let (expected_s, wait_s) = self.expected(lane);
+        let budget_s = deadline
+            .saturating_duration_since(Instant::now())
+            .as_secs_f64();
+        if expected_s > budget_s {
+            return Err(Refused {
+                retry_after_s: wait_s,
+                expected_s,
+                queue_full: false,
+            });
+        }
+        Ok((expected_s, wait_s))
+    }
+
     /// Queues `f` on `lane` if its expected completion fits `deadline` (and the lane's queue
     /// has room); the receiver yields its result (or the panic) when a worker has run it.
     pub fn submit<T, F>(
@@ -291,17 +309,7 @@ impl Pool {
         T: Send + 'static,
         F: FnOnce() -> T + Send + 'static,
     {
-        let (expected_s, wait_s) = self.expected(lane);
-        let budget_s = deadline
-            .saturating_duration_since(Instant::now())
-            .as_secs_f64();
-        if expected_s > budget_s {
-            return Err(Refused {
-                retry_after_s: wait_s,
-                expected_s,
-                queue_full: false,
-            });
-        }
+        let (expected_s, wait_s) = self.admit(lane, deadline)?;
         let lanes = self.lanes.clone();
         let (reply, rx) = oneshot::channel();
         let job: Job = Box::new(move || {

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use axum::http::StatusCode;
 
 use super::error::ApiError;
-use super::pool::Lane;
+use super::pool::{Lane, Refused};
 use super::state::AppState;
 use crate::api::Mode;
 use crate::problem::{Problem, Theta};
@@ -32,6 +32,15 @@ pub async fn solve_one(
         )
         .field(format!("theta.{}", e.field))
     })?;
+    let lane = match mode {
+        Mode::Tpdg => Lane::Fast,
+        Mode::Full => Lane::Full,
+    };
+    // Refuse before building the problem (its discretisation is the costliest step of a
+    // refusal): under a flood most requests end here.
+    if let Err(r) = st.pool.admit(lane, deadline) {
+        return Err(refuse(st, lane, &r));
+    }
     let problem = match m0_kg {
         None => Problem::new(&st.config, &si),
         Some(m0) => Problem::with_initial_mass(&st.config, &si, m0).map_err(|rule| {
@@ -47,10 +56,6 @@ pub async fn solve_one(
         Mode::Tpdg => st.predictor.clone(),
         Mode::Full => None,
     };
-    let lane = match mode {
-        Mode::Tpdg => Lane::Fast,
-        Mode::Full => Lane::Full,
-    };
     let submitted = st
         .pool
         .submit(lane, deadline, move || match (mode, predictor) {
@@ -64,20 +69,7 @@ pub async fn solve_one(
             ),
         });
     st.metrics.observe_pool(&st.pool);
-    let rx = submitted.map_err(|r| {
-        st.metrics
-            .refused
-            .with_label_values(&[
-                lane.as_str(),
-                if r.queue_full {
-                    "queue_full"
-                } else {
-                    "deadline"
-                },
-            ])
-            .inc();
-        ApiError::overloaded(&r)
-    })?;
+    let rx = submitted.map_err(|r| refuse(st, lane, &r))?;
     let out = rx.await.map_err(|_| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -99,6 +91,16 @@ pub async fn solve_one(
         return Err(deadline_error(&resp));
     }
     Ok(resp)
+}
+
+/// Counts a refusal by lane and reason and makes its 503.
+fn refuse(st: &AppState, lane: Lane, r: &Refused) -> ApiError {
+    let reason = if r.queue_full { "queue_full" } else { "deadline" };
+    st.metrics
+        .refused
+        .with_label_values(&[lane.as_str(), reason])
+        .inc();
+    ApiError::overloaded(r)
 }
 
 /// 504 for an answer whose deadline passed.
