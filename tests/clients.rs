@@ -139,6 +139,9 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
     let mut cfg = Config::default();
     cfg.server.workers = 1;
     cfg.server.queue = 1;
+    // What is tested is refusal and its report, not the deadline: a slow or shared CI machine
+    // can take over 1 s to prove a sampler draw infeasible (504), so the deadline is generous.
+    cfg.server.deadline_ms = 10_000;
     let server = TestServer::start(cfg);
     let settings = LoadSettings {
         load: Load::Rate(400.0),
@@ -182,6 +185,8 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
 fn loadgen_closed_loop_within_capacity_is_all_200() {
     let mut cfg = Config::default();
     cfg.server.workers = 2;
+    // As above: within capacity nothing is refused; the deadline is not what is tested.
+    cfg.server.deadline_ms = 10_000;
     let server = TestServer::start(cfg);
     let settings = LoadSettings {
         load: Load::Concurrency(2),

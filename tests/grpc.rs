@@ -439,6 +439,8 @@ fn loadgen_over_grpc_overload_is_only_ok_and_resource_exhausted() {
     let mut cfg = Config::default();
     cfg.server.workers = 1;
     cfg.server.queue = 1;
+    // Refusal is tested, not the deadline (a slow CI machine may prove a draw infeasible late).
+    cfg.server.deadline_ms = 10_000;
     let s = TestServer::start_with_grpc(cfg);
     let settings = tpdg::loadgen::LoadSettings {
         load: tpdg::loadgen::Load::Rate(400.0),

@@ -134,7 +134,7 @@ fn connections_beyond_the_limit_are_closed_at_once() {
 #[test]
 fn admission_refuses_full_searches_that_cannot_meet_the_deadline() {
     let mut cfg = Config::default();
-    // A full search takes ~100-300 ms; the admission prior says 0.3 s + 2 x 0.15 s.
+    // A full search takes ~100-300 ms; the admission prior says 0.3 s + 0.15 s.
     cfg.server.deadline_ms = 150;
     let s = TestServer::start(cfg);
     let body = json!({ "theta": Theta::nominal(), "mode": "full" });

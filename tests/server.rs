@@ -357,8 +357,12 @@ fn random_and_malformed_bodies_never_500() {
 
 #[test]
 fn sigterm_drains_in_flight_requests_and_exits_0() {
-    let (mut child, addr) = common::spawn_serve(&[("TPDG__SERVER__GRPC_LISTEN", "127.0.0.1:0")]);
-    // A batch of full searches takes a few hundred ms on this machine.
+    // A batch of full searches takes a few hundred ms on this machine; the deadline is generous
+    // so that admission (one worker for full searches) takes all six.
+    let (mut child, addr) = common::spawn_serve(&[
+        ("TPDG__SERVER__GRPC_LISTEN", "127.0.0.1:0"),
+        ("TPDG__SERVER__DEADLINE_MS", "10000"),
+    ]);
     let body =
         json!({ "thetas": vec![nominal_json(); 6], "mode": "full", "include_trajectory": false })
             .to_string();

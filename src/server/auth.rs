@@ -5,18 +5,13 @@
 //! mount a secret either way; several tokens allow rotation. No token at all: authentication is
 //! off (local use). A request is accepted when its `Authorization: Bearer T` matches one of them,
 //! compared in constant time (`subtle`), every token checked, so the answer time does not say
-//! how much of a guess was right. Tokens are never logged or echoed.
+//! how much of a guess was right. Tokens are never logged or echoed. The HTTP middleware is
+//! [`super::http::require_token`], the gRPC interceptor [`super::grpc::TokenCheck`].
 
-use std::sync::Arc;
-
-use axum::extract::{Request, State};
-use axum::http::{HeaderValue, StatusCode, header};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
+use axum::http::StatusCode;
 use subtle::ConstantTimeEq;
 
 use super::error::ApiError;
-use super::state::AppState;
 use crate::config::ServerConfig;
 
 /// The environment variable of extra tokens (comma-separated).
@@ -120,26 +115,6 @@ pub fn unauthorized() -> ApiError {
         "unauthorized",
         "a valid `Authorization: Bearer <token>` header is required",
     )
-}
-
-/// HTTP middleware: passes requests with an accepted token, answers 401 (with
-/// `WWW-Authenticate: Bearer`) otherwise; a no-op when authentication is off.
-pub async fn require_token(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
-    if let Some(tokens) = &st.auth {
-        let given = req
-            .headers()
-            .get(header::AUTHORIZATION)
-            .map(HeaderValue::as_bytes);
-        if !tokens.accepts(given) {
-            let mut r = unauthorized().into_response();
-            r.headers_mut().insert(
-                header::WWW_AUTHENTICATE,
-                HeaderValue::from_static("Bearer realm=\"tpdg\""),
-            );
-            return r;
-        }
-    }
-    next.run(req).await
 }
 
 #[cfg(test)]

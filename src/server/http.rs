@@ -6,8 +6,9 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use axum::Router;
-use axum::extract::State;
-use axum::http::{StatusCode, header};
+use axum::extract::{Request, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use utoipa::OpenApi;
@@ -70,7 +71,7 @@ pub fn router(state: Arc<AppState>, with_metrics: bool) -> Router {
     }
     let api = api.route_layer(axum::middleware::from_fn_with_state(
         state.clone(),
-        auth::require_token,
+        require_token,
     ));
     let mut r = Router::new()
         .route("/livez", get(livez))
@@ -82,6 +83,26 @@ pub fn router(state: Arc<AppState>, with_metrics: bool) -> Router {
             .route("/assets/{name}", get(playground::asset));
     }
     finish(r, state)
+}
+
+/// HTTP middleware: passes requests with an accepted token, answers 401 (with
+/// `WWW-Authenticate: Bearer`) otherwise; a no-op when authentication is off.
+pub async fn require_token(State(st): State<Arc<AppState>>, req: Request, next: Next) -> Response {
+    if let Some(tokens) = &st.auth {
+        let given = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .map(HeaderValue::as_bytes);
+        if !tokens.accepts(given) {
+            let mut r = auth::unauthorized().into_response();
+            r.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                HeaderValue::from_static("Bearer realm=\"tpdg\""),
+            );
+            return r;
+        }
+    }
+    next.run(req).await
 }
 
 /// The admin router (`/metrics` alone), for `server.admin_listen`.

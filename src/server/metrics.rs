@@ -110,7 +110,7 @@ impl Metrics {
         };
         let lane_service = lane_fgauge(
             "tpdg_admission_service_seconds",
-            "Service-time estimate admission uses (recent mean + 2 deviations), by lane",
+            "Service-time estimate admission uses (recent mean + 1 deviation), by lane",
         );
         let lane_expected = lane_fgauge(
             "tpdg_admission_expected_seconds",

@@ -64,9 +64,10 @@ pub struct Refused {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JobPanicked(pub String);
 
-/// Recent service times of one lane: exponentially weighted mean and mean absolute deviation,
-/// so the estimate `mean + 2 * deviation` sits near the upper tail of a mixed lane (T-PDG
-/// answers of a few ms beside fallbacks of a hundred).
+/// Recent service times of one lane: exponentially weighted mean and mean absolute deviation.
+/// The estimate is `mean + deviation`: above the mean, so a lane of uniform jobs (a flood of
+/// one full search) is not over-admitted, but not at the tail of a mixed lane, so a T-PDG
+/// request (a few ms) is not refused for the lane's occasional fallback (a hundred ms or more).
 #[derive(Debug, Clone, Copy)]
 struct ServiceTime {
     mean_s: f64,
@@ -84,7 +85,7 @@ impl ServiceTime {
     }
 
     fn estimate_s(&self) -> f64 {
-        self.mean_s + 2.0 * self.dev_s
+        self.mean_s + self.dev_s
     }
 }
 

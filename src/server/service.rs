@@ -95,7 +95,11 @@ pub async fn solve_one(
 
 /// Counts a refusal by lane and reason and makes its 503.
 fn refuse(st: &AppState, lane: Lane, r: &Refused) -> ApiError {
-    let reason = if r.queue_full { "queue_full" } else { "deadline" };
+    let reason = if r.queue_full {
+        "queue_full"
+    } else {
+        "deadline"
+    };
     st.metrics
         .refused
         .with_label_values(&[lane.as_str(), reason])
