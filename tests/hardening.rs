@@ -161,12 +161,7 @@ fn admission_refuses_full_searches_that_cannot_meet_the_deadline() {
         .unwrap();
     assert_eq!(fast["status"], "optimal");
     assert_eq!(fast["optimality"], "predicted_tf");
-    let m = ureq::get(s.url("/metrics"))
-        .call()
-        .unwrap()
-        .into_body()
-        .read_to_string()
-        .unwrap();
+    let m = s.metrics();
     assert!(
         m.contains("tpdg_refused_total{lane=\"full\",reason=\"deadline\"} 1"),
         "{m}"

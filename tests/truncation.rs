@@ -92,12 +92,7 @@ fn the_service_marks_and_counts_truncated_answers() {
         .unwrap();
     assert_eq!(v["status"], "optimal");
     assert_eq!(v["optimality"], "max_solves");
-    let m = ureq::get(s.url("/metrics"))
-        .call()
-        .unwrap()
-        .into_body()
-        .read_to_string()
-        .unwrap();
+    let m = s.metrics();
     assert!(
         m.contains("tpdg_truncated_total{reason=\"max_solves\"} 1"),
         "{m}"

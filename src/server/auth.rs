@@ -82,16 +82,6 @@ impl Tokens {
         Ok((!tokens.is_empty()).then_some(Tokens(tokens)))
     }
 
-    /// Number of tokens.
-    pub fn len(&self) -> usize {
-        self.0.len()
-    }
-
-    /// Never true: an empty set is `None` (authentication off).
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-
     /// True when `authorization` is `Bearer T` with T one of the tokens.
     pub fn accepts(&self, authorization: Option<&[u8]>) -> bool {
         let Some(given) = authorization.and_then(|h| {
@@ -129,7 +119,6 @@ mod tests {
     #[test]
     fn accepts_exactly_the_configured_tokens() {
         let t = tokens("0123456789abcdef, second-token-0123456789");
-        assert_eq!(t.len(), 2);
         assert!(t.accepts(Some(b"Bearer 0123456789abcdef")));
         assert!(t.accepts(Some(b"Bearer second-token-0123456789")));
         for bad in [

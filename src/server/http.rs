@@ -207,20 +207,20 @@ async fn solve(
         Ok(axum::Json(render(&resp, req.include_trajectory)))
     }
     .await;
-    // Refusals under overload are counted in the metrics, and logged only at debug level: a
-    // flood would otherwise write thousands of lines a second.
-    if let Err(e) = &result
-        && e.detail.code == "overloaded"
-    {
-        tracing::debug!(id, route = "/solve", code = e.detail.code, "rejected");
-    } else if let Err(e) = &result {
-        tracing::info!(
-            id,
-            route = "/solve",
-            code = e.detail.code,
-            ms = start.elapsed().as_secs_f64() * 1e3,
-            "rejected"
-        );
+    if let Err(e) = &result {
+        // Refusals under overload are counted in the metrics and logged only at debug level: a
+        // flood would otherwise write thousands of lines a second.
+        if e.detail.code == "overloaded" {
+            tracing::debug!(id, route = "/solve", code = e.detail.code, "rejected");
+        } else {
+            tracing::info!(
+                id,
+                route = "/solve",
+                code = e.detail.code,
+                ms = start.elapsed().as_secs_f64() * 1e3,
+                "rejected"
+            );
+        }
     }
     result
 }

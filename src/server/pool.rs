@@ -16,7 +16,7 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError, bounded, select};
 use tokio::sync::oneshot;
@@ -58,6 +58,17 @@ pub struct Refused {
     pub expected_s: f64,
     /// True when the lane's queue was simply full (otherwise: the deadline would pass).
     pub queue_full: bool,
+}
+
+impl Refused {
+    /// Why, as a metric label: `queue_full` or `deadline`.
+    pub fn reason(&self) -> &'static str {
+        if self.queue_full {
+            "queue_full"
+        } else {
+            "deadline"
+        }
+    }
 }
 
 /// A job panicked; the message is logged, not sent to clients.
@@ -364,14 +375,15 @@ pub fn retry_after_secs(r: &Refused) -> u32 {
     r.retry_after_s.ceil().clamp(1.0, 60.0) as u32
 }
 
-/// A deadline far enough away that admission never refuses for time (tests, tools).
-pub fn no_deadline() -> Instant {
-    Instant::now() + Duration::from_secs(3600)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Duration;
+
+    /// A deadline far enough away that admission never refuses for time.
+    fn no_deadline() -> Instant {
+        Instant::now() + Duration::from_secs(3600)
+    }
 
     fn settings(workers: usize, full_workers: usize, queue: usize) -> PoolSettings {
         PoolSettings {

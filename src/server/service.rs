@@ -68,7 +68,6 @@ pub async fn solve_one(
                 Some(deadline),
             ),
         });
-    st.metrics.observe_pool(&st.pool);
     let rx = submitted.map_err(|r| refuse(st, lane, &r))?;
     let out = rx.await.map_err(|_| {
         ApiError::new(
@@ -77,7 +76,6 @@ pub async fn solve_one(
             "worker vanished",
         )
     })?;
-    st.metrics.observe_pool(&st.pool);
     let resp = out.map_err(|p| {
         tracing::error!(panic = %p.0, "solver job panicked");
         ApiError::new(
@@ -95,14 +93,9 @@ pub async fn solve_one(
 
 /// Counts a refusal by lane and reason and makes its 503.
 fn refuse(st: &AppState, lane: Lane, r: &Refused) -> ApiError {
-    let reason = if r.queue_full {
-        "queue_full"
-    } else {
-        "deadline"
-    };
     st.metrics
         .refused
-        .with_label_values(&[lane.as_str(), reason])
+        .with_label_values(&[lane.as_str(), r.reason()])
         .inc();
     ApiError::overloaded(r)
 }

@@ -101,6 +101,16 @@ impl TestServer {
     pub fn url(&self, path: &str) -> String {
         format!("http://{}{path}", self.addr)
     }
+
+    /// Its `GET /metrics` text.
+    pub fn metrics(&self) -> String {
+        ureq::get(self.url("/metrics"))
+            .call()
+            .unwrap()
+            .into_body()
+            .read_to_string()
+            .unwrap()
+    }
 }
 
 impl Drop for TestServer {
