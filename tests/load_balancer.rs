@@ -1,6 +1,11 @@
 //! Replicas behind a real load balancer (Debian's haproxy; `.ci/run` and `scripts/test` install
 //! it): `scripts/lb-drain` runs two `tpdg serve` instances behind HAProxy, `tpdg loadgen`
 //! through it, and SIGTERM to one instance mid-run. No admitted request may be lost.
+//!
+//! The load is the nominal theta (a T-PDG answer of a few milliseconds) at 25 requests/s: the
+//! sampler mix's infeasible draws take the whole search, which on a slow or shared CI machine
+//! (10x slower solves were seen) overloads two replicas on two cores, and overload (refusals,
+//! a rare 504 within issue 16's bound) is tested in `tests/hardening.rs`, not here.
 
 use std::process::Command;
 
@@ -8,8 +13,9 @@ use std::process::Command;
 fn draining_one_replica_loses_no_admitted_request() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = Command::new(root.join("scripts/lb-drain"))
-        .args(["40", "6"])
+        .args(["25", "10"])
         .env("TPDG_BIN", env!("CARGO_BIN_EXE_tpdg"))
+        .env("TPDG_LB_LOAD", "--nominal")
         .output()
         .expect("run scripts/lb-drain");
     let stdout = String::from_utf8_lossy(&out.stdout);
