@@ -13,6 +13,8 @@ fn fresh_draws_evaluate_and_write_results_and_plots() {
         &EvalInput::Fresh { n: 16, seed: 77 },
         // Blocks of 5: three full blocks and a partial one, both orders.
         5,
+        // One divert against the dense tf grid (about 300 solves).
+        1,
     )
     .expect("evaluation runs");
     assert_eq!(r.samples, 16);
@@ -29,6 +31,16 @@ fn fresh_draws_evaluate_and_write_results_and_plots() {
     assert_eq!(r.accuracy.per_family.len(), 9);
     assert_eq!(r.accuracy.per_bit_accuracy.len(), 8 * 50 - 3);
     assert!(r.speedup_p50 > 1.0);
+    // Unreachable targets: a verified divert or a null one, never anything else; feasible
+    // answers never carry one.
+    let d = &r.divert;
+    assert_eq!(d.infeasible, 16 - r.feasible);
+    assert_eq!(d.diverted + d.no_safe_landing, d.infeasible, "{r}");
+    assert_eq!((d.other, d.on_feasible), (0, 0), "{r}");
+    assert_eq!(d.verified, d.diverted, "{r}");
+    if let Some(rc) = &d.reference {
+        assert_eq!(rc.within, rc.checked, "{r}");
+    }
 
     let dir = std::env::temp_dir().join(format!("tpdg-eval-{}", std::process::id()));
     write_outputs(&r, &cases, &dir).unwrap();
@@ -51,6 +63,7 @@ fn fresh_draws_with_the_training_seed_are_refused() {
         std::path::Path::new("models"),
         &EvalInput::Fresh { n: 1, seed: 1 },
         1,
+        0,
     )
     .unwrap_err();
     assert!(matches!(e, EvalError::TrainingSeed(1)), "{e}");
@@ -72,6 +85,7 @@ fn other_distributions_evaluate_with_every_answer_verified() {
                 seed: 33,
             },
             4,
+            0,
         )
         .expect("evaluation runs");
         assert_eq!(r.samples, n as usize);

@@ -44,6 +44,7 @@ fn solve_req(t: &Theta, mode: proto::Mode) -> proto::SolveRequest {
         mode: mode as i32,
         include_trajectory: Some(true),
         m0_kg: None,
+        on_infeasible: 0,
     }
 }
 
@@ -238,6 +239,7 @@ fn batch_model_info_and_health() {
                     thetas: vec![theta_proto(&Theta::nominal()), theta_proto(&bad)],
                     mode: proto::Mode::Tpdg as i32,
                     include_trajectory: Some(false),
+                    on_infeasible: 0,
                 })
                 .await
         })
@@ -370,10 +372,18 @@ fn json_and_protobuf_messages_do_not_drift() {
         v0: vec![0.0, 0.0, -300.0],
         ..Theta::nominal()
     };
+    // An unreachable target with a safe landing beside it: the answer carries a divert.
+    let divert = Theta {
+        r0: vec![5000.0, 0.0, 500.0],
+        v0: vec![0.0, 0.0, 0.0],
+        ..Theta::nominal()
+    };
     for body in [
         json!({ "theta": Theta::nominal() }),
         json!({ "theta": Theta::nominal(), "mode": "full" }),
-        json!({ "theta": far, "mode": "full" }),
+        // `divert: null` (no safe landing) is the same field as the object below.
+        json!({ "theta": far, "mode": "full", "on_infeasible": "report" }),
+        json!({ "theta": divert, "mode": "full" }),
         json!({ "theta": Theta::nominal(), "m0_kg": 1850.0 }),
     ] {
         json_paths(&http_solve(&s, &body), "", &mut json_resp);

@@ -33,7 +33,7 @@ fn searches_across_the_box_never_fail() {
                 assert!(solution.tf_s >= lo && solution.tf_s <= hi);
                 assert!(res.solves <= cfg.search.max_solves);
             }
-            SearchOutcome::Infeasible { reason } => {
+            SearchOutcome::Infeasible { reason, .. } => {
                 infeasible += 1;
                 assert!(
                     res.probes.iter().all(|p| p.outcome == "infeasible"),

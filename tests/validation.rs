@@ -214,7 +214,9 @@ fn far_infeasible_theta_is_reported_with_reason() {
     };
     let res = solve_free_tf(&problem(&theta), None);
     match res.outcome {
-        SearchOutcome::Infeasible { reason } => assert!(reason.contains("infeasible"), "{reason}"),
+        SearchOutcome::Infeasible { reason, .. } => {
+            assert!(reason.contains("infeasible"), "{reason}")
+        }
         other => panic!("expected infeasible, got {other:?}"),
     }
     assert!(res.solves <= Config::default().search.max_scan_solves);

@@ -9,8 +9,8 @@
 
 use std::time::Duration;
 
-use super::Mode;
 use super::proto;
+use super::{Mode, OnInfeasible};
 use crate::problem::Theta;
 use crate::problem::assemble::ProblemSize;
 use crate::solve::{self, SolveResponse};
@@ -60,6 +60,26 @@ pub fn mode_from_proto(m: i32) -> Option<Mode> {
         Ok(proto::Mode::Unspecified | proto::Mode::Tpdg) => Some(Mode::Tpdg),
         Ok(proto::Mode::Full) => Some(Mode::Full),
         Err(_) => None,
+    }
+}
+
+/// The API's `on_infeasible` from protobuf (UNSPECIFIED is the default, divert); None for an
+/// unknown value.
+pub fn on_infeasible_from_proto(m: i32) -> Option<OnInfeasible> {
+    match proto::OnInfeasible::try_from(m) {
+        Ok(proto::OnInfeasible::Unspecified | proto::OnInfeasible::Divert) => {
+            Some(OnInfeasible::Divert)
+        }
+        Ok(proto::OnInfeasible::Report) => Some(OnInfeasible::Report),
+        Err(_) => None,
+    }
+}
+
+/// The API's `on_infeasible` as protobuf.
+pub fn on_infeasible_to_proto(m: OnInfeasible) -> proto::OnInfeasible {
+    match m {
+        OnInfeasible::Divert => proto::OnInfeasible::Divert,
+        OnInfeasible::Report => proto::OnInfeasible::Report,
     }
 }
 
@@ -162,6 +182,7 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
         solves,
         fuel_bound_kg,
         solution,
+        divert,
         pipeline,
         timings_ms,
     } = resp;
@@ -186,6 +207,7 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
             solve::Path::Repaired => proto::Path::Repaired,
             solve::Path::Fallback => proto::Path::Fallback,
             solve::Path::Full => proto::Path::Full,
+            solve::Path::Divert => proto::Path::Divert,
         } as i32,
         optimality: match optimality {
             None => proto::Optimality::Unspecified,
@@ -223,6 +245,32 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
             fallback,
             total,
         }),
+        divert: divert
+            .iter()
+            .flatten()
+            .map(|d| {
+                let solve::Divert {
+                    landing_m,
+                    miss_m,
+                    min_miss_m,
+                    tf_s,
+                    fuel_kg,
+                    final_mass_kg,
+                    trajectory,
+                    guard,
+                } = d.as_ref();
+                proto::Divert {
+                    landing_m: Some(v3(landing_m)),
+                    miss_m: *miss_m,
+                    min_miss_m: *min_miss_m,
+                    tf_s: *tf_s,
+                    fuel_kg: *fuel_kg,
+                    final_mass_kg: *final_mass_kg,
+                    trajectory: include_trajectory.then(|| trajectory_proto(trajectory)),
+                    guard: Some(guard_proto(guard)),
+                }
+            })
+            .next(),
         ..Default::default()
     };
     if let Some(sol) = solution {
@@ -251,20 +299,7 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
         out.fuel_kg = *fuel_kg;
         out.final_mass_kg = *final_mass_kg;
         if include_trajectory {
-            let solve::Trajectory {
-                t_s,
-                r_m,
-                v_mps,
-                mass_kg,
-                thrust_n,
-            } = trajectory;
-            out.trajectory = Some(proto::Trajectory {
-                t_s: t_s.clone(),
-                r_m: r_m.iter().map(v3).collect(),
-                v_mps: v_mps.iter().map(v3).collect(),
-                mass_kg: mass_kg.clone(),
-                thrust_n: thrust_n.iter().map(v3).collect(),
-            });
+            out.trajectory = Some(trajectory_proto(trajectory));
         }
         let solve::StrategyReport {
             tight,
@@ -283,12 +318,52 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
         out.relaxation_gap = *relaxation_gap;
         out.iterations = *iterations;
         out.solve_time_ms = *solve_time_ms;
-        let solve::CheckReport {
-            max_violation,
-            passed,
-            failed,
-        } = guard;
-        let solve::MaxViolation {
+        out.guard = Some(guard_proto(guard));
+    }
+    out
+}
+
+/// A trajectory as protobuf.
+fn trajectory_proto(t: &solve::Trajectory) -> proto::Trajectory {
+    let solve::Trajectory {
+        t_s,
+        r_m,
+        v_mps,
+        mass_kg,
+        thrust_n,
+    } = t;
+    proto::Trajectory {
+        t_s: t_s.clone(),
+        r_m: r_m.iter().map(v3).collect(),
+        v_mps: v_mps.iter().map(v3).collect(),
+        mass_kg: mass_kg.clone(),
+        thrust_n: thrust_n.iter().map(v3).collect(),
+    }
+}
+
+/// A full-problem check report as protobuf.
+fn guard_proto(guard: &solve::CheckReport) -> proto::CheckReport {
+    let solve::CheckReport {
+        max_violation,
+        passed,
+        failed,
+    } = guard;
+    let solve::MaxViolation {
+        thrust_lower_n,
+        thrust_upper_n,
+        tilt_deg,
+        glideslope_m,
+        velocity_mps,
+        dry_mass_kg,
+        boundary_position_m,
+        boundary_velocity_mps,
+        boundary_mass_kg,
+        dynamics_position_m,
+        dynamics_velocity_mps,
+        dynamics_mass_kg,
+    } = *max_violation;
+    proto::CheckReport {
+        max_violation: Some(proto::MaxViolation {
             thrust_lower_n,
             thrust_upper_n,
             tilt_deg,
@@ -301,27 +376,10 @@ pub fn to_proto(resp: &SolveResponse, include_trajectory: bool) -> proto::SolveR
             dynamics_position_m,
             dynamics_velocity_mps,
             dynamics_mass_kg,
-        } = *max_violation;
-        out.guard = Some(proto::CheckReport {
-            max_violation: Some(proto::MaxViolation {
-                thrust_lower_n,
-                thrust_upper_n,
-                tilt_deg,
-                glideslope_m,
-                velocity_mps,
-                dry_mass_kg,
-                boundary_position_m,
-                boundary_velocity_mps,
-                boundary_mass_kg,
-                dynamics_position_m,
-                dynamics_velocity_mps,
-                dynamics_mass_kg,
-            }),
-            passed: *passed,
-            failed: failed.clone(),
-        });
+        }),
+        passed: *passed,
+        failed: failed.clone(),
     }
-    out
 }
 
 /// The JSON shape of the HTTP API for a protobuf answer (the fields a client reads:
@@ -339,6 +397,7 @@ pub fn proto_json(p: &proto::SolveResponse) -> serde_json::Value {
         Ok(proto::Path::Repaired) => "repaired",
         Ok(proto::Path::Fallback) => "fallback",
         Ok(proto::Path::Full) => "full",
+        Ok(proto::Path::Divert) => "divert",
         _ => "unspecified",
     };
     let mut v = serde_json::json!({
@@ -373,16 +432,40 @@ pub fn proto_json(p: &proto::SolveResponse) -> serde_json::Value {
         });
     }
     if let Some(t) = &p.trajectory {
-        let xyz = |a: &[proto::Vec3]| a.iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>();
-        v["trajectory"] = serde_json::json!({
-            "t_s": t.t_s,
-            "r_m": xyz(&t.r_m),
-            "v_mps": xyz(&t.v_mps),
-            "mass_kg": t.mass_kg,
-            "thrust_n": xyz(&t.thrust_n),
+        v["trajectory"] = trajectory_json(t);
+    }
+    if let Some(d) = &p.divert {
+        let l = d.landing_m.unwrap_or_default();
+        let mut dj = serde_json::json!({
+            "landing_m": [l.x, l.y, l.z],
+            "miss_m": d.miss_m,
+            "min_miss_m": d.min_miss_m,
+            "tf_s": d.tf_s,
+            "fuel_kg": d.fuel_kg,
+            "final_mass_kg": d.final_mass_kg,
+            "guard": { "passed": d.guard.as_ref().is_some_and(|g| g.passed) },
         });
+        if let Some(t) = &d.trajectory {
+            dj["trajectory"] = trajectory_json(t);
+        }
+        v["divert"] = dj;
+    } else if status == "infeasible" {
+        // Protobuf cannot tell "no safe landing" from "not asked"; JSON says null for both.
+        v["divert"] = serde_json::Value::Null;
     }
     v
+}
+
+/// A protobuf trajectory in the JSON shape.
+fn trajectory_json(t: &proto::Trajectory) -> serde_json::Value {
+    let xyz = |a: &[proto::Vec3]| a.iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>();
+    serde_json::json!({
+        "t_s": t.t_s,
+        "r_m": xyz(&t.r_m),
+        "v_mps": xyz(&t.v_mps),
+        "mass_kg": t.mass_kg,
+        "thrust_n": xyz(&t.thrust_n),
+    })
 }
 
 #[cfg(test)]

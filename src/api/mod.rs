@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::config::VehicleConfig;
-pub use crate::problem::Theta;
+pub use crate::problem::{OnInfeasible, Theta};
 pub use crate::solve::{SolveResponse, Status};
 
 /// Which algorithm a request asks for.
@@ -34,6 +34,10 @@ fn yes() -> bool {
     true
 }
 
+fn divert() -> OnInfeasible {
+    OnInfeasible::Divert
+}
+
 /// Body of `POST /solve`.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -51,6 +55,11 @@ pub struct SolveRequest {
     /// re-plans in flight sends its current mass. Must lie in (dry mass, wet mass].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub m0_kg: Option<f64>,
+    /// When no final time reaches the target: `divert` (default) attaches the closest safe
+    /// landing (`divert` in the answer), `report` gives the verdict alone.
+    #[serde(default = "divert")]
+    #[schema(default = "divert")]
+    pub on_infeasible: OnInfeasible,
 }
 
 /// Body of `POST /solve/batch`.
@@ -65,6 +74,10 @@ pub struct BatchRequest {
     /// Include trajectories (default true).
     #[serde(default = "yes")]
     pub include_trajectory: bool,
+    /// What every entry does when its target is out of reach (default `divert`).
+    #[serde(default = "divert")]
+    #[schema(default = "divert")]
+    pub on_infeasible: OnInfeasible,
 }
 
 /// Body of a `POST /solve/batch` answer: one entry per theta, in order; an entry is either a

@@ -49,6 +49,11 @@ pub struct Args {
     /// the full search has just evicted (the full search, 30 times longer, hardly notices).
     #[arg(long, default_value_t = 25)]
     block: usize,
+    /// Compare the landing error of this many diverts (unreachable targets) with the minimum
+    /// over a dense grid of final times (0.5 s, then 0.05 s around its best): costs about 300
+    /// solves each.
+    #[arg(long, default_value_t = 0)]
+    divert_reference: usize,
     /// Print JSON instead of the table.
     #[arg(long)]
     json: bool,
@@ -76,7 +81,7 @@ pub fn run(args: &Args) -> Result<ExitCode> {
         },
         _ => anyhow::bail!("give --data DIR or --n COUNT --seed S"),
     };
-    let (r, cases) = evaluate(&config, &models, &input, args.block)?;
+    let (r, cases) = evaluate(&config, &models, &input, args.block, args.divert_reference)?;
     if let Some(out) = &args.out {
         write_outputs(&r, &cases, out)?;
     }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Result, anyhow};
 use clap::ValueEnum;
 use tpdg::Problem;
-use tpdg::api::Mode;
+use tpdg::api::{Mode, OnInfeasible};
 use tpdg::predict::{
     ModelSource, NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, StrategyPredictor,
 };
@@ -41,6 +41,10 @@ pub struct Args {
     /// Seed of the bit flips.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// When no final time reaches the target: `divert` attaches the closest safe landing,
+    /// `report` gives the verdict alone (as the API's `on_infeasible`).
+    #[arg(long, value_enum, default_value = "divert")]
+    on_infeasible: OnInfeasible,
     /// theta as JSON, or `-` for standard input.
     #[arg(value_name = "THETA_FILE", default_value = "-")]
     theta: String,
@@ -88,7 +92,8 @@ fn solve(args: &Args) -> Result<SolveResponse> {
             args.tf_shift
         ));
     }
-    let problem = Problem::new(&config, &theta_si);
+    let mut problem = Problem::new(&config, &theta_si);
+    problem.on_infeasible = args.on_infeasible;
     let mode = args.mode.unwrap_or(if args.tf.is_some() {
         Mode::Full
     } else {

@@ -144,6 +144,15 @@ pub struct SearchConfig {
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search.
     pub max_solves: usize,
+    /// Tolerance on the final time of a divert's minimum landing error and of its fuel
+    /// minimisation, s (the miss distance is flat at its minimum, so coarser than `tf_tol_s`).
+    pub divert_tf_tol_s: f64,
+    /// A divert may land this much further from the target than the minimum landing error,
+    /// m, plus `divert_miss_tol_rel` of it: the slack that the fuel minimisation trades
+    /// (without it the closest point is reachable at one final time only).
+    pub divert_miss_tol_m: f64,
+    /// Relative part of that slack.
+    pub divert_miss_tol_rel: f64,
 }
 
 /// Which trained strategy models to load.
@@ -407,6 +416,14 @@ impl Config {
             return Err(ConfigError::Invalid {
                 key: "search.max_scan_solves",
                 rule: "must be >= 2".into(),
+            });
+        }
+        positive("search.divert_tf_tol_s", q.divert_tf_tol_s)?;
+        positive("search.divert_miss_tol_m", q.divert_miss_tol_m)?;
+        if !(q.divert_miss_tol_rel.is_finite() && (0.0..0.1).contains(&q.divert_miss_tol_rel)) {
+            return Err(ConfigError::Invalid {
+                key: "search.divert_miss_tol_rel",
+                rule: "must be in [0, 0.1)".into(),
             });
         }
         if q.max_solves < q.max_scan_solves {

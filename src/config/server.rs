@@ -41,6 +41,12 @@ pub struct ServerConfig {
     pub header_read_timeout_ms: u64,
     /// HTTP: a request body must arrive within this long of its headers (408), ms.
     pub body_read_timeout_ms: u64,
+    /// After the shutdown signal, keep accepting and answering for this long while `/readyz`
+    /// answers 503 `draining`, ms, so that a load balancer's health checks take the instance out
+    /// before its listener closes (a connection opened in between would be reset). Set it above
+    /// the balancer's check interval x fall count; 0 closes at once (Kubernetes: the preStop
+    /// sleep plays this part).
+    pub drain_delay_ms: u64,
     /// Most open HTTP connections per listener; more are closed at once.
     pub max_connections: usize,
     /// gRPC: concurrent HTTP/2 streams per connection.

@@ -17,9 +17,11 @@
 //! guard. It also scores the models on the same set: tight bits at the manifest threshold
 //! (overall and per family), tf error. [`plots`] draws the figures.
 
+pub mod divert;
 pub mod plots;
 pub mod report;
 
+pub use divert::{DivertReport, ReferenceCheck};
 pub use report::{Accuracy, Case, EvalReport, FamilyAccuracy, Label, Source};
 
 use std::collections::BTreeMap;
@@ -32,7 +34,7 @@ use crate::config::Config;
 use crate::dataset::store::{self, Samples};
 use crate::dataset::{Distribution, Draw, Drawer};
 use crate::predict::{ModelSource, OnnxPredictor, Strategy};
-use crate::problem::{Catalogue, Family, Problem};
+use crate::problem::{Catalogue, Family, OnInfeasible, Problem};
 use crate::solve::{Path as SolvePath, SearchOutcome, Status, check, solve_free_tf, solve_tpdg};
 pub use crate::summary::{Summary, percentile};
 
@@ -201,12 +203,15 @@ struct Reference {
 /// Runs the evaluation.
 ///
 /// `block`: T-PDG and the full search alternate in blocks of this many theta (see the loop;
-/// 1 = back to back on each theta).
+/// 1 = back to back on each theta). T-PDG answers divert when the target is out of reach (the
+/// API's default); the full search, the baseline, reports the verdict alone (as before
+/// diverts existed). `divert_reference`: compare this many diverts with a dense tf grid.
 pub fn evaluate(
     config: &Config,
     models: impl Into<ModelSource>,
     input: &EvalInput<'_>,
     block: usize,
+    divert_reference: usize,
 ) -> Result<(EvalReport, Vec<Case>), EvalError> {
     let models = models.into();
     let predictor = OnnxPredictor::from_source(&models, config)?;
@@ -271,6 +276,7 @@ pub fn evaluate(
     let (mut not_optimal, mut verified, mut infeasible_agreed) = (0usize, 0usize, 0usize);
     let mut all_verified = true;
     let mut found_missed = 0usize;
+    let mut diverts = divert::DivertTally::default();
     let mut gaps = Vec::new();
     let mut tf_err = Vec::new();
     let (mut t_pred, mut t_red, mut t_guard, mut t_rep, mut t_fb, mut t_total) = (
@@ -302,7 +308,11 @@ pub fn evaluate(
         let before = full_first.then(time_block);
         let resps: Vec<_> = chunk
             .iter()
-            .map(|(draw, _, _)| solve_tpdg(&problem_of(config, draw), &predictor, None))
+            .map(|(draw, _, _)| {
+                let mut p = problem_of(config, draw);
+                p.on_infeasible = OnInfeasible::Divert;
+                solve_tpdg(&p, &predictor, None)
+            })
             .collect();
         let fulls = before.unwrap_or_else(time_block);
         runs.extend(resps.into_iter().zip(fulls));
@@ -346,10 +356,11 @@ pub fn evaluate(
                 fuel_kg: fuel,
                 ..
             }) => {
+                diverts.feasible(&resp);
                 match resp.path {
                     SolvePath::Reduced => first_pass += 1,
                     SolvePath::Repaired => repaired += 1,
-                    SolvePath::Fallback | SolvePath::Full => fallback += 1,
+                    SolvePath::Fallback | SolvePath::Full | SolvePath::Divert => fallback += 1,
                 }
                 match (&resp.status, &resp.solution) {
                     (Status::Optimal, Some(sol)) => {
@@ -374,7 +385,14 @@ pub fn evaluate(
             None => {
                 if resp.status == Status::Infeasible {
                     infeasible_agreed += 1;
+                    if !diverts.infeasible(&problem, &resp) {
+                        all_verified = false;
+                        disagreements.push(format!(
+                            "theta {i}: infeasible without a verified divert or a null one"
+                        ));
+                    }
                 } else {
+                    diverts.infeasible(&problem, &resp);
                     let verified = resp
                         .solution
                         .as_ref()
@@ -450,6 +468,7 @@ pub fn evaluate(
             speedup_p50: full_search_ms.p50 / total_ms.p50,
             speedup_mean: full_search_ms.mean / total_ms.mean,
             accuracy,
+            divert: diverts.finish(divert_reference),
         },
         cases,
     ))

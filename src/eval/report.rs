@@ -152,6 +152,8 @@ pub struct EvalReport {
     pub speedup_mean: f64,
     /// Model accuracy on the same set.
     pub accuracy: Accuracy,
+    /// What the answers for unreachable targets carried (diverts).
+    pub divert: super::DivertReport,
 }
 
 /// The full search's answer for a feasible theta: the reference T-PDG is scored against.
@@ -249,13 +251,13 @@ impl std::fmt::Display for EvalReport {
         if self.samples > self.feasible {
             row(
                 f,
-                "T-PDG on infeasible theta",
+                "T-PDG on infeasible theta (verdict + divert)",
                 &self.infeasible_total_ms,
                 "",
             )?;
             row(
                 f,
-                "full search on infeasible theta",
+                "full search on infeasible theta (verdict only)",
                 &self.infeasible_full_search_ms,
                 "",
             )?;
@@ -307,6 +309,7 @@ impl std::fmt::Display for EvalReport {
                 self.found_where_search_failed
             )?;
         }
+        self.divert.rows(f)?;
         writeln!(
             f,
             "| fuel gap to the full search, median / p99 / max | {:.4} / {:.4} / {:.4} % | |",

@@ -50,6 +50,35 @@ pub struct Problem {
     pub glideslope_facets: [Vector3<f64>; 4],
     /// cos of the pointing limit.
     pub cos_pointing: f64,
+    /// The landing point r(tf), m (landing frame): the origin for every request; a divert's
+    /// trajectory is checked with its own landing point here (apex of the glideslope too).
+    pub target: Vector3<f64>,
+    /// What the free-final-time search does when no final time reaches the target.
+    pub on_infeasible: OnInfeasible,
+}
+
+/// What a free-final-time search answers when the target cannot be reached.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    utoipa::ToSchema,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum OnInfeasible {
+    /// Search the closest safe landing on the ground plane and attach its verified trajectory
+    /// (minimum landing error, then minimum fuel to it): what the API does by default.
+    Divert,
+    /// Report the verdict only. What the sampler and the training labels use (a divert costs
+    /// solves nobody reads there), hence the library default.
+    #[default]
+    Report,
 }
 
 impl Problem {
@@ -81,6 +110,8 @@ impl Problem {
                 Vector3::new(0.0, -cg, -sg),
             ],
             cos_pointing: theta.pointing.cos(),
+            target: Vector3::zeros(),
+            on_infeasible: OnInfeasible::Report,
         }
     }
 

@@ -17,10 +17,10 @@ use super::auth;
 use super::error::ApiError;
 use super::service;
 use super::state::AppState;
-use crate::api::Mode;
 pub use crate::api::convert::{FIELD_METADATA, parse_grpc_timeout, to_proto};
-use crate::api::convert::{grpc_code, mode_from_proto, theta_from_proto};
+use crate::api::convert::{grpc_code, mode_from_proto, on_infeasible_from_proto, theta_from_proto};
 pub use crate::api::proto;
+use crate::api::{Mode, OnInfeasible};
 use crate::problem::Theta;
 
 use proto::guidance_server::{Guidance, GuidanceServer};
@@ -100,6 +100,15 @@ fn mode_of(m: i32) -> Result<Mode, ApiError> {
     mode_from_proto(m).ok_or_else(|| invalid("mode", format!("unknown mode {m}")))
 }
 
+fn on_infeasible_of(m: i32) -> Result<OnInfeasible, ApiError> {
+    on_infeasible_from_proto(m).ok_or_else(|| {
+        invalid(
+            "on_infeasible",
+            format!("unknown on_infeasible {m} (0 or 1: divert, 2: report)"),
+        )
+    })
+}
+
 /// The client's `grpc-timeout`, when it set one.
 fn client_timeout<T>(req: &Request<T>) -> Option<std::time::Duration> {
     req.metadata()
@@ -134,8 +143,8 @@ impl Guidance for GuidanceService {
         let r = req.into_inner();
         let result = async {
             let theta = theta_of(r.theta, "theta")?;
-            let mode = mode_of(r.mode)?;
-            let resp = service::solve_one(st, &theta, r.m0_kg, mode, deadline).await?;
+            let how = (mode_of(r.mode)?, on_infeasible_of(r.on_infeasible)?);
+            let resp = service::solve_one(st, &theta, r.m0_kg, how, deadline).await?;
             Ok(to_proto(&resp, r.include_trajectory.unwrap_or(true)))
         }
         .await;
@@ -152,9 +161,9 @@ impl Guidance for GuidanceService {
         let r = req.into_inner();
         let include = r.include_trajectory.unwrap_or(true);
         let result = async {
-            let mode = mode_of(r.mode)?;
+            let how = (mode_of(r.mode)?, on_infeasible_of(r.on_infeasible)?);
             let thetas = r.thetas.into_iter().map(theta_from_proto).collect();
-            service::solve_batch(&self.state, thetas, mode, client).await
+            service::solve_batch(&self.state, thetas, how, client).await
         }
         .await;
         let outs = result.map_err(|e| self.reject(&e))?;

@@ -20,8 +20,10 @@ use super::metrics::Metrics;
 use super::playground;
 use super::service;
 use super::state::AppState;
-use crate::api::{BatchRequest, BatchResponse, Health, Mode, SolveRequest, VehicleInfo};
-use crate::solve::SolveResponse;
+use crate::api::{
+    BatchRequest, BatchResponse, Health, Mode, OnInfeasible, SolveRequest, VehicleInfo,
+};
+use crate::solve::{Divert, SolveResponse};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -46,6 +48,8 @@ use crate::solve::SolveResponse;
         Health,
         ErrorBody,
         Mode,
+        OnInfeasible,
+        Divert,
         SolveResponse,
         VehicleInfo
     ))
@@ -154,9 +158,10 @@ async fn method_not_allowed() -> ApiError {
 /// A response's JSON, without the trajectory unless asked for.
 fn render(resp: &SolveResponse, include_trajectory: bool) -> serde_json::Value {
     let mut v = serde_json::to_value(resp).expect("response serialises");
-    if !include_trajectory {
-        if let Some(o) = v.as_object_mut() {
-            o.remove("trajectory");
+    if !include_trajectory && let Some(o) = v.as_object_mut() {
+        o.remove("trajectory");
+        if let Some(d) = o.get_mut("divert").and_then(|d| d.as_object_mut()) {
+            d.remove("trajectory");
         }
     }
     v
@@ -200,7 +205,8 @@ async fn solve(
     let deadline = service::deadline(&st, None);
     let result: Result<_, ApiError> = async {
         let ApiJson(req) = body?;
-        let resp = service::solve_one(&st, &req.theta, req.m0_kg, req.mode, deadline).await?;
+        let how = (req.mode, req.on_infeasible);
+        let resp = service::solve_one(&st, &req.theta, req.m0_kg, how, deadline).await?;
         tracing::info!(id, route = "/solve", path = ?resp.path, status = ?resp.status, solves = resp.solves,
             total_ms = resp.timings_ms.total, predict_ms = resp.timings_ms.predict,
             reduced_ms = resp.timings_ms.reduced_solve, fallback_ms = resp.timings_ms.fallback, "solved");
@@ -246,7 +252,8 @@ async fn solve_batch(
     let ApiJson(req) = body?;
     let n = req.thetas.len();
     let include = req.include_trajectory;
-    let results = service::solve_batch(&st, req.thetas, req.mode, None)
+    let how = (req.mode, req.on_infeasible);
+    let results = service::solve_batch(&st, req.thetas, how, None)
         .await?
         .into_iter()
         .map(|o| match o {

@@ -46,9 +46,17 @@ pub async fn serve_all(
 ) -> std::io::Result<()> {
     let (tx, rx) = tokio::sync::watch::channel(false);
     let st = state.clone();
+    let delay = Duration::from_millis(state.config.server.drain_delay_ms);
     tokio::spawn(async move {
         shutdown.await;
         st.draining.store(true, Ordering::SeqCst);
+        if !delay.is_zero() {
+            tracing::info!(
+                ms = delay.as_millis() as u64,
+                "draining: not ready, still accepting"
+            );
+            tokio::time::sleep(delay).await;
+        }
         let _ = tx.send(true);
     });
     let wait = |mut rx: tokio::sync::watch::Receiver<bool>| async move {

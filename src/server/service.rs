@@ -12,7 +12,7 @@ use super::error::ApiError;
 use super::pool::{Lane, Refused};
 use super::state::AppState;
 use crate::api::Mode;
-use crate::problem::{Problem, Theta};
+use crate::problem::{OnInfeasible, Problem, Theta};
 use crate::solve::{NoPredictor, SolveResponse, Status, StrategyPredictor, solve_full, solve_tpdg};
 
 /// Solves one theta (validated here) on the pool within the deadline. A deadline that passed
@@ -21,7 +21,7 @@ pub async fn solve_one(
     st: &Arc<AppState>,
     theta: &Theta,
     m0_kg: Option<f64>,
-    mode: Mode,
+    (mode, on_infeasible): (Mode, OnInfeasible),
     deadline: Instant,
 ) -> Result<SolveResponse, ApiError> {
     let si = theta.validate(&st.config.limits).map_err(|e| {
@@ -41,7 +41,7 @@ pub async fn solve_one(
     if let Err(r) = st.pool.admit(lane, deadline) {
         return Err(refuse(st, lane, &r));
     }
-    let problem = match m0_kg {
+    let mut problem = match m0_kg {
         None => Problem::new(&st.config, &si),
         Some(m0) => Problem::with_initial_mass(&st.config, &si, m0).map_err(|rule| {
             ApiError::new(
@@ -52,6 +52,7 @@ pub async fn solve_one(
             .field("m0_kg")
         })?,
     };
+    problem.on_infeasible = on_infeasible;
     let predictor = match mode {
         Mode::Tpdg => st.predictor.clone(),
         Mode::Full => None,
@@ -141,7 +142,7 @@ fn check_batch_len(st: &AppState, len: usize) -> Result<(), ApiError> {
 pub async fn solve_batch(
     st: &Arc<AppState>,
     thetas: Vec<Theta>,
-    mode: Mode,
+    how: (Mode, OnInfeasible),
     client_deadline: Option<Duration>,
 ) -> Result<Vec<Result<SolveResponse, ApiError>>, ApiError> {
     check_batch_len(st, thetas.len())?;
@@ -149,7 +150,7 @@ pub async fn solve_batch(
         let st = st.clone();
         async move {
             let deadline = deadline(&st, client_deadline);
-            solve_one(&st, &theta, None, mode, deadline)
+            solve_one(&st, &theta, None, how, deadline)
                 .await
                 .map_err(|mut e| {
                     if let Some(f) = e.detail.field.take() {

@@ -13,14 +13,26 @@
 //! `replan_every_s` it sends its *current* position, velocity and mass to `POST /solve` and
 //! flies the new plan; it stops re-planning in the last seconds (where there is nothing left to
 //! correct and the problem degenerates) and flies the last plan to its final time. Touchdown
-//! errors are measured against the target (origin, zero velocity) at that time.
+//! errors are measured against the landing point it aims at (zero velocity) at that time.
+//!
+//! **Diverts.** When the service answers that the target is out of reach with a divert to the
+//! closest safe landing, the simulator flies the divert and aims at its landing point from
+//! then on: a re-plan sends its state relative to that point (the service's target is the
+//! origin of the frame it is given), and the report gives the touchdown error against the
+//! divert point and that point's distance to the original target. The shifted frame changes the
+//! centrifugal term w x (w x r) by w x (w x L), 5e-6 m/s^2 per km of divert on Mars, which the
+//! closed loop absorbs like any disturbance (10^4 times smaller than the ones it is tested with).
+
+mod batch;
+
+pub use batch::{BatchReport, BatchSettings, fly_batch};
 
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::api::{Mode, SolveRequest};
+use crate::api::{Mode, OnInfeasible, SolveRequest};
 use crate::client::{Client, ClientError};
 use crate::config::Config;
 use crate::problem::dynamics::{Plan, Vehicle, VehicleState};
@@ -110,15 +122,17 @@ pub struct PlanLog {
     pub http_status: u16,
     /// Service verdict (`optimal`, `infeasible`, ...) or the error code.
     pub status: String,
-    /// Path taken (`reduced`, `repaired`, `fallback`, `full`), when answered.
+    /// Path taken (`reduced`, `repaired`, `fallback`, `full`, `divert`), when answered.
     pub path: Option<String>,
     /// How far the plan is known to be optimal (`converged`, `predicted_tf`, or `deadline` /
     /// `max_solves` for a search cut short), when answered with a plan.
     pub optimality: Option<String>,
-    /// Planned remaining flight time, s.
+    /// Planned remaining flight time, s (of the divert, for a divert).
     pub tf_s: Option<f64>,
-    /// Planned remaining fuel, kg.
+    /// Planned remaining fuel, kg (of the divert, for a divert).
     pub fuel_kg: Option<f64>,
+    /// A divert's landing point, m, in the original target's frame.
+    pub divert_landing_m: Option<[f64; 3]>,
     /// Round trip, ms.
     pub latency_ms: f64,
     /// The service's own time for it (`timings_ms.total`), ms, when answered.
@@ -130,11 +144,17 @@ pub struct PlanLog {
 /// Outcome of one simulated descent.
 #[derive(Debug, Clone, Serialize)]
 pub struct SimReport {
-    /// Position at the end of the flight, m (target: origin).
+    /// Position at the end of the flight, m (the target is the origin).
     pub touchdown_position_m: [f64; 3],
+    /// Where the vehicle aimed at the end, m: the target, or the last divert's landing point.
+    pub aim_m: [f64; 3],
+    /// Distance of that point to the target, m (0 without a divert).
+    pub miss_m: f64,
+    /// Plans that were diverts.
+    pub diverts: usize,
     /// Velocity at the end of the flight, m/s (target: zero).
     pub touchdown_velocity_mps: [f64; 3],
-    /// |position error|, m.
+    /// |position - aim point| at touchdown, m.
     pub position_error_m: f64,
     /// |velocity error|, m/s.
     pub velocity_error_mps: f64,
@@ -159,9 +179,23 @@ pub struct SimReport {
     pub plans: Vec<PlanLog>,
 }
 
-/// The plan of an answer's trajectory.
-fn plan_of(body: &serde_json::Value, start_s: f64) -> Option<Plan> {
-    let tr = body.get("trajectory")?;
+/// The plan an answer gives: its trajectory when `optimal`, else its divert's (with the divert's
+/// landing point, in the frame of the request) when `infeasible` with one attached.
+fn plan_of(body: &serde_json::Value, start_s: f64) -> Option<(Plan, Option<Vector3<f64>>)> {
+    match body.get("status")?.as_str()? {
+        "optimal" => Some((trajectory_plan(body, start_s)?, None)),
+        "infeasible" => {
+            let d = body.get("divert")?;
+            let l: [f64; 3] = serde_json::from_value(d.get("landing_m")?.clone()).ok()?;
+            Some((trajectory_plan(d, start_s)?, Some(Vector3::from(l))))
+        }
+        _ => None,
+    }
+}
+
+/// The plan of the `trajectory` under `holder`.
+fn trajectory_plan(holder: &serde_json::Value, start_s: f64) -> Option<Plan> {
+    let tr = holder.get("trajectory")?;
     let t: Vec<f64> = serde_json::from_value(tr.get("t_s")?.clone()).ok()?;
     let mass: Vec<f64> = serde_json::from_value(tr.get("mass_kg")?.clone()).ok()?;
     let thrust: Vec<[f64; 3]> = serde_json::from_value(tr.get("thrust_n")?.clone()).ok()?;
@@ -175,7 +209,13 @@ fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> 
             .and_then(|v| v.as_str())
             .map(str::to_string)
     };
-    let get_f = |k: &str| body.and_then(|b| b.get(k)).and_then(|v| v.as_f64());
+    let divert = body.and_then(|b| b.get("divert")).filter(|d| d.is_object());
+    let get_f = |k: &str| {
+        divert
+            .or(body)
+            .and_then(|b| b.get(k))
+            .and_then(|v| v.as_f64())
+    };
     let status = get_str("status")
         .or_else(|| {
             body.and_then(|b| b.pointer("/error/code"))
@@ -191,6 +231,7 @@ fn log_of(t_s: f64, answer: Option<&crate::client::Answer>, latency_ms: f64) -> 
         optimality: get_str("optimality"),
         tf_s: get_f("tf_s"),
         fuel_kg: get_f("fuel_kg"),
+        divert_landing_m: None,
         latency_ms,
         server_ms: body
             .and_then(|b| b.pointer("/timings_ms/total"))
@@ -212,8 +253,14 @@ pub async fn fly(
     let problem = Problem::new(config, &si);
     let vehicle = Vehicle::of(&problem, Vector3::from(settings.disturbance_mps2));
     let tan_gs = si.glideslope.tan();
-    // The constraint's pyramid (facets h . r <= 0 on +-x and +-y), not its inscribed cone.
-    let margin = |r: &Vector3<f64>| r.z - r.x.abs().max(r.y.abs()) / tan_gs;
+    // The constraint's pyramid (facets h . (r - aim) <= 0 on +-x and +-y), not its inscribed
+    // cone, with its apex at the point aimed at.
+    let margin = |r: &Vector3<f64>, aim: &Vector3<f64>| {
+        let d = r - aim;
+        d.z - d.x.abs().max(d.y.abs()) / tan_gs
+    };
+    let mut aim = Vector3::zeros();
+    let mut diverts = 0usize;
 
     let mut state = VehicleState {
         r: Vector3::from(si.r0),
@@ -232,6 +279,7 @@ pub async fn fly(
                 mode,
                 include_trajectory: true,
                 m0_kg: m0,
+                on_infeasible: OnInfeasible::Divert,
             };
             let t = Instant::now();
             let out = client.solve(&body).await;
@@ -244,7 +292,14 @@ pub async fn fly(
     let first = first?;
     let mut log = log_of(0.0, Some(&first), ms);
     let mut plan = match (first.status, plan_of(&first.body, 0.0)) {
-        (200, Some(p)) if log.status == "optimal" => p,
+        (200, Some((p, landing))) => {
+            if let Some(l) = landing {
+                aim = l;
+                diverts += 1;
+                log.divert_landing_m = Some(aim.into());
+            }
+            p
+        }
         _ => {
             return Err(SimError::NoPlan(format!(
                 "HTTP {}, {}",
@@ -263,7 +318,7 @@ pub async fn fly(
     logs.push(log);
 
     let (mut t, mut replans, mut failures, mut saturated) = (0.0f64, 0usize, 0usize, 0usize);
-    let mut min_margin = margin(&state.r);
+    let mut min_margin = margin(&state.r, &aim);
     let mut next_replan = settings.replan_every_s;
     let mut k = 0usize;
     loop {
@@ -273,7 +328,7 @@ pub async fn fly(
         }
         // Fly interval k of the current plan.
         let (s, sat) = plan.fly_interval(&vehicle, state, k, settings.step_s, |s| {
-            min_margin = min_margin.min(margin(&s.r));
+            min_margin = min_margin.min(margin(&s.r, &aim));
         });
         state = s;
         saturated += sat;
@@ -286,8 +341,9 @@ pub async fn fly(
             && remaining > settings.final_hold_s
         {
             next_replan = t + settings.replan_every_s;
+            // Relative to the point aimed at: the service lands at its frame's origin.
             let current = Theta {
-                r0: state.r.iter().copied().collect(),
+                r0: (state.r - aim).iter().copied().collect(),
                 v0: state.v.iter().copied().collect(),
                 ..theta.clone()
             };
@@ -295,10 +351,15 @@ pub async fn fly(
             let mut log = log_of(t, ans.as_ref().ok(), ms);
             match ans
                 .ok()
-                .filter(|a| a.status == 200 && log.status == "optimal")
+                .filter(|a| a.status == 200)
                 .and_then(|a| plan_of(&a.body, t))
             {
-                Some(p) => {
+                Some((p, landing)) => {
+                    if let Some(l) = landing {
+                        aim += l;
+                        diverts += 1;
+                        log.divert_landing_m = Some(aim.into());
+                    }
                     plan = p;
                     k = 0;
                     replans += 1;
@@ -312,8 +373,11 @@ pub async fn fly(
 
     Ok(SimReport {
         touchdown_position_m: [state.r.x, state.r.y, state.r.z],
+        aim_m: aim.into(),
+        miss_m: aim.norm(),
+        diverts,
         touchdown_velocity_mps: [state.v.x, state.v.y, state.v.z],
-        position_error_m: state.r.norm(),
+        position_error_m: (state.r - aim).norm(),
         velocity_error_mps: state.v.norm(),
         flight_time_s: t,
         fuel_used_kg: m_start - state.m,
@@ -327,197 +391,6 @@ pub async fn fly(
     })
 }
 
-/// Settings of a batch of descents (`tpdg sim --n`).
-#[derive(Debug, Clone, Serialize)]
-pub struct BatchSettings {
-    /// Descents to fly: draws 0..n of the paper's sampler.
-    pub n: u64,
-    /// Seed of the draws and of the disturbances.
-    pub seed: u64,
-    /// Largest constant unmodelled acceleration, m/s^2: each descent gets one of uniform random
-    /// direction and magnitude up to this.
-    pub max_disturbance_mps2: f64,
-    /// Touchdown tolerance counted in the report: position error, m.
-    pub position_tolerance_m: f64,
-    /// Touchdown tolerance counted in the report: velocity error, m/s.
-    pub velocity_tolerance_mps: f64,
-}
-
-/// What a batch of descents measured.
-#[derive(Debug, Clone, Serialize)]
-pub struct BatchReport {
-    /// The batch settings.
-    pub batch: BatchSettings,
-    /// The settings of every descent (its disturbance aside).
-    pub settings: SimSettings,
-    /// Descents flown (the service planned their first plan).
-    pub flown: usize,
-    /// Draws the service had no first plan for (infeasible targets), skipped.
-    pub no_plan: usize,
-    /// Re-plan requests by outcome: `optimal/reduced`, `optimal/fallback`, ..., errors by code.
-    pub replans_by_path: std::collections::BTreeMap<String, usize>,
-    /// Re-plans answered on the fast path (reduced or repaired), of all re-plan requests.
-    pub replan_fast_path_fraction: f64,
-    /// Plans (first plans and re-plans) from a search cut short (`optimality` `deadline` or
-    /// `max_solves`): verified, flown, not known to be optimal.
-    pub truncated_plans: usize,
-    /// Re-plan round trips, ms.
-    pub replan_latency_ms: crate::summary::Summary,
-    /// The service's own time for the re-plans (`timings_ms.total`), ms.
-    pub replan_server_ms: crate::summary::Summary,
-    /// First-plan service time, ms.
-    pub first_plan_server_ms: crate::summary::Summary,
-    /// Touchdown position errors, m.
-    pub position_error_m: crate::summary::Summary,
-    /// Touchdown velocity errors, m/s.
-    pub velocity_error_mps: crate::summary::Summary,
-    /// Descents that touched down within both tolerances.
-    pub within_tolerance: usize,
-    /// Lowest glideslope margin over all descents, m (negative: violated).
-    pub min_glideslope_margin_m: f64,
-}
-
-/// Flies `batch.n` draws of the paper's sampler, each with its own random disturbance, on the
-/// guidance of the service behind `client`; every descent as [`fly`] does.
-pub async fn fly_batch(
-    client: &Client,
-    config: &Config,
-    settings: &SimSettings,
-    batch: &BatchSettings,
-) -> Result<BatchReport, SimError> {
-    use rand::{Rng, SeedableRng};
-    if !(batch.max_disturbance_mps2.is_finite() && batch.max_disturbance_mps2 >= 0.0) {
-        return Err(SimError::Setting {
-            field: "max_disturbance",
-            rule: "must be finite and >= 0 m/s^2".into(),
-        });
-    }
-    let sampler = crate::dataset::ThetaSampler::paper(batch.seed);
-    let mut by_path = std::collections::BTreeMap::<String, usize>::new();
-    let (mut flown, mut no_plan, mut within) = (0usize, 0usize, 0usize);
-    let (mut latency, mut server, mut first, mut pos, mut vel) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut min_margin = f64::INFINITY;
-    let mut truncated = 0usize;
-    for i in 0..batch.n {
-        let theta = sampler.draw(i);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(batch.seed ^ 0x0073_696d);
-        rng.set_stream(i);
-        let z: f64 = 2.0 * rng.random::<f64>() - 1.0;
-        let phi = 2.0 * std::f64::consts::PI * rng.random::<f64>();
-        let s = (1.0 - z * z).max(0.0).sqrt();
-        let mag = batch.max_disturbance_mps2 * rng.random::<f64>();
-        let one = SimSettings {
-            disturbance_mps2: [mag * s * phi.cos(), mag * s * phi.sin(), mag * z],
-            ..settings.clone()
-        };
-        let r = match fly(client, config, &theta, &one).await {
-            Ok(r) => r,
-            Err(SimError::NoPlan(_)) => {
-                no_plan += 1;
-                continue;
-            }
-            Err(e) => return Err(e),
-        };
-        flown += 1;
-        truncated += r
-            .plans
-            .iter()
-            .filter(|p| matches!(p.optimality.as_deref(), Some("deadline" | "max_solves")))
-            .count();
-        first.extend(r.plans[0].server_ms);
-        for p in &r.plans[1..] {
-            let key = match &p.path {
-                Some(path) => format!("{}/{path}", p.status),
-                None => p.status.clone(),
-            };
-            *by_path.entry(key).or_default() += 1;
-            latency.push(p.latency_ms);
-            server.extend(p.server_ms);
-        }
-        pos.push(r.position_error_m);
-        vel.push(r.velocity_error_mps);
-        within += usize::from(
-            r.position_error_m <= batch.position_tolerance_m
-                && r.velocity_error_mps <= batch.velocity_tolerance_mps,
-        );
-        min_margin = min_margin.min(r.min_glideslope_margin_m);
-    }
-    let total: usize = by_path.values().sum();
-    let fast: usize = by_path
-        .iter()
-        .filter(|(k, _)| k.ends_with("/reduced") || k.ends_with("/repaired"))
-        .map(|(_, v)| v)
-        .sum();
-    use crate::summary::Summary;
-    Ok(BatchReport {
-        batch: batch.clone(),
-        settings: settings.clone(),
-        flown,
-        no_plan,
-        replans_by_path: by_path,
-        truncated_plans: truncated,
-        replan_fast_path_fraction: if total > 0 {
-            fast as f64 / total as f64
-        } else {
-            0.0
-        },
-        replan_latency_ms: Summary::of(&latency),
-        replan_server_ms: Summary::of(&server),
-        first_plan_server_ms: Summary::of(&first),
-        position_error_m: Summary::of(&pos),
-        velocity_error_mps: Summary::of(&vel),
-        within_tolerance: within,
-        min_glideslope_margin_m: min_margin,
-    })
-}
-
-impl std::fmt::Display for BatchReport {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(
-            f,
-            "{} descents flown ({} draws of the paper's sampler, seed {}; {} without a first plan), re-planning every {} s, disturbances up to {} m/s^2",
-            self.flown,
-            self.batch.n,
-            self.batch.seed,
-            self.no_plan,
-            self.settings.replan_every_s,
-            self.batch.max_disturbance_mps2
-        )?;
-        writeln!(
-            f,
-            "re-plans: {:?}; fast path (reduced or repaired) {:.1} %; plans from a search cut short: {}",
-            self.replans_by_path,
-            100.0 * self.replan_fast_path_fraction,
-            self.truncated_plans
-        )?;
-        writeln!(f, "| | count | p50 | p90 | p99 | max |")?;
-        writeln!(f, "|---|---|---|---|---|---|")?;
-        for (name, s) in [
-            ("re-plan round trip, ms", &self.replan_latency_ms),
-            ("re-plan at the service, ms", &self.replan_server_ms),
-            ("first plan at the service, ms", &self.first_plan_server_ms),
-            ("touchdown position error, m", &self.position_error_m),
-            ("touchdown velocity error, m/s", &self.velocity_error_mps),
-        ] {
-            writeln!(
-                f,
-                "| {name} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
-                s.count, s.p50, s.p90, s.p99, s.max
-            )?;
-        }
-        writeln!(
-            f,
-            "touchdowns within {} m and {} m/s: {} of {}; lowest glideslope margin {:.2} m",
-            self.batch.position_tolerance_m,
-            self.batch.velocity_tolerance_mps,
-            self.within_tolerance,
-            self.flown,
-            self.min_glideslope_margin_m
-        )
-    }
-}
-
 impl std::fmt::Display for SimReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
@@ -525,6 +398,13 @@ impl std::fmt::Display for SimReport {
             "touchdown after {:.2} s: position error {:.4} m, velocity error {:.4} m/s",
             self.flight_time_s, self.position_error_m, self.velocity_error_mps
         )?;
+        if self.diverts > 0 {
+            writeln!(
+                f,
+                "target out of reach: diverted ({} divert plans) to ({:.1}, {:.1}, {:.1}) m, {:.2} m from the target",
+                self.diverts, self.aim_m[0], self.aim_m[1], self.aim_m[2], self.miss_m
+            )?;
+        }
         writeln!(
             f,
             "fuel used {:.2} kg (first plan {:.2} kg), final mass {:.2} kg",

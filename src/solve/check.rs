@@ -24,13 +24,13 @@ pub struct MaxViolation {
     pub thrust_upper_n: f64,
     /// Angle of T_k from the vertical beyond the pointing limit, degrees.
     pub tilt_deg: f64,
-    /// Largest h . r_k over the four facets, m.
+    /// Largest h . (r_k - target) over the four facets, m.
     pub glideslope_m: f64,
     /// |v_k| - v_max, m/s.
     pub velocity_mps: f64,
     /// m_dry - m_{N-1}, kg.
     pub dry_mass_kg: f64,
-    /// Largest |r_0 - r0| or |r_{N-1}|, m.
+    /// Largest |r_0 - r0| or |r_{N-1} - target|, m.
     pub boundary_position_m: f64,
     /// Largest |v_0 - v0| or |v_{N-1}|, m/s.
     pub boundary_velocity_mps: f64,
@@ -200,7 +200,8 @@ pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeE
         );
     }
     for k in 0..n {
-        let r = v3(&traj.r_m[k]);
+        // The glideslope's apex is the landing point.
+        let r = v3(&traj.r_m[k]) - problem.target;
         for h in &problem.glideslope_facets {
             up(&mut mv.glideslope_m, h.dot(&r));
         }
@@ -215,7 +216,10 @@ pub fn check(problem: &Problem, traj: &Trajectory) -> Result<CheckReport, ShapeE
         Vector3::from(problem.theta.v0),
     );
     up(&mut mv.boundary_position_m, (v3(&traj.r_m[0]) - r0).norm());
-    up(&mut mv.boundary_position_m, v3(&traj.r_m[n - 1]).norm());
+    up(
+        &mut mv.boundary_position_m,
+        (v3(&traj.r_m[n - 1]) - problem.target).norm(),
+    );
     up(
         &mut mv.boundary_velocity_mps,
         (v3(&traj.v_mps[0]) - v0).norm(),

@@ -317,6 +317,50 @@ fn solve_socp_inner(
     start: Instant,
     slope: bool,
 ) -> FixedOutcome {
+    let raw = match run_clarabel(socp, sc, time_limit_s) {
+        Ok(raw) => raw,
+        Err(verdict) => return verdict,
+    };
+    let x = extract(socp, &raw.x);
+    let status = raw.status;
+    let mut solution = build_solution(problem, &x, status);
+    if slope && solution.guard.passed {
+        solution.fuel_slope_kg_per_s =
+            fuel_slope(problem, socp, &raw.x, &raw.z, solution.final_mass_kg);
+    }
+    solution.iterations = raw.iterations;
+    solution.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
+    if status == SolverStatus::AlmostSolved && !solution.guard.passed {
+        return FixedOutcome::Failed {
+            reason: format!(
+                "AlmostSolved at tf = {:.3} s but the full-problem check failed: {}",
+                socp.tf,
+                solution.guard.failed.join(", ")
+            ),
+        };
+    }
+    FixedOutcome::Optimal(Box::new(solution))
+}
+
+/// Clarabel's accepted answer to an assembled problem, before any physical interpretation.
+pub(crate) struct RawSolution {
+    /// Primal solution (scaled decision vector).
+    pub x: Vec<f64>,
+    /// Dual solution.
+    pub z: Vec<f64>,
+    /// `Solved` or `AlmostSolved`.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+/// Runs Clarabel on `socp`: its primal-dual answer when (almost) solved, else the verdict
+/// (certified infeasible or failed) as the [`FixedOutcome`] to return.
+pub(crate) fn run_clarabel(
+    socp: &Socp,
+    sc: &SolverConfig,
+    time_limit_s: f64,
+) -> Result<RawSolution, FixedOutcome> {
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .time_limit(time_limit_s.max(1e-3))
@@ -332,9 +376,9 @@ fn solve_socp_inner(
         match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {
             Ok(s) => s,
             Err(e) => {
-                return FixedOutcome::Failed {
+                return Err(FixedOutcome::Failed {
                     reason: format!("solver setup: {e}"),
-                };
+                });
             }
         };
     solver.solve();
@@ -344,41 +388,29 @@ fn solve_socp_inner(
         Cs::Solved => SolverStatus::Solved,
         Cs::AlmostSolved => SolverStatus::AlmostSolved,
         Cs::PrimalInfeasible | Cs::AlmostPrimalInfeasible => {
-            return FixedOutcome::Infeasible {
+            return Err(FixedOutcome::Infeasible {
                 reason: format!(
                     "fixed-tf problem at tf = {:.3} s is primal infeasible ({:?})",
                     socp.tf, sol.status
                 ),
                 iterations,
-            };
+            });
         }
         other => {
-            return FixedOutcome::Failed {
+            return Err(FixedOutcome::Failed {
                 reason: format!(
                     "solver stopped at tf = {:.3} s with status {other:?}",
                     socp.tf
                 ),
-            };
+            });
         }
     };
-    let x = extract(socp, &sol.x);
-    let mut solution = build_solution(problem, &x, status);
-    if slope && solution.guard.passed {
-        solution.fuel_slope_kg_per_s =
-            fuel_slope(problem, socp, &sol.x, &sol.z, solution.final_mass_kg);
-    }
-    solution.iterations = iterations;
-    solution.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
-    if status == SolverStatus::AlmostSolved && !solution.guard.passed {
-        return FixedOutcome::Failed {
-            reason: format!(
-                "AlmostSolved at tf = {:.3} s but the full-problem check failed: {}",
-                socp.tf,
-                solution.guard.failed.join(", ")
-            ),
-        };
-    }
-    FixedOutcome::Optimal(Box::new(solution))
+    Ok(RawSolution {
+        x: std::mem::take(&mut solver.solution.x),
+        z: std::mem::take(&mut solver.solution.z),
+        status,
+        iterations,
+    })
 }
 
 /// Converts the scaled decision vector back to physical values.

@@ -1,9 +1,11 @@
 //! Solving the landing problem: one fixed-final-time SOCP ([`fixed`]), the free-final-time
 //! search ([`search`]), the T-PDG online pipeline ([`pipeline`]), the full-problem checker
-//! ([`check`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
+//! ([`check`]), the closest safe landing when the target is out of reach ([`divert`]) and
+//! tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
 //! ([`strategy`]), plus the JSON response they share ([`response`]).
 
 pub mod check;
+pub mod divert;
 pub mod fixed;
 pub mod pipeline;
 pub mod response;
@@ -14,6 +16,7 @@ pub mod tightness;
 pub mod trajectory;
 
 pub use check::{CheckReport, MaxViolation, check};
+pub use divert::{Divert, reference_min_miss};
 pub use fixed::{
     FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
     solve_fixed_tf_reduced,

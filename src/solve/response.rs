@@ -6,6 +6,7 @@
 
 use serde::Serialize;
 
+use super::divert::Divert;
 use super::fixed::{FixedOutcome, LosslessOutcome};
 use super::search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 use super::solution::Solution;
@@ -99,16 +100,21 @@ pub enum Path {
     Fallback,
     /// The full LCvx search (or one full fixed-tf solve) was asked for directly.
     Full,
+    /// The target was out of reach: the answer is `infeasible` with a verified `divert` to the
+    /// closest safe landing (from either mode's full search).
+    Divert,
 }
 
 impl Path {
-    /// The JSON name (`reduced`, `repaired`, `fallback`, `full`), for labels and reports.
+    /// The JSON name (`reduced`, `repaired`, `fallback`, `full`, `divert`), for labels and
+    /// reports.
     pub fn as_str(self) -> &'static str {
         match self {
             Path::Reduced => "reduced",
             Path::Repaired => "repaired",
             Path::Fallback => "fallback",
             Path::Full => "full",
+            Path::Divert => "divert",
         }
     }
 }
@@ -173,6 +179,12 @@ pub struct SolveResponse {
     /// The solution (only when `status` is `optimal`).
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
     pub solution: Option<Box<Solution>>,
+    /// Only when `status` is `infeasible` and the request asked for a divert (the default):
+    /// the closest safe landing with its verified trajectory, or null when there is none
+    /// anywhere (`reason` says why).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Divert>, nullable)]
+    pub divert: Option<Option<Box<Divert>>>,
     /// T-PDG pipeline details (T-PDG mode only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub pipeline: Option<PipelineReport>,
@@ -198,6 +210,7 @@ impl SolveResponse {
                 solves,
                 fuel_bound_kg: None,
                 solution: Some(sol),
+                divert: None,
                 pipeline: None,
                 timings_ms: Timings::default(),
             }
@@ -221,6 +234,7 @@ impl SolveResponse {
             solves,
             fuel_bound_kg: None,
             solution: None,
+            divert: None,
             pipeline: None,
             timings_ms: Timings::default(),
         }
@@ -240,8 +254,18 @@ impl SolveResponse {
                 }
                 r
             }
-            SearchOutcome::Infeasible { reason } => {
-                Self::without_solution(Status::Infeasible, path, reason, res.solves)
+            SearchOutcome::Infeasible { reason, divert } => {
+                let mut r = Self::without_solution(Status::Infeasible, path, reason, res.solves);
+                if let Some(d) = divert {
+                    // Every divert trajectory passed the checker with its landing point as the
+                    // target; a guard that did not pass is never attached.
+                    let d = d.ok().filter(|d| d.guard.passed);
+                    if d.is_some() {
+                        r.path = Path::Divert;
+                    }
+                    r.divert = Some(d);
+                }
+                r
             }
             SearchOutcome::Deadline { reason } => {
                 Self::without_solution(Status::DeadlineExceeded, path, reason, res.solves)

@@ -44,9 +44,10 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::divert::{Divert, DivertState};
 use super::fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_lossless};
 use super::solution::Solution;
-use crate::problem::Problem;
+use crate::problem::{OnInfeasible, Problem};
 
 /// Half-width of phase 3's bracket around the relaxation's optimum, relative to its tf, when
 /// the optimum itself cannot be made lossless.
@@ -60,8 +61,12 @@ pub struct Probe {
     /// Fuel at this tf, kg (None when infeasible or failed).
     pub fuel_kg: Option<f64>,
     /// `optimal`, `lossless` (verified after lossless rounds, phase 3), `infeasible` or
-    /// `failed`.
+    /// `failed`; a divert's probes are `landing` (a safe landing `miss_m` from the target),
+    /// `no_landing` (none at this tf) and `divert` (fuel to the divert's landing area).
     pub outcome: &'static str,
+    /// Distance of the closest safe landing at this tf to the target, m (`landing` probes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub miss_m: Option<f64>,
 }
 
 /// Why the search ended.
@@ -94,6 +99,8 @@ pub enum SearchOutcome {
     Infeasible {
         /// Why, in words.
         reason: String,
+        /// With `on_infeasible = divert`: the closest safe landing, or why there is none.
+        divert: Option<Result<Box<Divert>, String>>,
     },
     /// The search could not decide (solver failures).
     Failed {
@@ -119,24 +126,55 @@ pub struct SearchResult {
     pub probes: Vec<Probe>,
 }
 
-struct Searcher<'a> {
-    problem: &'a Problem,
+/// What Brent's minimisation minimises over tf.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Objective {
+    /// Fuel to the target (phases 2 and 3).
+    Fuel,
+    /// The landing error: distance of the closest safe landing to the target.
+    Miss,
+    /// Fuel to a landing point within this distance of the target, m.
+    FuelWithin(f64),
+}
+
+pub(super) struct Searcher<'a> {
+    pub(super) problem: &'a Problem,
     deadline: Option<Instant>,
-    probes: Vec<Probe>,
+    pub(super) probes: Vec<Probe>,
     /// Best probe of the relaxation (drives the minimiser).
-    best: Option<Box<Solution>>,
+    pub(super) best: Option<Box<Solution>>,
     /// Best probe that passed the full-problem checker (what is returned).
     best_verified: Option<Box<Solution>>,
-    failures: usize,
-    stop: Option<SearchStop>,
+    pub(super) failures: usize,
+    pub(super) stop: Option<SearchStop>,
     /// Phase 3: probes are made lossless and minimised on verified fuel.
     lossless: bool,
     /// Solves beyond one per probe (lossless rounds).
-    extra_solves: usize,
+    pub(super) extra_solves: usize,
+    /// What the divert phases found (see [`super::divert`]).
+    pub(super) divert: DivertState,
 }
 
 impl Searcher<'_> {
-    fn out_of_budget(&mut self) -> bool {
+    /// Clarabel's time limit for the next solve: the configured one, cut to the deadline.
+    pub(super) fn time_limit(&self) -> f64 {
+        let mut limit = self.problem.config.solver.time_limit_s;
+        if let Some(d) = self.deadline {
+            limit = limit.min(d.saturating_duration_since(Instant::now()).as_secs_f64());
+        }
+        limit
+    }
+
+    /// The objective at `tf`, +infinity where there is no value.
+    fn eval_as(&mut self, objective: Objective, tf: f64) -> f64 {
+        match objective {
+            Objective::Fuel => self.eval(tf),
+            Objective::Miss => self.eval_miss(tf),
+            Objective::FuelWithin(radius) => self.eval_within(tf, radius),
+        }
+    }
+
+    pub(super) fn out_of_budget(&mut self) -> bool {
         if self.probes.len() + self.extra_solves >= self.problem.config.search.max_solves {
             self.stop = Some(SearchStop::MaxSolves);
         }
@@ -147,11 +185,8 @@ impl Searcher<'_> {
     }
 
     /// Fuel at `tf`, +infinity when infeasible or failed.
-    fn eval(&mut self, tf: f64) -> f64 {
-        let mut limit = self.problem.config.solver.time_limit_s;
-        if let Some(d) = self.deadline {
-            limit = limit.min(d.saturating_duration_since(Instant::now()).as_secs_f64());
-        }
+    pub(super) fn eval(&mut self, tf: f64) -> f64 {
+        let limit = self.time_limit();
         if self.lossless {
             return self.eval_lossless(tf, limit);
         }
@@ -205,11 +240,12 @@ impl Searcher<'_> {
     }
 
     /// Appends a probe and returns its objective value (+infinity without a fuel).
-    fn record(&mut self, tf: f64, fuel: Option<f64>, outcome: &'static str) -> f64 {
+    pub(super) fn record(&mut self, tf: f64, fuel: Option<f64>, outcome: &'static str) -> f64 {
         self.probes.push(Probe {
             tf_s: tf,
             fuel_kg: fuel,
             outcome,
+            miss_m: None,
         });
         fuel.unwrap_or(f64::INFINITY)
     }
@@ -218,7 +254,9 @@ impl Searcher<'_> {
         self.probes.iter().any(|p| (p.tf_s - tf).abs() < eps)
     }
 
-    /// Phase 1: find a feasible tf. Returns false when none was found.
+    /// Phase 1: find a feasible tf. Returns false when none was found. With
+    /// `on_infeasible = divert` the grid after the golden-section points probes the landing
+    /// error instead ([`Searcher::divert_scan`]).
     fn scan(&mut self, lo: f64, hi: f64) -> bool {
         const INV_PHI: f64 = 0.618_033_988_749_894_8;
         let budget = self.problem.config.search.max_scan_solves;
@@ -230,6 +268,9 @@ impl Searcher<'_> {
             if self.eval(tf).is_finite() {
                 return true;
             }
+        }
+        if self.problem.on_infeasible == OnInfeasible::Divert {
+            return self.divert_scan(lo, hi);
         }
         let mut level = 1u32;
         while self.probes.len() < budget {
@@ -252,8 +293,15 @@ impl Searcher<'_> {
         false
     }
 
-    /// Phase 2: Brent's bounded minimisation on (a, b) from the feasible point x.
-    fn brent(&mut self, mut a: f64, mut b: f64, x0: f64, f0: f64, tol: f64) {
+    /// Phase 2: Brent's bounded minimisation of `objective` on (a, b) from the feasible
+    /// point x0 (value f0). Stops early when a miss probe finds the target reachable.
+    pub(super) fn brent(
+        &mut self,
+        objective: Objective,
+        (mut a, mut b): (f64, f64),
+        (x0, f0): (f64, f64),
+        tol: f64,
+    ) {
         const CGOLD: f64 = 0.381_966_011_250_105_1;
         let (mut x, mut w, mut v) = (x0, x0, x0);
         let (mut fx, mut fw, mut fv) = (f0, f0, f0);
@@ -262,11 +310,22 @@ impl Searcher<'_> {
         loop {
             let xm = 0.5 * (a + b);
             let tol2 = 2.0 * tol1;
-            if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+            // The landing error is often flat over a range of tf (the glideslope or the
+            // propellant binds the landing point, not the time): three points within a
+            // hundredth of the divert's slack end that search; three within 0.01 % of fuel end
+            // the divert's fuel minimisation (the ordinary fuel search keeps its tolerance).
+            let ftol = match objective {
+                Objective::Miss => 0.01 * self.problem.config.search.divert_miss_tol_m,
+                Objective::FuelWithin(_) => 1e-4 * fx,
+                Objective::Fuel => -1.0,
+            };
+            let flat = (fx - fw).abs() <= ftol && (fx - fv).abs() <= ftol && x != w && w != v;
+            if (x - xm).abs() <= tol2 - 0.5 * (b - a) || flat {
                 self.stop = Some(SearchStop::Converged);
                 return;
             }
-            if self.out_of_budget() {
+            let reached = objective == Objective::Miss && self.divert.reachable_at.is_some();
+            if self.out_of_budget() || reached {
                 return;
             }
             let mut golden = true;
@@ -299,7 +358,7 @@ impl Searcher<'_> {
             } else {
                 x + tol1.copysign(d)
             };
-            let fu = self.eval(u);
+            let fu = self.eval_as(objective, u);
             if fu <= fx {
                 if u >= x {
                     a = x;
@@ -337,20 +396,48 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         stop: None,
         lossless: false,
         extra_solves: 0,
+        divert: DivertState::default(),
     };
+    let divert = problem.on_infeasible == OnInfeasible::Divert;
     if lo.partial_cmp(&hi).is_none_or(|o| o.is_ge()) {
+        let reason = format!(
+            "tf_min = {lo:.3} s (stopping |v0| at full thrust) is not below tf_max = {hi:.3} s \
+             (propellant at minimum throttle)"
+        );
         return SearchResult {
             outcome: SearchOutcome::Infeasible {
-                reason: format!(
-                    "tf_min = {lo:.3} s (stopping |v0| at full thrust) is not below tf_max = {hi:.3} s \
-                     (propellant at minimum throttle)"
-                ),
+                divert: divert.then(|| Err(format!("no safe landing: {reason}"))),
+                reason,
             },
             solves: 0,
             probes: Vec::new(),
         };
     }
     let found = s.scan(lo, hi);
+    let verdict = if !found && divert {
+        s.divert_finish(lo, hi)
+    } else {
+        None
+    };
+    if let Some(divert) = verdict {
+        let n = s.probes.len() + s.extra_solves;
+        let reason = match &divert {
+            Ok(d) => format!(
+                "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest safe landing \
+                 is {:.2} m away (minimum landing error over {n} solves); divert attached",
+                d.min_miss_m
+            ),
+            Err(why) => format!("no final time in [{lo:.3}, {hi:.3}] s reaches the target; {why}"),
+        };
+        return SearchResult {
+            outcome: SearchOutcome::Infeasible {
+                reason,
+                divert: Some(divert),
+            },
+            solves: n,
+            probes: s.probes,
+        };
+    }
     if !found {
         let n = s.probes.len();
         let outcome = if s.stop == Some(SearchStop::Deadline) {
@@ -380,6 +467,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                     "every one of {n} probed final times in [{lo:.3}, {hi:.3}] s is certified \
                      infeasible (largest unprobed gap {gap:.2} s)"
                 ),
+                divert: None,
             }
         };
         return SearchResult {
@@ -407,7 +495,12 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         .map(|p| p.tf_s)
         .filter(|&t| t > best_tf)
         .fold(hi, f64::min);
-    s.brent(a, b, best_tf, best_f, problem.config.search.tf_tol_s);
+    s.brent(
+        Objective::Fuel,
+        (a, b),
+        (best_tf, best_f),
+        problem.config.search.tf_tol_s,
+    );
     // Why the minimiser stopped: phase 3 below resets the flag, and an answer whose bracket was
     // cut short must still say so.
     let minimiser_stop = s.stop;
@@ -427,7 +520,12 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
             let x0 = x_relax + 0.25 * w.min(b3 - x_relax);
             let f0 = s.eval(x0);
             if f0.is_finite() {
-                s.brent(a3, b3, x0, f0, problem.config.search.tf_tol_s);
+                s.brent(
+                    Objective::Fuel,
+                    (a3, b3),
+                    (x0, f0),
+                    problem.config.search.tf_tol_s,
+                );
             }
         }
     }

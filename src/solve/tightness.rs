@@ -57,7 +57,7 @@ pub fn slacks(problem: &Problem, x: &Primal) -> Vec<f64> {
                 problem
                     .glideslope_facets
                     .iter()
-                    .map(|h| -h.dot(&x.r[k]))
+                    .map(|h| -h.dot(&(x.r[k] - problem.target)))
                     .fold(f64::INFINITY, f64::min)
                     / r_s
             }

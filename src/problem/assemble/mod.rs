@@ -211,6 +211,52 @@ pub fn assemble_with(
     formulation: Formulation,
     lossless: &[NodeDirection],
 ) -> Socp {
+    assemble_inner(problem, tf, keep, formulation, lossless, Landing::Target)
+}
+
+/// Where the trajectory may end: the problem's target, or a free point on its ground plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Landing {
+    /// r(tf) = `problem.target` (every fuel-optimal solve).
+    Target,
+    /// r(tf) = L free on the plane z = target.z, the glideslope's apex at L, minimising
+    /// |L - target| instead of fuel (minimum landing error, Blackmore et al. 2010).
+    Nearest,
+    /// r(tf) = L free on that plane within this distance of the target, m, minimising fuel (the
+    /// divert's trajectory to the closest safe landing).
+    Within(f64),
+}
+
+/// Columns a free landing point adds after [`VarLayout::len`]: L_x, L_y (scaled by the position
+/// scale), then for [`Landing::Nearest`] the miss distance s >= |L - target| (same scale).
+pub fn landing_columns(layout: &VarLayout, landing: Landing) -> std::ops::Range<usize> {
+    let extra = match landing {
+        Landing::Target => 0,
+        Landing::Within(_) => 2,
+        Landing::Nearest => 3,
+    };
+    layout.len()..layout.len() + extra
+}
+
+/// The full fixed-tf problem at `tf` with a free landing point (sparse formulation, every
+/// catalogue entry): see [`Landing`]. Its extra columns are [`landing_columns`].
+pub fn assemble_landing(problem: &Problem, tf: f64, landing: Landing) -> Socp {
+    assemble_inner(problem, tf, None, Formulation::Sparse, &[], landing)
+}
+
+fn assemble_inner(
+    problem: &Problem,
+    tf: f64,
+    keep: Option<&[bool]>,
+    formulation: Formulation,
+    lossless: &[NodeDirection],
+    landing: Landing,
+) -> Socp {
+    let free = landing != Landing::Target;
+    assert!(
+        !free || formulation == Formulation::Sparse,
+        "a free landing point needs the sparse formulation"
+    );
     let n = problem.n;
     let cat = Catalogue::new(n);
     let kept: Vec<bool> = match keep {
@@ -236,6 +282,8 @@ pub fn assemble_with(
         a_s: problem.rho_max / problem.m_wet,
     };
     let (r_s, v_s, z_s, a_s) = (lay.r_s, lay.v_s, lay.z_s, lay.a_s);
+    let target = problem.target / r_s;
+    let (lx, ly, miss) = (lay.len(), lay.len() + 1, lay.len() + 2);
     let state_scale = |i: usize| if i < 3 { r_s } else { v_s };
     let state_col = |k: usize, j: usize| if j < 3 { lay.r(k, j) } else { lay.v(k, j - 3) };
     let states = (formulation == Formulation::Condensed).then(|| {
@@ -296,7 +344,11 @@ pub fn assemble_with(
             eq.push(&[(lay.r(0, i), 1.0)], r0[i] / r_s);
             eq.push(&[(lay.v(0, i), 1.0)], v0[i] / v_s);
         }
-        sink.push(&mut eq, &[(lay.r(n - 1, i), 1.0)], 0.0);
+        if free && i < 2 {
+            eq.push(&[(lay.r(n - 1, i), 1.0), (lx + i, -1.0)], 0.0);
+        } else {
+            sink.push(&mut eq, &[(lay.r(n - 1, i), 1.0)], target[i]);
+        }
         sink.push(&mut eq, &[(lay.v(n - 1, i), 1.0)], 0.0);
     }
     sink.push(
@@ -335,13 +387,17 @@ pub fn assemble_with(
                     }
                     soc_dims.push(4);
                 }
+                // h . (r_k - apex) <= 0, the apex at the landing point.
                 Family::Glideslope => {
                     for h in &problem.glideslope_facets {
-                        sink.push(
-                            &mut nn,
-                            &[(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)],
-                            0.0,
-                        );
+                        let r = [(lay.r(k, 0), h.x), (lay.r(k, 1), h.y), (lay.r(k, 2), h.z)];
+                        if free {
+                            let apex = [(lx, -h.x), (ly, -h.y)];
+                            let row: Vec<_> = r.into_iter().chain(apex).collect();
+                            sink.push(&mut nn, &row, h.z * target.z);
+                        } else {
+                            sink.push(&mut nn, &r, h.dot(&target));
+                        }
                     }
                 }
                 Family::ThrustLower => {
@@ -382,6 +438,22 @@ pub fn assemble_with(
         let t = [(lay.u(k, 0), d.x), (lay.u(k, 1), d.y), (lay.u(k, 2), d.z)];
         thrust_lower(&mut sink, &mut soc, &mut soc_dims, k, &t);
     }
+    // |L - target| <= s (Nearest) or <= the given radius (Within), on the ground plane.
+    match landing {
+        Landing::Target => {}
+        Landing::Nearest => {
+            soc.push(&[(miss, -1.0)], 0.0);
+            soc.push(&[(lx, -1.0)], -target.x);
+            soc.push(&[(ly, -1.0)], -target.y);
+            soc_dims.push(3);
+        }
+        Landing::Within(radius) => {
+            soc.push(&[], radius / r_s);
+            soc.push(&[(lx, -1.0)], -target.x);
+            soc.push(&[(ly, -1.0)], -target.y);
+            soc_dims.push(3);
+        }
+    }
 
     let (m_eq, m_nn) = (eq.b.len(), nn.b.len());
     let m = m_eq + m_nn + soc.b.len();
@@ -401,7 +473,7 @@ pub fn assemble_with(
     let nv = if condensed {
         n + 4 * (n - 1)
     } else {
-        lay.len()
+        landing_columns(&lay, landing).end
     };
     let a = csc_from_row_ordered(m, nv, ii, jj, vv);
     let mut cones = vec![SupportedConeT::ZeroConeT(m_eq)];
@@ -412,7 +484,10 @@ pub fn assemble_with(
 
     // Objective: dt * sum xi, normalised to the mean xi in units of a_s.
     let mut q = vec![0.0; nv];
-    for k in 0..n - 1 {
+    if landing == Landing::Nearest {
+        q[miss] = 1.0;
+    }
+    for k in (0..n - 1).filter(|_| landing != Landing::Nearest) {
         let col = if condensed {
             condensed_col(n, lay.xi(k))
         } else {

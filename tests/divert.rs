@@ -1,0 +1,244 @@
+//! Divert guidance: a target out of reach gets the closest safe landing, verified by the
+//! full-problem checker with the landing point as the target; a case with no safe landing says
+//! so; `on_infeasible: "report"` gives the verdict alone; feasible answers never divert. In the
+//! library, over HTTP (single and batch, with the `divert` path label) and over gRPC, and flown
+//! by the simulator.
+
+mod common;
+
+use common::TestServer;
+use nalgebra::Vector3;
+use serde_json::{Value, json};
+use tpdg::problem::OnInfeasible;
+use tpdg::solve::{Divert, Path, SolveResponse, Status, check, reference_min_miss, solve_full};
+use tpdg::{Config, Problem, Theta};
+
+/// Hovering 500 m up, 5 km to one side of the target: the glideslope pyramid of the target
+/// (half-angle 80 deg, z >= |x| / tan 80 = 0.176 |x|) needs 880 m of altitude there, so no
+/// trajectory reaches it; one with its pyramid's apex within 0.176 |x - L_x| <= 500 m (2.8 km)
+/// of the start can land.
+fn unreachable() -> Theta {
+    Theta {
+        r0: vec![5000.0, 0.0, 500.0],
+        v0: vec![0.0, 0.0, 0.0],
+        ..Theta::nominal()
+    }
+}
+
+/// 500 m up, falling at 130 m/s: stopping takes 130^2 / (2 x 3.98 m/s^2) = 2.1 km at full
+/// thrust, so there is no safe landing anywhere.
+fn hopeless() -> Theta {
+    Theta {
+        r0: vec![0.0, 0.0, 500.0],
+        v0: vec![0.0, 0.0, -130.0],
+        ..Theta::nominal()
+    }
+}
+
+fn problem(theta: &Theta, on_infeasible: OnInfeasible) -> Problem {
+    let cfg = Config::default();
+    let mut p = Problem::new(&cfg, &theta.validate(&cfg.limits).unwrap());
+    p.on_infeasible = on_infeasible;
+    p
+}
+
+/// The divert's trajectory passes the checker against the full problem with the landing point
+/// as the target (so it lands there at rest, inside the glideslope whose apex is there).
+fn assert_verified_divert(p: &Problem, d: &Divert) {
+    let mut at = p.clone();
+    at.target = Vector3::from(d.landing_m);
+    let report = check(&at, &d.trajectory).unwrap();
+    assert!(report.passed, "{report:?}");
+    assert!(d.guard.passed);
+    assert_eq!(d.landing_m[2], 0.0, "on the ground plane");
+    assert!((Vector3::from(d.landing_m).norm() - d.miss_m).abs() < 1e-9);
+    // The fuel minimisation may use the stated slack beyond the minimum landing error only.
+    let q = &p.config.search;
+    let slack = q.divert_miss_tol_m + q.divert_miss_tol_rel * d.min_miss_m;
+    assert!(d.miss_m <= d.min_miss_m + slack + 1e-6, "{d:?}");
+    let last = d.trajectory.r_m.last().unwrap();
+    assert!((Vector3::from(*last) - at.target).norm() < 1e-3);
+}
+
+fn divert_of(r: &SolveResponse) -> &Divert {
+    assert_eq!(r.status, Status::Infeasible, "{:?}", r.reason);
+    assert_eq!(r.path, Path::Divert);
+    r.divert
+        .as_ref()
+        .and_then(|d| d.as_deref())
+        .expect("a divert")
+}
+
+#[test]
+fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
+    let p = problem(&unreachable(), OnInfeasible::Divert);
+    let r = solve_full(&p, None);
+    let d = divert_of(&r);
+    assert_verified_divert(&p, d);
+    assert!(r.solution.is_none(), "no trajectory to the target itself");
+    // Between the start's ground point and the target: the pyramid's facets allow at most
+    // 500 m x tan 80 deg = 2835.6 m from the start along x, so the nearest point is
+    // (2164.4, 0, 0); the fuel minimisation may use the slack (5.66 m) on the disk about the
+    // target, which reaches sqrt(2170.0^2 - 2164.4^2) = 157 m to either side.
+    let l = d.landing_m;
+    let tan = 80f64.to_radians().tan();
+    let nearest = 5000.0 - 500.0 * tan;
+    assert!((d.min_miss_m - nearest).abs() < 0.01, "{d:?}");
+    assert!(
+        l[0] >= nearest - 0.01 && l[0] < 5000.0 && l[1].abs() < 160.0,
+        "{l:?}"
+    );
+    // The search's landing error is that of a dense grid of final times, within 1 % or 1 m.
+    let (_, reference) = reference_min_miss(&p, 0.5).expect("a landing on the grid");
+    assert!(
+        d.min_miss_m - reference <= (0.01 * reference).max(1.0),
+        "search {} m, grid {reference} m",
+        d.min_miss_m
+    );
+    assert!(
+        d.min_miss_m >= reference - 1.0,
+        "no better than the grid's minimum by far"
+    );
+}
+
+#[test]
+fn no_safe_landing_anywhere_says_so() {
+    let p = problem(&hopeless(), OnInfeasible::Divert);
+    let r = solve_full(&p, None);
+    assert_eq!(r.status, Status::Infeasible);
+    assert_eq!(r.divert, Some(None), "divert: null");
+    assert_ne!(r.path, Path::Divert);
+    let reason = r.reason.unwrap();
+    assert!(reason.contains("no safe landing"), "{reason}");
+}
+
+#[test]
+fn report_gives_the_verdict_alone_and_feasible_answers_never_divert() {
+    let r = solve_full(&problem(&unreachable(), OnInfeasible::Report), None);
+    assert_eq!((r.status, r.path), (Status::Infeasible, Path::Full));
+    assert!(r.divert.is_none());
+    let v = serde_json::to_value(&r).unwrap();
+    assert!(v.get("divert").is_none(), "{v}");
+    let r = solve_full(&problem(&Theta::nominal(), OnInfeasible::Divert), None);
+    assert_eq!(r.status, Status::Optimal);
+    assert!(r.divert.is_none());
+}
+
+fn post(s: &TestServer, path: &str, body: &Value) -> Value {
+    let mut r = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .new_agent()
+        .post(&s.url(path))
+        .header("Content-Type", "application/json")
+        .send(body.to_string().as_bytes())
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 200);
+    serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap()
+}
+
+#[test]
+fn the_service_diverts_over_http_and_grpc_and_labels_the_path() {
+    let s = TestServer::start_with_grpc(Config::default());
+    let p = problem(&unreachable(), OnInfeasible::Divert);
+    // Default: divert, in both modes (T-PDG falls back to the full search).
+    for mode in ["tpdg", "full"] {
+        let v = post(
+            &s,
+            "/solve",
+            &json!({ "theta": unreachable(), "mode": mode }),
+        );
+        assert_eq!(
+            (&v["status"], &v["path"]),
+            (&json!("infeasible"), &json!("divert"))
+        );
+        let d: Divert = serde_json::from_value(v["divert"].clone()).unwrap();
+        assert_verified_divert(&p, &d);
+    }
+    // No trajectory when asked without; report; no safe landing: null.
+    let v = post(
+        &s,
+        "/solve",
+        &json!({ "theta": unreachable(), "include_trajectory": false }),
+    );
+    assert!(v["divert"]["miss_m"].is_f64() && v["divert"].get("trajectory").is_none());
+    let v = post(
+        &s,
+        "/solve",
+        &json!({ "theta": unreachable(), "on_infeasible": "report" }),
+    );
+    assert!(v.get("divert").is_none() && v["path"] != "divert", "{v}");
+    let v = post(&s, "/solve", &json!({ "theta": hopeless() }));
+    assert!(v["divert"].is_null() && v.get("divert").is_some(), "{v}");
+    // Batch: per entry.
+    let v = post(
+        &s,
+        "/solve/batch",
+        &json!({ "thetas": [Theta::nominal(), unreachable()], "include_trajectory": false }),
+    );
+    assert!(v["results"][0].get("divert").is_none());
+    assert_eq!(v["results"][1]["path"], "divert");
+    // The Prometheus path label.
+    let m = s.metrics();
+    assert!(
+        m.lines().any(|l| l.starts_with("tpdg_requests_total")
+            && l.contains("path=\"divert\"")
+            && l.contains("status=\"infeasible\"")),
+        "{m}"
+    );
+
+    // gRPC: the same divert, and REPORT leaves it out.
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let addr = format!("http://{}", s.grpc_addr.unwrap());
+    let (divert, report) = rt.block_on(async {
+        use tpdg::server::grpc::proto::{self, guidance_client::GuidanceClient};
+        let mut c = GuidanceClient::connect(addr).await.unwrap();
+        let req = |on_infeasible: proto::OnInfeasible| proto::SolveRequest {
+            theta: Some(tpdg::api::convert::theta_to_proto(&unreachable())),
+            mode: proto::Mode::Full as i32,
+            include_trajectory: Some(true),
+            m0_kg: None,
+            on_infeasible: on_infeasible as i32,
+        };
+        let a = c.solve(req(proto::OnInfeasible::Unspecified)).await;
+        let b = c.solve(req(proto::OnInfeasible::Report)).await;
+        (a.unwrap().into_inner(), b.unwrap().into_inner())
+    });
+    assert_eq!(divert.path, tpdg::server::grpc::proto::Path::Divert as i32);
+    let d = divert.divert.expect("divert");
+    assert!(d.guard.unwrap().passed && d.miss_m > 2000.0);
+    assert_eq!(d.trajectory.unwrap().r_m.len(), 50);
+    assert!(report.divert.is_none());
+}
+
+#[test]
+fn the_simulator_lands_at_the_divert_point() {
+    let s = TestServer::start(Config::default());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let report = rt
+        .block_on(async {
+            let client =
+                tpdg::client::Client::new(&s.url(""), None, std::time::Duration::from_secs(20))
+                    .unwrap();
+            let settings = tpdg::sim::SimSettings {
+                replan_every_s: 5.0,
+                disturbance_mps2: [0.01, -0.01, 0.0],
+                ..Default::default()
+            };
+            tpdg::sim::fly(&client, &Config::default(), &unreachable(), &settings).await
+        })
+        .unwrap();
+    assert!(report.diverts >= 1, "{report}");
+    assert!(report.miss_m > 2000.0 && report.miss_m < 3000.0, "{report}");
+    // At rest at the divert point (re-plans aim there), inside its glideslope.
+    assert!(report.position_error_m < 1.0, "{report}");
+    assert!(report.velocity_error_mps < 0.3, "{report}");
+    assert!(report.min_glideslope_margin_m > -0.5, "{report}");
+    assert!(report.replans >= 3, "{report}");
+}
