@@ -53,8 +53,8 @@ fn assert_verified_divert(p: &Problem, d: &Divert) {
     assert_eq!(d.landing_m[2], 0.0, "on the ground plane");
     assert!((Vector3::from(d.landing_m).norm() - d.miss_m).abs() < 1e-9);
     // The fuel minimisation may use the stated slack beyond the minimum landing error only.
-    let q = &p.config.search;
-    let slack = q.divert_miss_tol_m + q.divert_miss_tol_rel * d.min_miss_m;
+    let q = &p.config.divert;
+    let slack = q.miss_tol_m + q.miss_tol_rel * d.min_miss_m;
     assert!(d.miss_m <= d.min_miss_m + slack + 1e-6, "{d:?}");
     let last = d.trajectory.r_m.last().unwrap();
     assert!((Vector3::from(*last) - at.target).norm() < 1e-3);

@@ -54,6 +54,8 @@ pub struct Config {
     pub solver: SolverConfig,
     /// Free-final-time search.
     pub search: SearchConfig,
+    /// The divert search.
+    pub divert: DivertConfig,
     /// The HTTP service.
     pub server: ServerConfig,
     /// The trained strategy models.
@@ -144,15 +146,22 @@ pub struct SearchConfig {
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search.
     pub max_solves: usize,
-    /// Tolerance on the final time of a divert's minimum landing error and of its fuel
-    /// minimisation, s (the miss distance is flat at its minimum, so coarser than `tf_tol_s`).
-    pub divert_tf_tol_s: f64,
+}
+
+/// The divert search (an unreachable target, `on_infeasible = divert`). Its own section, so
+/// that the dataset's config hash (labels come from searches that never divert) ignores it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DivertConfig {
+    /// Tolerance on the final time of the minimum landing error and of the fuel minimisation
+    /// to its landing point, s (both are flat at their minimum, so coarser than the search's).
+    pub tf_tol_s: f64,
     /// A divert may land this much further from the target than the minimum landing error,
-    /// m, plus `divert_miss_tol_rel` of it: the slack that the fuel minimisation trades
-    /// (without it the closest point is reachable at one final time only).
-    pub divert_miss_tol_m: f64,
+    /// m, plus `miss_tol_rel` of it: the slack that the fuel minimisation trades (at exactly
+    /// the minimum the closest point is reachable at one final time only).
+    pub miss_tol_m: f64,
     /// Relative part of that slack.
-    pub divert_miss_tol_rel: f64,
+    pub miss_tol_rel: f64,
 }
 
 /// Which trained strategy models to load.
@@ -418,11 +427,12 @@ impl Config {
                 rule: "must be >= 2".into(),
             });
         }
-        positive("search.divert_tf_tol_s", q.divert_tf_tol_s)?;
-        positive("search.divert_miss_tol_m", q.divert_miss_tol_m)?;
-        if !(q.divert_miss_tol_rel.is_finite() && (0.0..0.1).contains(&q.divert_miss_tol_rel)) {
+        let d = &self.divert;
+        positive("divert.tf_tol_s", d.tf_tol_s)?;
+        positive("divert.miss_tol_m", d.miss_tol_m)?;
+        if !(d.miss_tol_rel.is_finite() && (0.0..0.1).contains(&d.miss_tol_rel)) {
             return Err(ConfigError::Invalid {
-                key: "search.divert_miss_tol_rel",
+                key: "divert.miss_tol_rel",
                 rule: "must be in [0, 0.1)".into(),
             });
         }

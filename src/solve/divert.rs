@@ -12,11 +12,11 @@
 //! all at that tf. So after the full search's two golden-section fuel probes fail, the scan
 //! probes (1) instead of the fuel problem: on the dyadic grid of [tf_min, tf_max] to its third
 //! level (7 probes; deeper while no tf has a landing), then Brent's minimisation of the landing
-//! error in the bracket of the best grid point to `search.divert_tf_tol_s`. The landing error
+//! error in the bracket of the best grid point to `divert.tf_tol_s`. The landing error
 //! is continuous in tf and guides the scan toward a feasible window, where the dyadic fuel scan
 //! only samples; a zero anywhere sends the search back to the fuel problem at that tf (the
 //! ordinary answer). Otherwise (2) is minimised over tf by Brent in the same bracket, with the
-//! radius d* + `divert_miss_tol_m` + `divert_miss_tol_rel` d* (at exactly d* the closest point
+//! radius d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point
 //! is reachable at a single tf only, so the fuel minimisation needs that slack).
 
 use nalgebra::Vector3;
@@ -24,7 +24,6 @@ use serde::{Deserialize, Serialize};
 
 use super::check::CheckReport;
 use super::fixed::{build_solution, extract, run_clarabel};
-use super::search::{Objective, SearchStop, Searcher};
 use super::solution::{Solution, Trajectory};
 use crate::problem::Problem;
 use crate::problem::assemble::{Landing, assemble_landing, landing_columns};
@@ -41,7 +40,7 @@ pub struct Divert {
     /// Distance of the landing point to the target, m.
     pub miss_m: f64,
     /// The smallest landing error the search found, m (`miss_m` is within
-    /// `search.divert_miss_tol_m` + `search.divert_miss_tol_rel` of it).
+    /// `divert.miss_tol_m` + `divert.miss_tol_rel` of it).
     pub min_miss_m: f64,
     /// Final time, s.
     pub tf_s: f64,
@@ -56,7 +55,12 @@ pub struct Divert {
 }
 
 impl Divert {
-    fn new(sol: &Solution, landing: Vector3<f64>, min_miss_m: f64, target: Vector3<f64>) -> Self {
+    pub(super) fn new(
+        sol: &Solution,
+        landing: Vector3<f64>,
+        min_miss_m: f64,
+        target: Vector3<f64>,
+    ) -> Self {
         Divert {
             landing_m: [landing.x, landing.y, landing.z],
             miss_m: (landing - target).norm(),
@@ -73,11 +77,11 @@ impl Divert {
 /// A landing found by a probe: the landing point, its error, and the trajectory checked with
 /// that point as the target.
 #[derive(Debug, Clone)]
-struct Landed {
-    tf: f64,
-    miss_m: f64,
-    landing: Vector3<f64>,
-    solution: Box<Solution>,
+pub(super) struct Landed {
+    pub(super) tf: f64,
+    pub(super) miss_m: f64,
+    pub(super) landing: Vector3<f64>,
+    pub(super) solution: Box<Solution>,
 }
 
 /// What the divert phases have found so far (part of the search state).
@@ -87,23 +91,23 @@ pub(super) struct DivertState {
     /// there was feasible: the ordinary search takes over from it.
     pub(super) reachable_at: Option<f64>,
     /// Final time and landing error (+infinity: none) of every miss probe.
-    misses: Vec<(f64, f64)>,
+    pub(super) misses: Vec<(f64, f64)>,
     /// The smallest landing error so far.
-    closest: Option<Landed>,
+    pub(super) closest: Option<Landed>,
     /// The least-fuel verified trajectory of the fuel minimisation (problem (2)).
-    cheapest: Option<Landed>,
+    pub(super) cheapest: Option<Landed>,
     /// Miss probes that found no safe landing, and that failed numerically.
-    no_landing: usize,
-    failed: usize,
+    pub(super) no_landing: usize,
+    pub(super) failed: usize,
 }
 
 /// A landing point and the solution that lands there (checked with it as the target).
-type LandingAt = (Vector3<f64>, Box<Solution>);
+pub(super) type LandingAt = (Vector3<f64>, Box<Solution>);
 
 /// Solves `problem` at `tf` with a free landing point, and rebuilds the solution with that
 /// point as the target (so the checker judges it against it). None: no landing (certified),
 /// Err: the solver failed.
-fn solve_landing(
+pub(super) fn solve_landing(
     problem: &Problem,
     tf: f64,
     landing: Landing,
@@ -134,207 +138,6 @@ fn solve_landing(
     sol.iterations = raw.iterations;
     sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
     Ok(Some((point, Box::new(sol))))
-}
-
-impl Searcher<'_> {
-    /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
-    /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
-    pub(super) fn eval_miss(&mut self, tf: f64) -> f64 {
-        let limit = self.time_limit();
-        let (miss, outcome) = match solve_landing(self.problem, tf, Landing::Nearest, limit) {
-            Ok(Some((landing, solution))) => {
-                let miss_m = (landing - self.problem.target).norm();
-                if self
-                    .divert
-                    .closest
-                    .as_ref()
-                    .is_none_or(|c| miss_m < c.miss_m)
-                {
-                    self.divert.closest = Some(Landed {
-                        tf,
-                        miss_m,
-                        landing,
-                        solution,
-                    });
-                }
-                (Some(miss_m), "landing")
-            }
-            Ok(None) => {
-                self.divert.no_landing += 1;
-                (None, "no_landing")
-            }
-            Err(_) => {
-                // Undecided at this tf, like a failed fuel probe: infeasibility is not
-                // certified there.
-                self.divert.failed += 1;
-                self.failures += 1;
-                (None, "failed")
-            }
-        };
-        self.record(tf, None, outcome);
-        if let Some(p) = self.probes.last_mut() {
-            p.miss_m = miss;
-        }
-        self.divert.misses.push((tf, miss.unwrap_or(f64::INFINITY)));
-        match miss {
-            Some(m) if m <= REACHED_M => {
-                if self.eval(tf).is_finite() {
-                    self.divert.reachable_at = Some(tf);
-                }
-                m
-            }
-            Some(m) => m,
-            None => f64::INFINITY,
-        }
-    }
-
-    /// Fuel at `tf` to a landing point within `radius` of the target (problem (2)), +infinity
-    /// without a verified trajectory.
-    pub(super) fn eval_within(&mut self, tf: f64, radius: f64) -> f64 {
-        let limit = self.time_limit();
-        let (fuel, outcome) = match solve_landing(self.problem, tf, Landing::Within(radius), limit)
-        {
-            Ok(Some((landing, solution))) if solution.guard.passed => {
-                let fuel = solution.fuel_kg;
-                if self
-                    .divert
-                    .cheapest
-                    .as_ref()
-                    .is_none_or(|c| fuel < c.solution.fuel_kg)
-                {
-                    self.divert.cheapest = Some(Landed {
-                        tf,
-                        miss_m: (landing - self.problem.target).norm(),
-                        landing,
-                        solution,
-                    });
-                }
-                (Some(fuel), "divert")
-            }
-            Ok(Some(_)) | Err(_) => (None, "failed"),
-            Ok(None) => (None, "no_landing"),
-        };
-        self.record(tf, fuel, outcome)
-    }
-
-    fn miss_probed_near(&self, tf: f64, eps: f64) -> bool {
-        self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
-    }
-
-    /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
-    /// grid (to level 3, deeper while no tf has a landing, within `search.max_scan_solves`
-    /// probes), then Brent on the landing error. True when the target turned out reachable
-    /// (the fuel search continues from [`DivertState::reachable_at`]).
-    pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
-        let budget = self.problem.config.search.max_scan_solves;
-        let w = hi - lo;
-        let mut level = 1u32;
-        'grid: while self.probes.len() < budget {
-            let parts = 1u64 << level;
-            let spacing = w / parts as f64;
-            for j in (1..parts).step_by(2) {
-                let tf = lo + w * j as f64 / parts as f64;
-                if self.miss_probed_near(tf, 0.1 * spacing) {
-                    continue;
-                }
-                if self.probes.len() >= budget || self.out_of_budget() {
-                    break 'grid;
-                }
-                self.eval_miss(tf);
-                if self.divert.reachable_at.is_some() {
-                    return true;
-                }
-            }
-            if level >= 3 && self.divert.closest.is_some() {
-                break;
-            }
-            level += 1;
-        }
-        let Some(c) = &self.divert.closest else {
-            return false;
-        };
-        let (x0, f0) = (c.tf, c.miss_m);
-        let bracket = self.miss_bracket(x0, x0, lo, hi);
-        let tol = self.problem.config.search.divert_tf_tol_s;
-        self.brent(Objective::Miss, bracket, (x0, f0), tol);
-        self.divert.reachable_at.is_some()
-    }
-
-    /// The miss probes just outside [x0, x1] (the interval's ends when none): by continuity of
-    /// the landing error and the minimiser's unimodality assumption, what is sought lies
-    /// between them.
-    fn miss_bracket(&self, x0: f64, x1: f64, lo: f64, hi: f64) -> (f64, f64) {
-        let t = self.divert.misses.iter().map(|&(t, _)| t);
-        let a = t.clone().filter(|&t| t < x0).fold(lo, f64::max);
-        let b = t.filter(|&t| t > x1).fold(hi, f64::min);
-        (a, b)
-    }
-
-    /// After [`Self::divert_scan`] found the target unreachable: None when the scan could not
-    /// decide (a deadline or numerical failures before any landing was found); else the divert,
-    /// or why there is no safe landing.
-    pub(super) fn divert_finish(
-        &mut self,
-        lo: f64,
-        hi: f64,
-    ) -> Option<Result<Box<Divert>, String>> {
-        let target = self.problem.target;
-        let Some(closest) = self.divert.closest.clone() else {
-            if self.divert.failed > 0 || self.stop.is_some() {
-                return None;
-            }
-            return Some(Err(format!(
-                "no safe landing: the minimum-landing-error problem is infeasible at every one of \
-                 {} probed final times in [{lo:.3}, {hi:.3}] s (the vehicle cannot stop on the \
-                 ground within its thrust, speed, glideslope and propellant limits)",
-                self.divert.no_landing
-            )));
-        };
-        let q = &self.problem.config.search;
-        let radius = closest.miss_m * (1.0 + q.divert_miss_tol_rel) + q.divert_miss_tol_m;
-        // The landing-error minimiser converged (or was cut: then no more solves).
-        if self.stop == Some(SearchStop::Converged) {
-            self.stop = None;
-        }
-        if !self.out_of_budget() {
-            let f0 = self.eval_within(closest.tf, radius);
-            if f0.is_finite() {
-                // The window: every probed tf whose landing error is within the radius (the
-                // error is often flat over a wide range), bounded by the probes outside it.
-                let inside = self.divert.misses.iter().filter(|&&(_, m)| m <= radius);
-                let x0 = inside.clone().map(|&(t, _)| t).fold(closest.tf, f64::min);
-                let x1 = inside.map(|&(t, _)| t).fold(closest.tf, f64::max);
-                let bracket = self.miss_bracket(x0, x1, lo, hi);
-                self.brent(
-                    Objective::FuelWithin(radius),
-                    bracket,
-                    (closest.tf, f0),
-                    q.divert_tf_tol_s,
-                );
-            }
-        }
-        // The least-fuel verified trajectory, else the closest landing's own trajectory.
-        let pick = self
-            .divert
-            .cheapest
-            .clone()
-            .or_else(|| closest.solution.guard.passed.then_some(closest.clone()));
-        Some(match pick {
-            Some(l) => Ok(Box::new(Divert::new(
-                &l.solution,
-                l.landing,
-                closest.miss_m,
-                target,
-            ))),
-            None => Err(format!(
-                "the closest safe landing is {:.2} m from the target (tf = {:.3} s), but no \
-                 trajectory to it passed the full-problem check ({})",
-                closest.miss_m,
-                closest.tf,
-                closest.solution.guard.failed.join(", ")
-            )),
-        })
-    }
 }
 
 /// The smallest landing error over a dense grid of final times (spacing `step_s` over

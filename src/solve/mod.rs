@@ -6,6 +6,7 @@
 
 pub mod check;
 pub mod divert;
+mod divert_search;
 pub mod fixed;
 pub mod pipeline;
 pub mod response;

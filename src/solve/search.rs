@@ -315,7 +315,7 @@ impl Searcher<'_> {
             // hundredth of the divert's slack end that search; three within 0.01 % of fuel end
             // the divert's fuel minimisation (the ordinary fuel search keeps its tolerance).
             let ftol = match objective {
-                Objective::Miss => 0.01 * self.problem.config.search.divert_miss_tol_m,
+                Objective::Miss => 0.01 * self.problem.config.divert.miss_tol_m,
                 Objective::FuelWithin(_) => 1e-4 * fx,
                 Objective::Fuel => -1.0,
             };

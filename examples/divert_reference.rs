@@ -1,0 +1,102 @@
+//! The divert search against a dense tf grid, on the first COUNT diverts among fresh draws of
+//! the paper's sampler: `cargo run --release --example divert_reference -- COUNT SEED`.
+//!
+//! Every draw gets the full search with `on_infeasible = divert` (in parallel); every draw the
+//! target of which is out of reach must come back with a verified divert or `divert: null`.
+//! For the first COUNT diverts the landing error is recomputed as the minimum over a grid of
+//! final times (0.5 s over [tf_min, tf_max], then 0.05 s around its best,
+//! `tpdg::solve::reference_min_miss`) and the divert's `miss_m` must be within 1 % (or 1 m)
+//! of it. Prints one line per divert and a summary; exits 1 when any check fails.
+
+use rayon::prelude::*;
+use tpdg::dataset::ThetaSampler;
+use tpdg::problem::OnInfeasible;
+use tpdg::solve::{Status, check, reference_min_miss, solve_full};
+use tpdg::{Config, Problem};
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let count: usize = args.next().map_or(50, |a| a.parse().expect("COUNT"));
+    let seed: u64 = args.next().map_or(20261216, |a| a.parse().expect("SEED"));
+    let cfg = Config::default();
+    let sampler = ThetaSampler::paper(seed);
+    let t0 = std::time::Instant::now();
+    let (mut diverts, mut nulls, mut feasible, mut drawn, mut bad) = (Vec::new(), 0, 0, 0u64, 0);
+    let mut diverted = 0usize;
+    // Batches of draws until COUNT diverts are found.
+    while diverts.len() < count {
+        let batch: Vec<_> = (drawn..drawn + 200)
+            .into_par_iter()
+            .map(|i| {
+                let theta = sampler.draw(i);
+                let mut p = Problem::new(&cfg, &theta.validate(&cfg.limits).expect("valid"));
+                p.on_infeasible = OnInfeasible::Divert;
+                let r = solve_full(&p, None);
+                (i, p, r)
+            })
+            .collect();
+        drawn += 200;
+        for (i, p, r) in batch {
+            match (r.status, &r.divert) {
+                (Status::Optimal, None) => feasible += 1,
+                (Status::Infeasible, Some(Some(d))) => {
+                    diverted += 1;
+                    let mut at = p.clone();
+                    at.target = nalgebra::Vector3::from(d.landing_m);
+                    if !check(&at, &d.trajectory).is_ok_and(|c| c.passed) {
+                        bad += 1;
+                        println!("draw {i}: divert NOT verified");
+                    }
+                    if diverts.len() < count {
+                        diverts.push((i, p, d.clone()));
+                    }
+                }
+                (Status::Infeasible, Some(None)) => nulls += 1,
+                (s, d) => {
+                    bad += 1;
+                    println!("draw {i}: {s:?} divert {:?}: {:?}", d.is_some(), r.reason);
+                }
+            }
+        }
+    }
+    let searched_s = t0.elapsed().as_secs_f64();
+    let rows: Vec<_> = diverts
+        .par_iter()
+        .map(|(i, p, d)| (*i, d.clone(), reference_min_miss(p, 0.5)))
+        .collect();
+    let (mut within, mut worst_m, mut worst_rel) = (0, 0.0f64, 0.0f64);
+    println!("| draw | search min miss m | divert miss m | grid min miss m | excess m | ok |");
+    println!("|---|---|---|---|---|---|");
+    for (i, d, reference) in &rows {
+        let Some((_, r)) = reference else {
+            bad += 1;
+            println!(
+                "| {i} | {:.3} | {:.3} | none | | NO |",
+                d.min_miss_m, d.miss_m
+            );
+            continue;
+        };
+        let excess = d.miss_m - r;
+        let ok = excess <= (0.01 * r).max(1.0);
+        within += usize::from(ok);
+        bad += usize::from(!ok);
+        worst_m = worst_m.max(excess);
+        worst_rel = worst_rel.max(excess / r);
+        println!(
+            "| {i} | {:.3} | {:.3} | {r:.3} | {excess:+.3} | {} |",
+            d.min_miss_m,
+            d.miss_m,
+            if ok { "yes" } else { "NO" }
+        );
+    }
+    println!(
+        "\n{drawn} draws (seed {seed}): {feasible} feasible without a divert, {diverted} diverts \
+         (all verified unless listed above), {nulls} no safe landing, {bad} failed checks; \
+         {within} of the first {} diverts within max(1 %, 1 m) of the grid (worst {worst_m:+.3} m, \
+         {:+.3} %); search {searched_s:.0} s, reference {:.0} s",
+        rows.len(),
+        100.0 * worst_rel,
+        t0.elapsed().as_secs_f64() - searched_s
+    );
+    std::process::exit(i32::from(bad > 0));
+}

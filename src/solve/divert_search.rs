@@ -1,0 +1,218 @@
+//! The divert phases of the free-final-time search (see [`super::divert`] for the method):
+//! the landing-error scan that replaces the fuel scan's grid once the golden-section probes
+//! failed, Brent on the landing error, and the fuel minimisation to the divert's landing area.
+//! Methods of the search state, in their own file so that the search module stays readable and
+//! `divert` (the problems and the answer) does not depend on the search.
+
+use super::divert::{Divert, Landed, REACHED_M, solve_landing};
+use super::search::{Objective, SearchStop, Searcher};
+use crate::problem::assemble::Landing;
+
+impl Searcher<'_> {
+    /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
+    /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
+    pub(super) fn eval_miss(&mut self, tf: f64) -> f64 {
+        let limit = self.time_limit();
+        let (miss, outcome) = match solve_landing(self.problem, tf, Landing::Nearest, limit) {
+            Ok(Some((landing, solution))) => {
+                let miss_m = (landing - self.problem.target).norm();
+                if self
+                    .divert
+                    .closest
+                    .as_ref()
+                    .is_none_or(|c| miss_m < c.miss_m)
+                {
+                    self.divert.closest = Some(Landed {
+                        tf,
+                        miss_m,
+                        landing,
+                        solution,
+                    });
+                }
+                (Some(miss_m), "landing")
+            }
+            Ok(None) => {
+                self.divert.no_landing += 1;
+                (None, "no_landing")
+            }
+            Err(_) => {
+                // Undecided at this tf, like a failed fuel probe: infeasibility is not
+                // certified there.
+                self.divert.failed += 1;
+                self.failures += 1;
+                (None, "failed")
+            }
+        };
+        self.record(tf, None, outcome);
+        if let Some(p) = self.probes.last_mut() {
+            p.miss_m = miss;
+        }
+        self.divert.misses.push((tf, miss.unwrap_or(f64::INFINITY)));
+        match miss {
+            Some(m) if m <= REACHED_M => {
+                if self.eval(tf).is_finite() {
+                    self.divert.reachable_at = Some(tf);
+                }
+                m
+            }
+            Some(m) => m,
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Fuel at `tf` to a landing point within `radius` of the target (problem (2)), +infinity
+    /// without a verified trajectory.
+    pub(super) fn eval_within(&mut self, tf: f64, radius: f64) -> f64 {
+        let limit = self.time_limit();
+        let (fuel, outcome) = match solve_landing(self.problem, tf, Landing::Within(radius), limit)
+        {
+            Ok(Some((landing, solution))) if solution.guard.passed => {
+                let fuel = solution.fuel_kg;
+                if self
+                    .divert
+                    .cheapest
+                    .as_ref()
+                    .is_none_or(|c| fuel < c.solution.fuel_kg)
+                {
+                    self.divert.cheapest = Some(Landed {
+                        tf,
+                        miss_m: (landing - self.problem.target).norm(),
+                        landing,
+                        solution,
+                    });
+                }
+                (Some(fuel), "divert")
+            }
+            Ok(Some(_)) | Err(_) => (None, "failed"),
+            Ok(None) => (None, "no_landing"),
+        };
+        self.record(tf, fuel, outcome)
+    }
+
+    fn miss_probed_near(&self, tf: f64, eps: f64) -> bool {
+        self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
+    }
+
+    /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
+    /// grid (to level 3, deeper while no tf has a landing, within `search.max_scan_solves`
+    /// probes), then Brent on the landing error. True when the target turned out reachable
+    /// (the fuel search continues from [`DivertState::reachable_at`]).
+    pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
+        let budget = self.problem.config.search.max_scan_solves;
+        let w = hi - lo;
+        let mut level = 1u32;
+        'grid: while self.probes.len() < budget {
+            let parts = 1u64 << level;
+            let spacing = w / parts as f64;
+            for j in (1..parts).step_by(2) {
+                let tf = lo + w * j as f64 / parts as f64;
+                if self.miss_probed_near(tf, 0.1 * spacing) {
+                    continue;
+                }
+                if self.probes.len() >= budget || self.out_of_budget() {
+                    break 'grid;
+                }
+                self.eval_miss(tf);
+                if self.divert.reachable_at.is_some() {
+                    return true;
+                }
+            }
+            if level >= 3 && self.divert.closest.is_some() {
+                break;
+            }
+            level += 1;
+        }
+        let Some(c) = &self.divert.closest else {
+            return false;
+        };
+        let (x0, f0) = (c.tf, c.miss_m);
+        let bracket = self.miss_bracket(x0, x0, lo, hi);
+        let tol = self.problem.config.divert.tf_tol_s;
+        self.brent(Objective::Miss, bracket, (x0, f0), tol);
+        self.divert.reachable_at.is_some()
+    }
+
+    /// The miss probes just outside [x0, x1] (the interval's ends when none): by continuity of
+    /// the landing error and the minimiser's unimodality assumption, what is sought lies
+    /// between them.
+    fn miss_bracket(&self, x0: f64, x1: f64, lo: f64, hi: f64) -> (f64, f64) {
+        let t = self.divert.misses.iter().map(|&(t, _)| t);
+        let a = t.clone().filter(|&t| t < x0).fold(lo, f64::max);
+        let b = t.filter(|&t| t > x1).fold(hi, f64::min);
+        (a, b)
+    }
+
+    /// After [`Self::divert_scan`] found the target unreachable: None when the scan could not
+    /// decide (a deadline or numerical failures before any landing was found); else the divert,
+    /// or why there is no safe landing.
+    pub(super) fn divert_finish(
+        &mut self,
+        lo: f64,
+        hi: f64,
+    ) -> Option<Result<Box<Divert>, String>> {
+        let target = self.problem.target;
+        let Some(closest) = self.divert.closest.clone() else {
+            if self.divert.failed > 0 || self.stop.is_some() {
+                return None;
+            }
+            return Some(Err(format!(
+                "no safe landing: the minimum-landing-error problem is infeasible at every one of \
+                 {} probed final times in [{lo:.3}, {hi:.3}] s (the vehicle cannot stop on the \
+                 ground within its thrust, speed, glideslope and propellant limits)",
+                self.divert.no_landing
+            )));
+        };
+        let q = &self.problem.config.divert;
+        let radius = closest.miss_m * (1.0 + q.miss_tol_rel) + q.miss_tol_m;
+        // The landing-error minimiser converged (or was cut: then no more solves).
+        if self.stop == Some(SearchStop::Converged) {
+            self.stop = None;
+        }
+        // The window: every probed tf whose landing error is within the radius (the error is
+        // often flat over a wide range), bounded by the probes outside it. Brent starts from
+        // the closest landing's tf, or (its trajectory not verified) the next ones inside.
+        let mut inside: Vec<(f64, f64)> = self
+            .divert
+            .misses
+            .iter()
+            .copied()
+            .filter(|&(_, m)| m <= radius)
+            .collect();
+        inside.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let x0 = inside.iter().map(|&(t, _)| t).fold(closest.tf, f64::min);
+        let x1 = inside.iter().map(|&(t, _)| t).fold(closest.tf, f64::max);
+        let bracket = self.miss_bracket(x0, x1, lo, hi);
+        for &(start, _) in inside.iter().take(3) {
+            if self.out_of_budget() {
+                break;
+            }
+            let f0 = self.eval_within(start, radius);
+            if f0.is_finite() {
+                let tol = q.tf_tol_s;
+                self.brent(Objective::FuelWithin(radius), bracket, (start, f0), tol);
+                break;
+            }
+        }
+        // The least-fuel verified trajectory, else the closest landing's own trajectory.
+        let pick = self
+            .divert
+            .cheapest
+            .clone()
+            .or_else(|| closest.solution.guard.passed.then_some(closest.clone()));
+        Some(match pick {
+            Some(l) => Ok(Box::new(Divert::new(
+                &l.solution,
+                l.landing,
+                closest.miss_m,
+                target,
+            ))),
+            None => Err(format!(
+                "the closest safe landing is {:.2} m from the target (tf = {:.3} s), but no \
+                 trajectory to it passed the full-problem check ({})",
+                closest.miss_m,
+                closest.tf,
+                closest.solution.guard.failed.join(", ")
+            )),
+        })
+    }
+}
