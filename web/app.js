@@ -139,11 +139,14 @@ async function solve(mode) {
   const q = new URLSearchParams({ theta: JSON.stringify(body.theta) });
   if (body.m0_kg != null) q.set("m0_kg", String(body.m0_kg));
   history.replaceState(null, "", "?" + q.toString());
-  draw(a, body.theta);
+  // A target out of reach: draw the divert to the closest safe landing instead.
+  draw(a.divert ? { ...a.divert, strategy: {} } : a, body.theta);
   document.body.dataset.solves = String(solveCount);
   setStatus("done", a.status === "optimal"
     ? `optimal on the ${a.path} path in ${fmt(a.timings_ms.total, 2)} ms`
-    : `${a.status}: ${a.reason || ""}`);
+    : a.divert
+      ? `target out of reach: divert to the closest safe landing, ${fmt(a.divert.miss_m, 1)} m away (${fmt(a.timings_ms.total, 1)} ms)`
+      : `${a.status}: ${a.reason || ""}`);
 }
 
 // ---- drawing ---------------------------------------------------------------------------
