@@ -103,13 +103,40 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 
 #[test]
 fn no_safe_landing_anywhere_says_so() {
+    // Certified from the start (the stopping bound of `no_landing_certificate`), no solve.
     let p = problem(&hopeless(), OnInfeasible::Divert);
     let r = solve_full(&p, None);
     assert_eq!(r.status, Status::Infeasible);
     assert_eq!(r.divert, Some(None), "divert: null");
     assert_ne!(r.path, Path::Divert);
+    assert_eq!(r.solves, 0);
     let reason = r.reason.unwrap();
-    assert!(reason.contains("no safe landing"), "{reason}");
+    assert!(
+        reason.contains("no safe landing") && reason.contains("cannot stop"),
+        "{reason}"
+    );
+    // The certificate agrees with the solver: no final time has a landing.
+    assert_eq!(reference_min_miss(&p, 2.0), None);
+    // Too fast from the start: the speed limit at node 0.
+    let fast = Theta {
+        v0: vec![-120.0, -80.0, -10.0],
+        ..Theta::nominal()
+    };
+    let r = solve_full(&problem(&fast, OnInfeasible::Divert), None);
+    assert_eq!(
+        (r.status, r.solves, r.divert),
+        (Status::Infeasible, 0, Some(None))
+    );
+    assert!(r.reason.unwrap().contains("speed limit"));
+    // A slower fall from the same height (stopping takes about 300 m): the bound does not
+    // apply, and the target straight below is reachable, the ordinary answer.
+    let slow = Theta {
+        v0: vec![0.0, 0.0, -60.0],
+        ..hopeless()
+    };
+    let r = solve_full(&problem(&slow, OnInfeasible::Divert), None);
+    assert_eq!(r.status, Status::Optimal, "{:?}", r.reason);
+    assert!(r.divert.is_none());
 }
 
 #[test]

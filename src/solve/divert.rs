@@ -9,15 +9,17 @@
 //! **One search for the verdict and the divert.** A miss probe (problem (1) at one tf) is also
 //! the feasibility verdict at that tf: a landing error of zero means the target is reachable
 //! there, a positive one certifies it is not, and an infeasible (1) means no safe landing at
-//! all at that tf. So after the full search's two golden-section fuel probes fail, the scan
-//! probes (1) instead of the fuel problem: on the dyadic grid of [tf_min, tf_max] to its third
-//! level (7 probes; deeper while no tf has a landing), then Brent's minimisation of the landing
-//! error in the bracket of the best grid point to `divert.tf_tol_s`. The landing error
-//! is continuous in tf and guides the scan toward a feasible window, where the dyadic fuel scan
-//! only samples; a zero anywhere sends the search back to the fuel problem at that tf (the
-//! ordinary answer). Otherwise (2) is minimised over tf by Brent in the same bracket, with the
-//! radius d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point
-//! is reachable at a single tf only, so the fuel minimisation needs that slack).
+//! all at that tf. So after the full search's two golden-section fuel probes fail (or at once,
+//! when the start is outside the target's glideslope), the scan probes (1) instead of the fuel
+//! problem: on the dyadic grid of [tf_min, tf_max] to its fourth level (15 probes, the landing
+//! error is not unimodal in tf; deeper while no tf has a landing), then Brent's minimisation of
+//! the landing error in the bracket of the best grid point to `divert.tf_tol_s`. The landing
+//! error guides the scan toward a feasible window, where the dyadic fuel scan only samples; a
+//! zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
+//! Otherwise (2) is minimised over tf by Brent over the window of probes within its radius
+//! d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point is
+//! reachable at a single tf only, so the fuel minimisation needs that slack). Where the start
+//! alone proves there is no safe landing ([`no_landing_certificate`]) nothing is solved.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -138,6 +140,66 @@ pub(super) fn solve_landing(
     sol.iterations = raw.iterations;
     sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
     Ok(Some((point, Box::new(sol))))
+}
+
+/// A proof, from the initial state alone, that no safe landing exists anywhere (so neither the
+/// target nor a divert is reachable): the words of the reason, or None.
+///
+/// Two certificates, each a constraint every landing problem shares whatever its landing point:
+/// - the speed limit at node 0: |v0| above `v_max` (by more than the checker's tolerance);
+/// - falling too fast to stop above the ground. Upward acceleration is at most
+///   a = rho_max / m_dry - |g_z| + c (thrust at most rho_max, mass at least the dry mass; c bounds
+///   the Coriolis and centrifugal terms, 2 |w| 2 v_max + |w|^2 (|r0| + 2 v_max tf_max)), so the
+///   altitude satisfies z(t) <= z0 + v_z0 t + a t^2 / 2 for every t: with v_z0 < 0 that parabola
+///   is below the ground on an interval (t1, t2), and z(tf) = 0 with v_z(tf) = 0 needs tf >= t2.
+///   When t2 - t1 exceeds the longest node spacing tf_max / (N - 1), a node falls inside it and
+///   breaks the glideslope (z_k >= 0 at every node, whatever the apex).
+///
+/// Why: most of the sampler's unreachable draws have no safe landing, and without a
+/// certificate the search proves it with `search.max_scan_solves` infeasible probes.
+pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
+    let v0 = Vector3::from(problem.theta.v0);
+    let r0 = Vector3::from(problem.theta.r0);
+    let tol = &problem.config.checker;
+    if v0.norm() - problem.v_max > tol.velocity_mps {
+        return Some(format!(
+            "no safe landing: the initial speed {:.2} m/s exceeds the speed limit {:.2} m/s",
+            v0.norm(),
+            problem.v_max
+        ));
+    }
+    let (_, tf_max) = problem.tf_bounds();
+    let w = problem.omega.norm();
+    let c = 4.0 * w * problem.v_max + w * w * (r0.norm() + 2.0 * problem.v_max * tf_max);
+    let a = problem.rho_max / problem.m_dry + problem.gravity.z + c;
+    let (z0, vz) = (r0.z - problem.target.z, v0.z);
+    let disc = vz * vz - 2.0 * a * z0;
+    if vz >= 0.0 || a <= 0.0 || disc <= 0.0 {
+        return None;
+    }
+    let below = 2.0 * disc.sqrt() / a;
+    let spacing = tf_max / (problem.n - 1) as f64;
+    (below > spacing).then(|| {
+        format!(
+            "no safe landing: falling at {:.1} m/s from {:.1} m with at most {a:.3} m/s^2 of \
+             upward acceleration, the vehicle cannot stop above the ground (stopping takes \
+             {:.1} m)",
+            -vz,
+            z0,
+            vz * vz / (2.0 * a)
+        )
+    })
+}
+
+/// True when the start is outside the target's glideslope pyramid (by more than the checker's
+/// tolerance): node 0 breaks a constraint of every fuel problem, so the target is certainly
+/// unreachable and the search goes straight to the landing error.
+pub fn starts_outside_glideslope(problem: &Problem) -> bool {
+    let r = Vector3::from(problem.theta.r0) - problem.target;
+    problem
+        .glideslope_facets
+        .iter()
+        .any(|h| h.dot(&r) > problem.config.checker.glideslope_m)
 }
 
 /// The smallest landing error over a dense grid of final times (spacing `step_s` over

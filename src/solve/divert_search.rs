@@ -8,6 +8,13 @@ use super::divert::{Divert, Landed, REACHED_M, solve_landing};
 use super::search::{Objective, SearchStop, Searcher};
 use crate::problem::assemble::Landing;
 
+/// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
+/// best point: 15 probes. The landing error is not unimodal in tf (discrete glideslope and
+/// thrust limits switch between nodes as tf moves): with 3 levels (7 probes) 1 of 50 diverts of
+/// the paper's sampler landed 1.3 % further than a dense grid's minimum, a separate basin
+/// between two probes (`examples/divert_reference`, draw 404 of seed 20261216).
+const MISS_GRID_LEVELS: u32 = 4;
+
 impl Searcher<'_> {
     /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
     /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
@@ -94,7 +101,7 @@ impl Searcher<'_> {
     }
 
     /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
-    /// grid (to level 3, deeper while no tf has a landing, within `search.max_scan_solves`
+    /// grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a landing, within `search.max_scan_solves`
     /// probes), then Brent on the landing error. True when the target turned out reachable
     /// (the fuel search continues from [`DivertState::reachable_at`]).
     pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
@@ -117,7 +124,7 @@ impl Searcher<'_> {
                     return true;
                 }
             }
-            if level >= 3 && self.divert.closest.is_some() {
+            if level >= MISS_GRID_LEVELS && self.divert.closest.is_some() {
                 break;
             }
             level += 1;

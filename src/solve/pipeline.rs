@@ -25,13 +25,14 @@
 
 use std::time::Instant;
 
+use super::divert::{no_landing_certificate, starts_outside_glideslope};
 use super::fixed::{FixedOutcome, solve_fixed_tf_kept, solve_fixed_tf_reduced};
 use super::response::{Optimality, Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
 use super::strategy::{PredictError, Strategy, StrategyPredictor};
 use crate::problem::assemble::problem_size;
-use crate::problem::{Catalogue, Family, Problem};
+use crate::problem::{Catalogue, Family, OnInfeasible, Problem};
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
@@ -321,6 +322,14 @@ pub fn solve_tpdg(
         reduced_size: None,
         full_size,
     };
+    // A start that already rules the target out (outside its glideslope, too fast, falling too
+    // fast to stop): no reduced solve can pass, the divert search answers at once.
+    if problem.on_infeasible == OnInfeasible::Divert
+        && (starts_outside_glideslope(problem) || no_landing_certificate(problem).is_some())
+    {
+        let note = "the start rules the target out; divert search used".to_string();
+        return fallback(run, report, start, Path::Fallback, Some(note), None);
+    }
 
     let tp = Instant::now();
     let predicted = predictor.predict(problem).and_then(|s| match s {

@@ -44,7 +44,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::divert::{Divert, DivertState};
+use super::divert::{Divert, DivertState, no_landing_certificate, starts_outside_glideslope};
 use super::fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_lossless};
 use super::solution::Solution;
 use crate::problem::{OnInfeasible, Problem};
@@ -261,6 +261,10 @@ impl Searcher<'_> {
         const INV_PHI: f64 = 0.618_033_988_749_894_8;
         let budget = self.problem.config.search.max_scan_solves;
         let w = hi - lo;
+        let divert = self.problem.on_infeasible == OnInfeasible::Divert;
+        if divert && starts_outside_glideslope(self.problem) {
+            return self.divert_scan(lo, hi);
+        }
         for tf in [hi - INV_PHI * w, lo + INV_PHI * w] {
             if self.out_of_budget() {
                 return false;
@@ -269,7 +273,7 @@ impl Searcher<'_> {
                 return true;
             }
         }
-        if self.problem.on_infeasible == OnInfeasible::Divert {
+        if divert {
             return self.divert_scan(lo, hi);
         }
         let mut level = 1u32;
@@ -408,6 +412,16 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
             outcome: SearchOutcome::Infeasible {
                 divert: divert.then(|| Err(format!("no safe landing: {reason}"))),
                 reason,
+            },
+            solves: 0,
+            probes: Vec::new(),
+        };
+    }
+    if let Some(why) = no_landing_certificate(problem).filter(|_| divert) {
+        return SearchResult {
+            outcome: SearchOutcome::Infeasible {
+                reason: format!("the target is unreachable; {why}"),
+                divert: Some(Err(why)),
             },
             solves: 0,
             probes: Vec::new(),
