@@ -15,6 +15,10 @@ use crate::problem::assemble::Landing;
 /// between two probes (`examples/divert_reference`, draw 404 of seed 20261216).
 const MISS_GRID_LEVELS: u32 = 4;
 
+/// Local minima of that grid Brent starts from, best first: with one start 4 of 50 diverts
+/// landed 1.3 to 11 % further than the dense grid's minimum (a neighbouring basin).
+const MISS_STARTS: usize = 3;
+
 impl Searcher<'_> {
     /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
     /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
@@ -129,14 +133,38 @@ impl Searcher<'_> {
             }
             level += 1;
         }
-        let Some(c) = &self.divert.closest else {
+        if self.divert.closest.is_none() {
             return false;
-        };
-        let (x0, f0) = (c.tf, c.miss_m);
-        let bracket = self.miss_bracket(x0, x0, lo, hi);
+        }
+        // Brent from each of the best local minima of the grid (the landing error has several
+        // basins), each in the bracket of its grid neighbours.
+        let mut grid = self.divert.misses.clone();
+        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut starts: Vec<(f64, f64)> = (0..grid.len())
+            .filter(|&i| {
+                let m = grid[i].1;
+                let left = if i > 0 { grid[i - 1].1 } else { f64::INFINITY };
+                let right = grid.get(i + 1).map_or(f64::INFINITY, |g| g.1);
+                m.is_finite() && m <= left && m <= right
+            })
+            .map(|i| grid[i])
+            .collect();
+        starts.sort_by(|a, b| a.1.total_cmp(&b.1));
         let tol = self.problem.config.divert.tf_tol_s;
-        self.brent(Objective::Miss, bracket, (x0, f0), tol);
-        self.divert.reachable_at.is_some()
+        for &(x0, f0) in starts.iter().take(MISS_STARTS) {
+            if self.stop == Some(SearchStop::Converged) {
+                self.stop = None;
+            }
+            if self.out_of_budget() {
+                break;
+            }
+            let bracket = self.miss_bracket(x0, x0, lo, hi);
+            self.brent(Objective::Miss, bracket, (x0, f0), tol);
+            if self.divert.reachable_at.is_some() {
+                return true;
+            }
+        }
+        false
     }
 
     /// The miss probes just outside [x0, x1] (the interval's ends when none): by continuity of
