@@ -347,7 +347,18 @@ fn cli_tpdg_mode_infeasible_is_exit_0() {
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["status"], "infeasible");
-    assert!(v["reason"].as_str().unwrap().contains("infeasible"));
+    // Falling at 130 m/s from 300 m: no safe landing anywhere, certified from the start.
+    let reason = v["reason"].as_str().unwrap();
+    assert!(reason.contains("no safe landing"), "{reason}");
+    assert!(v["divert"].is_null() && v.get("divert").is_some(), "{v}");
+    let (code, out, _) = tpdg(
+        &["solve", "--mode", "tpdg", "--on-infeasible", "report", "-"],
+        theta,
+    );
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(v["reason"].as_str().unwrap().contains("infeasible"), "{v}");
+    assert!(v.get("divert").is_none(), "{v}");
     let (code, _, err) = tpdg(&["solve", "--mode", "tpdg", "--tf", "40", "-"], theta);
     assert_eq!(code, 2);
     assert!(err.contains("--mode full"), "{err}");

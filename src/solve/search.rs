@@ -420,7 +420,9 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
     if let Some(why) = no_landing_certificate(problem).filter(|_| divert) {
         return SearchResult {
             outcome: SearchOutcome::Infeasible {
-                reason: format!("the target is unreachable; {why}"),
+                reason: format!(
+                    "no final time reaches the target (certified from the start); {why}"
+                ),
                 divert: Some(Err(why)),
             },
             solves: 0,
