@@ -5,7 +5,7 @@
 //! `divert` (the problems and the answer) does not depend on the search.
 
 use super::divert::{Divert, Landed, REACHED_M, solve_landing};
-use super::search::{Objective, SearchStop, Searcher};
+use super::search::{Objective, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
 /// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
@@ -113,10 +113,8 @@ impl Searcher<'_> {
         let w = hi - lo;
         let mut level = 1u32;
         'grid: while self.probes.len() < budget {
-            let parts = 1u64 << level;
-            let spacing = w / parts as f64;
-            for j in (1..parts).step_by(2) {
-                let tf = lo + w * j as f64 / parts as f64;
+            let (spacing, points) = dyadic_level(lo, w, level);
+            for tf in points {
                 if self.miss_probed_near(tf, 0.1 * spacing) {
                     continue;
                 }

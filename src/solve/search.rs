@@ -278,10 +278,8 @@ impl Searcher<'_> {
         }
         let mut level = 1u32;
         while self.probes.len() < budget {
-            let parts = 1u64 << level;
-            let spacing = w / parts as f64;
-            for j in (1..parts).step_by(2) {
-                let tf = lo + w * j as f64 / parts as f64;
+            let (spacing, points) = dyadic_level(lo, w, level);
+            for tf in points {
                 if self.probed_near(tf, 0.1 * spacing) {
                     continue;
                 }
@@ -384,6 +382,16 @@ impl Searcher<'_> {
             }
         }
     }
+}
+
+/// The new points of dyadic level `level` of [lo, lo + w] (the odd multiples of w / 2^level),
+/// with their spacing: the scans' grids, each level filling the gaps of the one before.
+pub(super) fn dyadic_level(lo: f64, w: f64, level: u32) -> (f64, impl Iterator<Item = f64>) {
+    let parts = 1u64 << level;
+    let points = (1..parts)
+        .step_by(2)
+        .map(move |j| lo + w * j as f64 / parts as f64);
+    (w / parts as f64, points)
 }
 
 /// Searches the fuel-optimal final time of `problem` over [tf_min, tf_max], stopping early
