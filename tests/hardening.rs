@@ -128,16 +128,19 @@ fn connections_beyond_the_limit_are_closed_at_once() {
     drop(held);
 }
 
-/// A full search that cannot finish before its deadline is refused at once (503 with
-/// Retry-After, counted by lane and reason) instead of being started, while T-PDG requests
-/// are admitted and answered.
+/// A full search that cannot finish before its deadline is refused instead of being started
+/// (503 with Retry-After, counted by lane and reason, answered after
+/// `server.full_refusal_delay_ms`, never sooner), while T-PDG requests are admitted and
+/// answered.
 #[test]
 fn admission_refuses_full_searches_that_cannot_meet_the_deadline() {
     let mut cfg = Config::default();
     // A full search takes ~100-300 ms; the admission prior says 0.3 s + 0.15 s.
     cfg.server.deadline_ms = 150;
+    cfg.server.full_refusal_delay_ms = 300;
     let s = TestServer::start(cfg);
     let body = json!({ "theta": Theta::nominal(), "mode": "full" });
+    let sent = Instant::now();
     let r = ureq::post(s.url("/solve"))
         .config()
         .http_status_as_error(false)
@@ -145,6 +148,12 @@ fn admission_refuses_full_searches_that_cannot_meet_the_deadline() {
         .send_json(&body)
         .unwrap();
     assert_eq!(r.status(), 503);
+    // A lower bound only: the delay is a sleep, so the answer is never earlier.
+    assert!(
+        sent.elapsed() >= Duration::from_millis(300),
+        "{:?}",
+        sent.elapsed()
+    );
     let retry = r.headers().get("retry-after").unwrap().to_str().unwrap();
     assert!(retry.parse::<u32>().unwrap() >= 1);
     let v: Value = r.into_body().read_json().unwrap();

@@ -22,6 +22,11 @@ pub struct ServerConfig {
     pub full_workers: usize,
     /// Requests each lane (fast, full) may hold waiting for a worker; beyond that, 503.
     pub queue: usize,
+    /// A refused full search (503) is answered this long after it arrived, ms (0: at once).
+    /// Clients that retry every 503 at once (a load tester's closed loop) otherwise turn a
+    /// flood into a storm of refusals whose handling takes the cores the T-PDG answers need;
+    /// the wait holds only the connection's task, no worker. T-PDG refusals are never delayed.
+    pub full_refusal_delay_ms: u64,
     /// Per-request deadline, ms.
     pub deadline_ms: u64,
     /// Guidance budget for the over-budget counter, ms.

@@ -39,7 +39,7 @@ pub async fn solve_one(
     // Refuse before building the problem (its discretisation is the costliest step of a
     // refusal): under a flood most requests end here.
     if let Err(r) = st.pool.admit(lane, deadline) {
-        return Err(refuse(st, lane, &r));
+        return Err(refuse(st, lane, &r).await);
     }
     let mut problem = match m0_kg {
         None => Problem::new(&st.config, &si),
@@ -69,7 +69,10 @@ pub async fn solve_one(
                 Some(deadline),
             ),
         });
-    let rx = submitted.map_err(|r| refuse(st, lane, &r))?;
+    let rx = match submitted {
+        Ok(rx) => rx,
+        Err(r) => return Err(refuse(st, lane, &r).await),
+    };
     let out = rx.await.map_err(|_| {
         ApiError::new(
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -92,12 +95,17 @@ pub async fn solve_one(
     Ok(resp)
 }
 
-/// Counts a refusal by lane and reason and makes its 503.
-fn refuse(st: &AppState, lane: Lane, r: &Refused) -> ApiError {
+/// Counts a refusal by lane and reason and makes its 503, after `server.full_refusal_delay_ms`
+/// for the full lane (pacing clients that retry at once; no worker waits).
+async fn refuse(st: &AppState, lane: Lane, r: &Refused) -> ApiError {
     st.metrics
         .refused
         .with_label_values(&[lane.as_str(), r.reason()])
         .inc();
+    let delay = st.config.server.full_refusal_delay_ms;
+    if lane == Lane::Full && delay > 0 {
+        tokio::time::sleep(Duration::from_millis(delay)).await;
+    }
     ApiError::overloaded(r)
 }
 
