@@ -32,7 +32,7 @@ fn main() {
         );
     }
     println!("solves {}", res.solves);
-    if let tpdg::solve::SearchOutcome::Infeasible { reason, divert } = &res.outcome {
+    if let tpdg::solve::SearchOutcome::Infeasible { reason, divert, .. } = &res.outcome {
         println!("{reason}");
         if let Some(Ok(d)) = divert {
             if let Some((tf, miss)) = tpdg::solve::reference_min_miss(&p, 0.5) {

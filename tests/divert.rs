@@ -10,7 +10,9 @@ use common::TestServer;
 use nalgebra::Vector3;
 use serde_json::{Value, json};
 use tpdg::problem::OnInfeasible;
-use tpdg::solve::{Divert, Path, SolveResponse, Status, check, reference_min_miss, solve_full};
+use tpdg::solve::{
+    Divert, Optimality, Path, SolveResponse, Status, check, reference_min_miss, solve_full,
+};
 use tpdg::{Config, Problem, Theta};
 
 /// Hovering 500 m up, 5 km to one side of the target: the glideslope pyramid of the target
@@ -76,6 +78,7 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
     let d = divert_of(&r);
     assert_verified_divert(&p, d);
     assert!(r.solution.is_none(), "no trajectory to the target itself");
+    assert_eq!(r.optimality, Some(Optimality::Converged), "{:?}", r.reason);
     // Between the start's ground point and the target: the pyramid's facets allow at most
     // 500 m x tan 80 deg = 2835.6 m from the start along x, so the nearest point is
     // (2164.4, 0, 0); the fuel minimisation may use the slack (5.66 m) on the disk about the
@@ -99,6 +102,41 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
         d.min_miss_m >= reference - 1.0,
         "no better than the grid's minimum by far"
     );
+}
+
+/// A search cut before its landing-error grid is complete has certified nothing: no verdict
+/// and no divert. Cut after it, the answer is the verdict with the closest landing found so
+/// far, marked as not known to be the closest.
+#[test]
+fn a_cut_divert_search_is_never_a_certified_minimum() {
+    // The start is outside the target's glideslope, so the search goes straight to the
+    // landing-error grid (15 probes).
+    let mut p = problem(&unreachable(), OnInfeasible::Divert);
+    p.config.search.max_solves = 8;
+    let r = solve_full(&p, None);
+    assert_eq!(r.status, Status::Failed, "{:?}", r.reason);
+    assert!(
+        r.reason.as_ref().unwrap().contains("not certified"),
+        "{:?}",
+        r.reason
+    );
+    assert!(r.divert.is_none() && r.solution.is_none());
+    // One solve short of the whole search (cut in the fuel minimisation, after the grid): the
+    // verdict stands, and the divert is the least-fuel verified landing found so far.
+    p.config.search.max_solves = Config::default().search.max_solves;
+    let whole = solve_full(&p, None).solves;
+    assert!(
+        whole > 17,
+        "grid, landing-error and fuel minimisation: {whole} solves"
+    );
+    p.config.search.max_solves = whole - 1;
+    let r = solve_full(&p, None);
+    let d = divert_of(&r);
+    assert_verified_divert(&p, d);
+    assert_eq!(r.optimality, Some(Optimality::MaxSolves));
+    assert_eq!(r.solves, whole - 1);
+    let reason = r.reason.as_ref().unwrap();
+    assert!(reason.contains("not known to be the closest"), "{reason}");
 }
 
 #[test]

@@ -101,15 +101,18 @@ pub(super) struct DivertState {
     /// Miss probes that found no safe landing, and that failed numerically.
     pub(super) no_landing: usize,
     pub(super) failed: usize,
+    /// The landing-error grid ran to its end (not cut by the deadline or `search.max_solves`):
+    /// only then does a positive landing error everywhere certify the target unreachable.
+    pub(super) grid_done: bool,
 }
 
 /// A landing point and the solution that lands there (checked with it as the target).
-pub(super) type LandingAt = (Vector3<f64>, Box<Solution>);
+pub type LandingAt = (Vector3<f64>, Box<Solution>);
 
 /// Solves `problem` at `tf` with a free landing point, and rebuilds the solution with that
 /// point as the target (so the checker judges it against it). None: no landing (certified),
-/// Err: the solver failed.
-pub(super) fn solve_landing(
+/// Err: the solver failed. Public for the examples that plot the landing error against tf.
+pub fn solve_landing(
     problem: &Problem,
     tf: f64,
     landing: Landing,

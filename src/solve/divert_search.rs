@@ -5,7 +5,7 @@
 //! `divert` (the problems and the answer) does not depend on the search.
 
 use super::divert::{Divert, Landed, REACHED_M, solve_landing};
-use super::search::{Objective, SearchStop, Searcher, dyadic_level};
+use super::search::{Objective, SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
 /// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
@@ -18,6 +18,10 @@ const MISS_GRID_LEVELS: u32 = 4;
 /// Local minima of that grid Brent starts from, best first: with one start 4 of 50 diverts
 /// landed 1.3 to 11 % further than the dense grid's minimum (a neighbouring basin).
 const MISS_STARTS: usize = 3;
+
+/// Landing areas (runs of probes within the divert's radius, see [`Searcher::divert_finish`])
+/// whose best probe gets a fuel solve before Brent refines the cheapest.
+const LANDING_RUNS: usize = 3;
 
 impl Searcher<'_> {
     /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
@@ -131,6 +135,7 @@ impl Searcher<'_> {
             }
             level += 1;
         }
+        self.divert.grid_done = self.stop.is_none();
         if self.divert.closest.is_none() {
             return false;
         }
@@ -176,13 +181,16 @@ impl Searcher<'_> {
     }
 
     /// After [`Self::divert_scan`] found the target unreachable: None when the scan could not
-    /// decide (a deadline or numerical failures before any landing was found); else the divert,
-    /// or why there is no safe landing.
+    /// decide (the deadline or `search.max_solves` cut its grid, or numerical failures before
+    /// any landing was found); else the divert, or why there is no safe landing.
     pub(super) fn divert_finish(
         &mut self,
         lo: f64,
         hi: f64,
     ) -> Option<Result<Box<Divert>, String>> {
+        if !self.divert.grid_done {
+            return None;
+        }
         let target = self.problem.target;
         let Some(closest) = self.divert.closest.clone() else {
             if self.divert.failed > 0 || self.stop.is_some() {
@@ -201,30 +209,57 @@ impl Searcher<'_> {
         if self.stop == Some(SearchStop::Converged) {
             self.stop = None;
         }
-        // The window: every probed tf whose landing error is within the radius (the error is
-        // often flat over a wide range), bounded by the probes outside it. Brent starts from
-        // the closest landing's tf, or (its trajectory not verified) the next ones inside.
-        let mut inside: Vec<(f64, f64)> = self
-            .divert
-            .misses
-            .iter()
-            .copied()
-            .filter(|&(_, m)| m <= radius)
-            .collect();
-        inside.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let x0 = inside.iter().map(|&(t, _)| t).fold(closest.tf, f64::min);
-        let x1 = inside.iter().map(|&(t, _)| t).fold(closest.tf, f64::max);
-        let bracket = self.miss_bracket(x0, x1, lo, hi);
-        for &(start, _) in inside.iter().take(3) {
-            if self.out_of_budget() {
-                break;
+        // The landing areas: runs of miss probes (in tf order) within the radius with no probe
+        // outside it between them. The landing error has separate basins (a window spanning two
+        // of them is mostly tf with no landing that close), so each run is its own window: its
+        // best probe gets one fuel solve, and Brent minimises fuel in the bracket of the
+        // cheapest run (the probes just outside it).
+        let mut grid = self.divert.misses.clone();
+        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
+        let mut run = Vec::new();
+        for &(t, m) in &grid {
+            if m <= radius {
+                run.push((t, m));
+            } else if !run.is_empty() {
+                runs.push(std::mem::take(&mut run));
             }
-            let f0 = self.eval_within(start, radius);
-            if f0.is_finite() {
-                let tol = q.tf_tol_s;
-                self.brent(Objective::FuelWithin(radius), bracket, (start, f0), tol);
-                break;
+        }
+        if !run.is_empty() {
+            runs.push(run);
+        }
+        for r in &mut runs {
+            r.sort_by(|a, b| a.1.total_cmp(&b.1));
+        }
+        runs.sort_by(|a, b| a[0].1.total_cmp(&b[0].1));
+        let mut cheapest: Option<(f64, f64, (f64, f64))> = None;
+        for r in runs.iter().take(LANDING_RUNS) {
+            let x0 = r.iter().map(|&(t, _)| t).fold(f64::INFINITY, f64::min);
+            let x1 = r.iter().map(|&(t, _)| t).fold(f64::NEG_INFINITY, f64::max);
+            let bracket = self.miss_bracket(x0, x1, lo, hi);
+            // Its best probe, or (that trajectory not verified) the next one.
+            for &(start, _) in r.iter().take(2) {
+                if self.out_of_budget() {
+                    break;
+                }
+                let f0 = self.eval_within(start, radius);
+                if f0.is_finite() {
+                    if cheapest.is_none_or(|c| f0 < c.0) {
+                        cheapest = Some((f0, start, bracket));
+                    }
+                    break;
+                }
             }
+        }
+        if let Some((f0, start, bracket)) = cheapest
+            && !self.out_of_budget()
+        {
+            self.brent(
+                Objective::FuelWithin(radius),
+                bracket,
+                (start, f0),
+                q.tf_tol_s,
+            );
         }
         // The least-fuel verified trajectory, else the closest landing's own trajectory.
         let pick = self
@@ -247,5 +282,40 @@ impl Searcher<'_> {
                 closest.solution.guard.failed.join(", ")
             )),
         })
+    }
+
+    /// The answer of a finished divert search: the verdict with the divert (or why there is no
+    /// safe landing), saying whether the deadline or `search.max_solves` cut it after the grid.
+    pub(super) fn divert_outcome(
+        &self,
+        divert: Result<Box<Divert>, String>,
+        lo: f64,
+        hi: f64,
+    ) -> SearchOutcome {
+        let n = self.probes.len() + self.extra_solves;
+        let stop = self.stop.unwrap_or(SearchStop::Converged);
+        let reason = match &divert {
+            Ok(d) if stop == SearchStop::Converged => format!(
+                "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest safe landing \
+                 is {:.2} m away (minimum landing error over {n} solves); divert attached",
+                d.min_miss_m
+            ),
+            Ok(d) => format!(
+                "no final time in [{lo:.3}, {hi:.3}] s reaches the target; the {} cut the divert \
+                 search after {n} solves: the closest safe landing found is {:.2} m away, not \
+                 known to be the closest; divert attached",
+                match stop {
+                    SearchStop::Deadline => "deadline",
+                    _ => "solve limit (search.max_solves)",
+                },
+                d.min_miss_m
+            ),
+            Err(why) => format!("no final time in [{lo:.3}, {hi:.3}] s reaches the target; {why}"),
+        };
+        SearchOutcome::Infeasible {
+            reason,
+            stop: divert.is_ok().then_some(stop),
+            divert: Some(divert),
+        }
     }
 }

@@ -161,9 +161,10 @@ pub struct SolveResponse {
     pub status: Status,
     /// Which algorithm produced it.
     pub path: Path,
-    /// How far the trajectory is known to be optimal (only when `status` is `optimal`):
+    /// How far the trajectory is known to be optimal (when `status` is `optimal`):
     /// `converged`, `deadline` or `max_solves` (a truncated search), `predicted_tf` (fast
-    /// path), `fixed_tf`.
+    /// path), `fixed_tf`. With a divert: `converged`, or `deadline` / `max_solves` when the
+    /// divert search was cut after the verdict (the closest landing found so far).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub optimality: Option<Optimality>,
     /// Why the problem is infeasible or the solve failed, or a note on the path taken.
@@ -254,7 +255,11 @@ impl SolveResponse {
                 }
                 r
             }
-            SearchOutcome::Infeasible { reason, divert } => {
+            SearchOutcome::Infeasible {
+                reason,
+                divert,
+                stop,
+            } => {
                 let mut r = Self::without_solution(Status::Infeasible, path, reason, res.solves);
                 if let Some(d) = divert {
                     // Every divert trajectory passed the checker with its landing point as the
@@ -262,6 +267,7 @@ impl SolveResponse {
                     let d = d.ok().filter(|d| d.guard.passed);
                     if d.is_some() {
                         r.path = Path::Divert;
+                        r.optimality = stop.map(Optimality::from);
                     }
                     r.divert = Some(d);
                 }

@@ -53,6 +53,15 @@ use crate::problem::{OnInfeasible, Problem};
 /// the optimum itself cannot be made lossless.
 const LOSSLESS_BRACKET_REL: f64 = 0.05;
 
+/// Brent on the landing error stops once its three best points agree within this fraction:
+/// the divert's own slack is 0.25 %, and across the paper's sampler the landing error of a
+/// basin often varies by well under 1 % over tens of seconds of tf (draw 13 of seed 20261216:
+/// 768.9 to 775.7 m), where a tighter criterion spent 8 solves per basin on centimetres.
+const MISS_FLAT_REL: f64 = 1e-3;
+
+/// The same for the fuel minimisation to the divert's landing area: 0.05 % of fuel.
+const FUEL_FLAT_REL: f64 = 5e-4;
+
 /// One probed final time.
 #[derive(Debug, Clone, Serialize)]
 pub struct Probe {
@@ -101,6 +110,10 @@ pub enum SearchOutcome {
         reason: String,
         /// With `on_infeasible = divert`: the closest safe landing, or why there is none.
         divert: Option<Result<Box<Divert>, String>>,
+        /// With a divert: why its search ended. `Converged`, or cut by the deadline or
+        /// `search.max_solves` after the verdict (its grid was complete): then the divert is the
+        /// closest landing found so far, not the minimum. None without a divert search.
+        stop: Option<SearchStop>,
     },
     /// The search could not decide (solver failures).
     Failed {
@@ -313,12 +326,15 @@ impl Searcher<'_> {
             let xm = 0.5 * (a + b);
             let tol2 = 2.0 * tol1;
             // The landing error is often flat over a range of tf (the glideslope or the
-            // propellant binds the landing point, not the time): three points within a
-            // hundredth of the divert's slack end that search; three within 0.01 % of fuel end
-            // the divert's fuel minimisation (the ordinary fuel search keeps its tolerance).
+            // propellant binds the landing point, not the time): three points within
+            // MISS_FLAT_REL of the landing error (at least a hundredth of the divert's slack)
+            // end that search; three within FUEL_FLAT_REL of fuel end the divert's fuel
+            // minimisation (the ordinary fuel search keeps its tolerance).
             let ftol = match objective {
-                Objective::Miss => 0.01 * self.problem.config.divert.miss_tol_m,
-                Objective::FuelWithin(_) => 1e-4 * fx,
+                Objective::Miss => {
+                    (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
+                }
+                Objective::FuelWithin(_) => FUEL_FLAT_REL * fx,
                 Objective::Fuel => -1.0,
             };
             let flat = (fx - fw).abs() <= ftol && (fx - fv).abs() <= ftol && x != w && w != v;
@@ -420,6 +436,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
             outcome: SearchOutcome::Infeasible {
                 divert: divert.then(|| Err(format!("no safe landing: {reason}"))),
                 reason,
+                stop: None,
             },
             solves: 0,
             probes: Vec::new(),
@@ -432,6 +449,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                     "no final time reaches the target (certified from the start); {why}"
                 ),
                 divert: Some(Err(why)),
+                stop: None,
             },
             solves: 0,
             probes: Vec::new(),
@@ -444,21 +462,9 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
         None
     };
     if let Some(divert) = verdict {
-        let n = s.probes.len() + s.extra_solves;
-        let reason = match &divert {
-            Ok(d) => format!(
-                "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest safe landing \
-                 is {:.2} m away (minimum landing error over {n} solves); divert attached",
-                d.min_miss_m
-            ),
-            Err(why) => format!("no final time in [{lo:.3}, {hi:.3}] s reaches the target; {why}"),
-        };
         return SearchResult {
-            outcome: SearchOutcome::Infeasible {
-                reason,
-                divert: Some(divert),
-            },
-            solves: n,
+            outcome: s.divert_outcome(divert, lo, hi),
+            solves: s.probes.len() + s.extra_solves,
             probes: s.probes,
         };
     }
@@ -474,6 +480,13 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                     "no feasible tf among {n} probes of [{lo:.3}, {hi:.3}] s, but {} probes failed \
                      numerically, so infeasibility is not certified",
                     s.failures
+                ),
+            }
+        } else if divert && !s.divert.grid_done {
+            SearchOutcome::Failed {
+                reason: format!(
+                    "no feasible tf among {n} probes of [{lo:.3}, {hi:.3}] s, but search.max_solves \
+                     cut the landing-error grid, so infeasibility is not certified"
                 ),
             }
         } else {
@@ -492,6 +505,7 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
                      infeasible (largest unprobed gap {gap:.2} s)"
                 ),
                 divert: None,
+                stop: None,
             }
         };
         return SearchResult {

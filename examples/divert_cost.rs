@@ -1,0 +1,61 @@
+//! Where an unreachable answer's time goes, draw by draw: `cargo run --release --example
+//! divert_cost -- SEED COUNT`. For every unreachable draw among the first COUNT of the paper's
+//! sampler (SEED): how it ended (`divert`, `null` after solves, `cert`: ruled out from the start
+//! without a solve), the full search's solves and time with the divert, the T-PDG pipeline's
+//! path, solves and reduced-solve time (its attempts before the fallback), and the search's
+//! probes by outcome. Wall times on one core, one draw at a time.
+
+use std::time::Instant;
+
+use tpdg::predict::OnnxPredictor;
+use tpdg::problem::OnInfeasible;
+use tpdg::solve::{SearchOutcome, solve_free_tf, solve_tpdg};
+use tpdg::{Config, Problem};
+
+fn main() {
+    let a: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("usage: divert_cost SEED COUNT"))
+        .collect();
+    let [seed, count] = a[..] else {
+        panic!("usage: divert_cost SEED COUNT")
+    };
+    let cfg = Config::default();
+    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    let predictor = OnnxPredictor::embedded(&cfg).expect("the embedded models");
+    println!(
+        "draw   end    | full: solves ms | T-PDG: path solves ms reduced_ms | probes: infeasible landing no_landing divert"
+    );
+    for i in 0..count {
+        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
+        let mut p = Problem::new(&cfg, &theta);
+        p.on_infeasible = OnInfeasible::Divert;
+        let t = Instant::now();
+        let r = solve_free_tf(&p, None);
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let SearchOutcome::Infeasible { divert, .. } = &r.outcome else {
+            continue;
+        };
+        let t = Instant::now();
+        let tr = solve_tpdg(&p, &predictor, None);
+        let tms = t.elapsed().as_secs_f64() * 1e3;
+        let n = |o: &str| r.probes.iter().filter(|p| p.outcome == o).count();
+        let end = match divert {
+            Some(Ok(_)) => "divert",
+            Some(Err(_)) if r.solves == 0 => "cert",
+            Some(Err(_)) => "null",
+            None => "undecided",
+        };
+        println!(
+            "{i:5} {end:9} | {:3} {ms:8.1} | {:8} {:3} {tms:8.1} {:7.1} | {:2} {:2} {:2} {:2}",
+            r.solves,
+            tr.path.as_str(),
+            tr.solves,
+            tr.timings_ms.reduced_solve,
+            n("infeasible"),
+            n("landing"),
+            n("no_landing"),
+            n("divert")
+        );
+    }
+}

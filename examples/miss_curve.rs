@@ -1,0 +1,48 @@
+//! The landing error of one draw on a grid of final times: `cargo run --release --example
+//! miss_curve -- SEED INDEX TF_FROM TF_TO STEP`. Shows the shape the divert search minimises
+//! (and which constraints bind along it): glideslope nodes, thrust at its upper / lower bound.
+
+use tpdg::problem::assemble::Landing;
+use tpdg::solve::divert::solve_landing;
+use tpdg::{Config, Problem};
+
+fn main() {
+    let a: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("number"))
+        .collect();
+    let [seed, index, from, to, step] = a[..] else {
+        panic!("usage: miss_curve SEED INDEX TF_FROM TF_TO STEP")
+    };
+    let cfg = Config::default();
+    let theta = tpdg::dataset::ThetaSampler::paper(seed as u64).draw(index as u64);
+    let theta = theta.validate(&cfg.limits).expect("valid theta");
+    let p = Problem::new(&cfg, &theta);
+    let mut tf = from;
+    while tf <= to + 1e-9 {
+        match solve_landing(&p, tf, Landing::Nearest, 10.0) {
+            Ok(Some((l, sol))) => {
+                let t = &sol.strategy.tight;
+                let fam = |a: usize, b: usize| t.iter().filter(|&&i| i >= a && i < b).count();
+                let gs: Vec<usize> = t
+                    .iter()
+                    .filter(|&&i| (50..100).contains(&i))
+                    .map(|i| i - 50)
+                    .collect();
+                println!(
+                    "{tf:8.3} miss {:9.3} fuel {:8.2} it {:2} upper {:2} lower {:2} point {:2} gs {:?}",
+                    (l - p.target).norm(),
+                    sol.fuel_kg,
+                    sol.iterations,
+                    fam(149, 198),
+                    fam(100, 149),
+                    fam(347, 396),
+                    gs
+                );
+            }
+            Ok(None) => println!("{tf:8.3} no landing"),
+            Err(e) => println!("{tf:8.3} failed {e}"),
+        }
+        tf += step;
+    }
+}
