@@ -2,7 +2,9 @@
 //! miss_curve -- SEED INDEX TF_FROM TF_TO STEP`. Shows the shape the divert search minimises
 //! (and which constraints bind along it): glideslope nodes, thrust at its upper / lower bound.
 
+use tpdg::problem::Family;
 use tpdg::problem::assemble::Landing;
+use tpdg::problem::catalogue::Entry;
 use tpdg::solve::divert::solve_landing;
 use tpdg::{Config, Problem};
 
@@ -18,25 +20,31 @@ fn main() {
     let theta = tpdg::dataset::ThetaSampler::paper(seed as u64).draw(index as u64);
     let theta = theta.validate(&cfg.limits).expect("valid theta");
     let p = Problem::new(&cfg, &theta);
+    let cat = p.catalogue();
     let mut tf = from;
     while tf <= to + 1e-9 {
         match solve_landing(&p, tf, Landing::Nearest, 10.0) {
             Ok(Some((l, sol))) => {
-                let t = &sol.strategy.tight;
-                let fam = |a: usize, b: usize| t.iter().filter(|&&i| i >= a && i < b).count();
-                let gs: Vec<usize> = t
+                let entries: Vec<Entry> = sol
+                    .strategy
+                    .tight
                     .iter()
-                    .filter(|&&i| (50..100).contains(&i))
-                    .map(|i| i - 50)
+                    .filter_map(|&i| cat.entry(i))
+                    .collect();
+                let count = |f: Family| entries.iter().filter(|e| e.family == f).count();
+                let gs: Vec<usize> = entries
+                    .iter()
+                    .filter(|e| e.family == Family::Glideslope)
+                    .map(|e| e.node)
                     .collect();
                 println!(
                     "{tf:8.3} miss {:9.3} fuel {:8.2} it {:2} upper {:2} lower {:2} point {:2} gs {:?}",
                     (l - p.target).norm(),
                     sol.fuel_kg,
                     sol.iterations,
-                    fam(149, 198),
-                    fam(100, 149),
-                    fam(347, 396),
+                    count(Family::ThrustUpper),
+                    count(Family::ThrustLower),
+                    count(Family::Pointing),
                     gs
                 );
             }

@@ -104,6 +104,13 @@ impl Searcher<'_> {
         self.record(tf, fuel, outcome)
     }
 
+    /// Every miss probe as (tf, landing error, +infinity without a landing), in tf order.
+    fn misses_by_tf(&self) -> Vec<(f64, f64)> {
+        let mut grid = self.divert.misses.clone();
+        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        grid
+    }
+
     fn miss_probed_near(&self, tf: f64, eps: f64) -> bool {
         self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
     }
@@ -141,8 +148,7 @@ impl Searcher<'_> {
         }
         // Brent from each of the best local minima of the grid (the landing error has several
         // basins), each in the bracket of its grid neighbours.
-        let mut grid = self.divert.misses.clone();
-        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let grid = self.misses_by_tf();
         let mut starts: Vec<(f64, f64)> = (0..grid.len())
             .filter(|&i| {
                 let m = grid[i].1;
@@ -213,30 +219,22 @@ impl Searcher<'_> {
         // outside it between them. The landing error has separate basins (a window spanning two
         // of them is mostly tf with no landing that close), so each run is its own window: its
         // best probe gets one fuel solve, and Brent minimises fuel in the bracket of the
-        // cheapest run (the probes just outside it).
-        let mut grid = self.divert.misses.clone();
-        grid.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut runs: Vec<Vec<(f64, f64)>> = Vec::new();
-        let mut run = Vec::new();
-        for &(t, m) in &grid {
-            if m <= radius {
-                run.push((t, m));
-            } else if !run.is_empty() {
-                runs.push(std::mem::take(&mut run));
-            }
-        }
-        if !run.is_empty() {
-            runs.push(run);
-        }
-        for r in &mut runs {
-            r.sort_by(|a, b| a.1.total_cmp(&b.1));
-        }
-        runs.sort_by(|a, b| a[0].1.total_cmp(&b[0].1));
+        // cheapest run (the probes just outside it). Each run: that bracket (taken while the
+        // run is in tf order) and its probes, best first.
+        let grid = self.misses_by_tf();
+        let mut runs: Vec<_> = grid
+            .split(|&(_, m)| m > radius)
+            .filter(|inside| !inside.is_empty())
+            .map(|inside| {
+                let bracket = self.miss_bracket(inside[0].0, inside[inside.len() - 1].0, lo, hi);
+                let mut probes = inside.to_vec();
+                probes.sort_by(|a, b| a.1.total_cmp(&b.1));
+                (bracket, probes)
+            })
+            .collect();
+        runs.sort_by(|a, b| a.1[0].1.total_cmp(&b.1[0].1));
         let mut cheapest: Option<(f64, f64, (f64, f64))> = None;
-        for r in runs.iter().take(LANDING_RUNS) {
-            let x0 = r.iter().map(|&(t, _)| t).fold(f64::INFINITY, f64::min);
-            let x1 = r.iter().map(|&(t, _)| t).fold(f64::NEG_INFINITY, f64::max);
-            let bracket = self.miss_bracket(x0, x1, lo, hi);
+        for &(bracket, ref r) in runs.iter().take(LANDING_RUNS) {
             // Its best probe, or (that trajectory not verified) the next one.
             for &(start, _) in r.iter().take(2) {
                 if self.out_of_budget() {
