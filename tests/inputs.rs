@@ -192,6 +192,15 @@ fn bad_config_names_the_key() {
     assert!(e.contains("unknown field `nodez`"), "{e}");
     let e = config_err(|s| s.replace("[limits]", "[limits]\nextra = 1")).to_string();
     assert!(e.contains("unknown field `extra`"), "{e}");
+    // A misspelt family in a keep set is refused, not silently kept nowhere.
+    let e = config_err(|s| {
+        s.replace(
+            "[tpdg.replan_keep]",
+            "[tpdg.replan_keep]\nthrust_low = true",
+        )
+    })
+    .to_string();
+    assert!(e.contains("unknown field `thrust_low`"), "{e}");
     let e = config_err(|s| s.replace("throttle_min = 0.3", "throttle_min = nan")).to_string();
     assert!(e.contains("vehicle.throttle_min"), "{e}");
     let e = config_err(|s| s.replace("throttle_max = 0.8", "throttle_max = 0.2")).to_string();

@@ -173,6 +173,30 @@ pub struct ModelsConfig {
     pub dir: std::path::PathBuf,
 }
 
+/// A set of inequality-constraint families, by the names of the strategy layout (the
+/// thrust-norm cones are not here: every reduced problem keeps them). A table of flags rather
+/// than a list of names so that a misspelt family is refused when the configuration loads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FamilySet {
+    /// Speed bound, every node.
+    pub velocity: bool,
+    /// Glideslope facets, every node.
+    pub glideslope: bool,
+    /// Thrust lower bound, every interval.
+    pub thrust_lower: bool,
+    /// Thrust upper bound, every interval.
+    pub thrust_upper: bool,
+    /// Log-mass lower bound, every node.
+    pub mass_lower: bool,
+    /// Log-mass upper bound, every node.
+    pub mass_upper: bool,
+    /// Thrust pointing limit, every interval.
+    pub pointing: bool,
+    /// Dry-mass bound at touchdown.
+    pub dry_mass: bool,
+}
+
 /// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -185,6 +209,12 @@ pub struct TpdgConfig {
     pub guard_slack_tol: f64,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
     pub tf_schedule_rel: Vec<f64>,
+    /// Constraint families kept whole in every reduced problem, whatever the strategy says.
+    pub keep: FamilySet,
+    /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose
+    /// predicted tf is off by more and whose strategy at that tf is less certain
+    /// (`examples/first_try.rs`).
+    pub replan_keep: FamilySet,
     /// Move tf toward the fuel optimum when the accepted answer's fuel slope says it pays
     /// (see `config/default.toml`).
     pub tf_correction: bool,

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::config::Config;
+use crate::config::{Config, FamilySet};
 
 /// A family of inequality constraints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -38,6 +38,22 @@ pub enum Family {
 }
 
 impl Family {
+    /// Whether the configured set names this family (the thrust-norm cones are never in one:
+    /// every reduced problem keeps them).
+    pub fn in_set(self, set: &FamilySet) -> bool {
+        match self {
+            Family::Velocity => set.velocity,
+            Family::Glideslope => set.glideslope,
+            Family::ThrustLower => set.thrust_lower,
+            Family::ThrustUpper => set.thrust_upper,
+            Family::ThrustNorm => false,
+            Family::MassLower => set.mass_lower,
+            Family::MassUpper => set.mass_upper,
+            Family::Pointing => set.pointing,
+            Family::DryMass => set.dry_mass,
+        }
+    }
+
     /// All families in strategy order.
     pub const ORDER: [Family; 9] = [
         Family::Velocity,

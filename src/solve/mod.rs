@@ -22,7 +22,7 @@ pub use fixed::{
     FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
     solve_fixed_tf_reduced,
 };
-pub use pipeline::{keep_mask, solve_tpdg};
+pub use pipeline::{keep_configured_families, keep_mask, solve_tpdg};
 pub use response::{Optimality, Path, PipelineReport, SolveResponse, Status, Timings, solve_full};
 pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
 pub use solution::{Solution, SolverStatus, StrategyReport};

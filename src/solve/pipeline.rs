@@ -78,6 +78,21 @@ pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<boo
     keep
 }
 
+/// Marks kept every entry of the families the configuration keeps whole for `problem`:
+/// `tpdg.keep` always, `tpdg.replan_keep` too for an in-flight re-plan (initial mass below the
+/// vehicle's wet mass).
+pub fn keep_configured_families(problem: &Problem, cat: &Catalogue, keep: &mut [bool]) {
+    let cfg = &problem.config.tpdg;
+    let replan = problem.m_wet < problem.config.vehicle.wet_mass_kg;
+    for family in Family::ORDER {
+        if family.in_set(&cfg.keep) || (replan && family.in_set(&cfg.replan_keep)) {
+            for (i, _) in cat.family_entries(family) {
+                keep[i] = true;
+            }
+        }
+    }
+}
+
 /// Checks a reduced solution: the dropped entries it violates, and whether the full-problem
 /// checker passed.
 fn guard(sol: &Solution, keep: &[bool], tol: f64) -> (Vec<usize>, bool) {
@@ -362,6 +377,7 @@ pub fn solve_tpdg(
     let cfg = &problem.config.tpdg;
     let (lo, hi) = problem.tf_bounds();
     let mut keep = keep_mask(&cat, &strategy, cfg.dilate_nodes);
+    keep_configured_families(problem, &cat, &mut keep);
     let mut candidates: Vec<f64> = Vec::with_capacity(1 + cfg.tf_schedule_rel.len());
     for rel in std::iter::once(0.0).chain(cfg.tf_schedule_rel.iter().copied()) {
         let tf = (strategy.tf_s * (1.0 + rel)).clamp(lo, hi);
@@ -499,5 +515,40 @@ mod tests {
         assert!((0..49).all(|k| kept(Family::ThrustNorm, k)));
         let n_kept = keep.iter().filter(|&&b| b).count();
         assert_eq!(n_kept, 3 + 2 + 49);
+    }
+
+    /// `tpdg.replan_keep` applies to re-plans only (initial mass below the wet mass),
+    /// `tpdg.keep` to every request, each family whole.
+    #[test]
+    fn configured_families_are_kept_whole_for_the_requests_they_name() {
+        let mut cfg = crate::Config::default();
+        cfg.tpdg.keep = Default::default();
+        cfg.tpdg.replan_keep = crate::config::FamilySet {
+            thrust_lower: true,
+            ..Default::default()
+        };
+        let theta = crate::Theta::nominal().validate(&cfg.limits).unwrap();
+        let first = Problem::new(&cfg, &theta);
+        let replan = Problem::with_initial_mass(&cfg, &theta, 1800.0).unwrap();
+        let cat = first.catalogue();
+        let count = |p: &Problem| {
+            let mut keep = vec![false; cat.len()];
+            keep_configured_families(p, &cat, &mut keep);
+            keep
+        };
+        assert!(count(&first).iter().all(|&b| !b));
+        let k = count(&replan);
+        let lower: Vec<usize> = cat
+            .family_entries(Family::ThrustLower)
+            .map(|(i, _)| i)
+            .collect();
+        assert_eq!(lower.len(), 49);
+        assert!(lower.iter().all(|&i| k[i]));
+        assert_eq!(k.iter().filter(|&&b| b).count(), lower.len());
+        cfg.tpdg.keep.pointing = true;
+        let first = Problem::new(&cfg, &theta);
+        let k = count(&first);
+        assert!(cat.family_entries(Family::Pointing).all(|(i, _)| k[i]));
+        assert_eq!(k.iter().filter(|&&b| b).count(), 49);
     }
 }
