@@ -266,6 +266,7 @@ fn the_service_diverts_over_http_and_grpc_and_labels_the_path() {
             mode: proto::Mode::Full as i32,
             include_trajectory: Some(true),
             m0_kg: None,
+            previous_plan: None,
             on_infeasible: on_infeasible as i32,
         };
         let a = c.solve(req(proto::OnInfeasible::Unspecified)).await;

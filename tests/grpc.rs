@@ -44,6 +44,7 @@ fn solve_req(t: &Theta, mode: proto::Mode) -> proto::SolveRequest {
         mode: mode as i32,
         include_trajectory: Some(true),
         m0_kg: None,
+        previous_plan: None,
         on_infeasible: 0,
     }
 }
@@ -131,6 +132,31 @@ fn invalid_theta_is_invalid_argument_naming_the_field() {
         .unwrap_err();
     assert_eq!(err.code(), Code::InvalidArgument);
     assert_eq!(err.metadata().get("tpdg-field").unwrap(), "m0_kg");
+
+    // A previous plan that has already ended, then one that has not: accepted and answered.
+    let mut req = solve_req(&Theta::nominal(), proto::Mode::Tpdg);
+    req.m0_kg = Some(1850.0);
+    req.previous_plan = Some(proto::PreviousPlan {
+        tf_s: 40.0,
+        elapsed_s: 41.0,
+    });
+    let err = rt
+        .block_on(async { client(&s).await.solve(req.clone()).await })
+        .unwrap_err();
+    assert_eq!(err.code(), Code::InvalidArgument);
+    assert_eq!(
+        err.metadata().get("tpdg-field").unwrap(),
+        "previous_plan.elapsed_s"
+    );
+    req.previous_plan = Some(proto::PreviousPlan {
+        tf_s: 48.0,
+        elapsed_s: 2.0,
+    });
+    let ok = rt
+        .block_on(async { client(&s).await.solve(req).await })
+        .unwrap()
+        .into_inner();
+    assert_eq!(ok.status, proto::Status::Optimal as i32);
 }
 
 #[test]

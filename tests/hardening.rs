@@ -246,6 +246,7 @@ fn bearer_tokens_guard_http_and_grpc() {
                     mode: tpdg::api::Mode::Tpdg,
                     include_trajectory: false,
                     m0_kg: None,
+                    previous_plan: None,
                     on_infeasible: tpdg::api::OnInfeasible::Divert,
                 })
                 .await

@@ -408,6 +408,69 @@ fn current_mass_is_validated_and_used() {
     }
 }
 
+/// A re-plan that reports the plan it was flying has that plan's time to go tried first: at
+/// tf* itself (from a full search) the first reduced solve is the full problem's optimum there;
+/// a time to go no final time can meet is certified infeasible and the model's tf answers
+/// next; a plan that has ended, or a non-positive tf, is a 422 naming the field.
+#[test]
+fn previous_plan_time_to_go_is_tried_first_and_validated() {
+    let s = TestServer::start(Config::default());
+    let solve = |extra: Value| {
+        let mut body = json!({ "theta": nominal_json(), "m0_kg": 1850.0 });
+        for (k, v) in extra.as_object().unwrap() {
+            body[k] = v.clone();
+        }
+        post_json(&s.url("/solve"), &body)
+    };
+    let (code, full) = solve(json!({ "mode": "full" }));
+    assert_eq!(code, 200, "{full}");
+    let tf_star = full["tf_s"].as_f64().unwrap();
+    let fuel_star = full["fuel_kg"].as_f64().unwrap();
+
+    let (code, v) =
+        solve(json!({ "previous_plan": { "tf_s": tf_star + 10.0, "elapsed_s": 10.0 } }));
+    assert_eq!(code, 200, "{v}");
+    assert_eq!(v["status"], "optimal", "{v}");
+    assert_eq!(v["pipeline"]["tf_attempts"], 1, "{v}");
+    // The full search finds tf* to 1e-3 s; the fuel is flat there (quadratic in the tf
+    // error), so the answer at tf* matches its fuel to far better than 1e-4.
+    let fuel = v["fuel_kg"].as_f64().unwrap();
+    assert!(
+        (fuel - fuel_star).abs() <= 1e-4 * fuel_star,
+        "{fuel} vs {fuel_star}"
+    );
+
+    // One second to go: below the shortest feasible tf, certified infeasible; the model's tf
+    // is the second attempt and its answer is verified like any other.
+    let (code, v) = solve(json!({ "previous_plan": { "tf_s": 11.0, "elapsed_s": 10.0 } }));
+    assert_eq!(code, 200, "{v}");
+    assert_eq!(v["status"], "optimal", "{v}");
+    assert!(v["pipeline"]["tf_attempts"].as_u64().unwrap() >= 2, "{v}");
+    assert!(
+        matches!(v["path"].as_str(), Some("repaired" | "fallback")),
+        "{v}"
+    );
+
+    for (bad, field) in [
+        (
+            json!({ "tf_s": 30.0, "elapsed_s": 30.0 }),
+            "previous_plan.elapsed_s",
+        ),
+        (
+            json!({ "tf_s": 30.0, "elapsed_s": -1.0 }),
+            "previous_plan.elapsed_s",
+        ),
+        (
+            json!({ "tf_s": 0.0, "elapsed_s": 0.0 }),
+            "previous_plan.tf_s",
+        ),
+    ] {
+        let (code, v) = solve(json!({ "previous_plan": bad }));
+        assert_eq!(code, 422, "{v}");
+        assert_eq!(v["error"]["field"], field, "{v}");
+    }
+}
+
 /// `/v1/model` says which models answer: the ones compiled into the binary by default, a
 /// configured directory when one is set (the same files here, so the same manifest).
 #[test]

@@ -106,6 +106,7 @@ fn the_service_marks_and_counts_truncated_answers() {
             mode: tpdg::api::Mode::Full,
             include_trajectory: false,
             m0_kg: None,
+            previous_plan: None,
             on_infeasible: tpdg::api::OnInfeasible::Divert,
         })
         .await

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::config::VehicleConfig;
-pub use crate::problem::{OnInfeasible, Theta};
+pub use crate::problem::{OnInfeasible, PreviousPlan, Theta};
 pub use crate::solve::{SolveResponse, Status};
 
 /// Which algorithm a request asks for.
@@ -55,6 +55,12 @@ pub struct SolveRequest {
     /// re-plans in flight sends its current mass. Must lie in (dry mass, wet mass].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub m0_kg: Option<f64>,
+    /// The plan this vehicle was flying when it re-plans: that plan's final time `tf_s` and the
+    /// time `elapsed_s` flown on it. The T-PDG pipeline tries its time to go
+    /// (`tf_s - elapsed_s`) as the first final time, before the model's (`tpdg.use_previous_plan`);
+    /// the service keeps no state between requests. `elapsed_s` must lie in [0, tf_s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub previous_plan: Option<PreviousPlan>,
     /// When no final time reaches the target: `divert` (default) attaches the closest safe
     /// landing (`divert` in the answer), `report` gives the verdict alone.
     #[serde(default = "divert")]

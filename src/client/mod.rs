@@ -181,6 +181,10 @@ impl GrpcClient {
             mode: mode_to_proto(body.mode) as i32,
             include_trajectory: Some(body.include_trajectory),
             m0_kg: body.m0_kg,
+            previous_plan: body.previous_plan.map(|p| proto::PreviousPlan {
+                tf_s: p.tf_s,
+                elapsed_s: p.elapsed_s,
+            }),
             on_infeasible: on_infeasible_to_proto(body.on_infeasible) as i32,
         });
         req.set_timeout(self.timeout);

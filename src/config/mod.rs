@@ -209,6 +209,8 @@ pub struct TpdgConfig {
     pub guard_slack_tol: f64,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
     pub tf_schedule_rel: Vec<f64>,
+    /// Try the previous plan's time to go (a re-plan's `previous_plan`) as the first final time.
+    pub use_previous_plan: bool,
     /// Constraint families kept whole in every reduced problem, whatever the strategy says.
     pub keep: FamilySet,
     /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose

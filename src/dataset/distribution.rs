@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use super::sampler::{BoxWidths, SamplerKind, ThetaSampler};
 use crate::config::Config;
 use crate::problem::dynamics::{Plan, Vehicle, VehicleState};
-use crate::problem::{Problem, Theta};
+use crate::problem::{PreviousPlan, Problem, Theta};
 use crate::solve::{SearchOutcome, solve_free_tf};
 
 /// Which requests to draw.
@@ -61,16 +61,22 @@ pub struct Draw {
     pub theta: Theta,
     /// Current mass, kg (`None`: the configured wet mass, a first plan).
     pub m0_kg: Option<f64>,
+    /// The plan a re-plan was flying (its full-search plan from the descent's start and the
+    /// time flown on it), as a re-planning client reports it; `None` for first plans.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub previous: Option<PreviousPlan>,
 }
 
 impl Draw {
     /// The problem this request poses (the mass is checked against the vehicle).
     pub fn problem(&self, config: &Config) -> Option<Problem> {
         let si = self.theta.validate(&config.limits).ok()?;
-        match self.m0_kg {
-            None => Some(Problem::new(config, &si)),
-            Some(m) => Problem::with_initial_mass(config, &si, m).ok(),
-        }
+        let mut p = match self.m0_kg {
+            None => Problem::new(config, &si),
+            Some(m) => Problem::with_initial_mass(config, &si, m).ok()?,
+        };
+        p.tf_hint_s = self.previous.and_then(|q| q.time_to_go().ok());
+        Some(p)
     }
 }
 
@@ -136,7 +142,11 @@ impl Drawer {
 
     /// Draw number `index` (independent of every other draw).
     pub fn draw(&self, index: u64) -> Draw {
-        let first = |theta| Draw { theta, m0_kg: None };
+        let first = |theta| Draw {
+            theta,
+            m0_kg: None,
+            previous: None,
+        };
         match self.distribution {
             Distribution::Paper => first(self.paper.draw(index)),
             Distribution::Box => first(self.uniform.draw(index)),
@@ -151,6 +161,7 @@ impl Drawer {
         let box_draw = Draw {
             theta: self.uniform.draw(index),
             m0_kg: None,
+            previous: None,
         };
         if rng.random::<f64>() < FLIGHT_FIRST_PLAN_FRACTION {
             return box_draw;
@@ -177,6 +188,7 @@ impl Drawer {
         let problem = Draw {
             theta: start.clone(),
             m0_kg: None,
+            previous: None,
         }
         .problem(&self.config)?;
         let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&problem, None).outcome else {
@@ -214,6 +226,10 @@ impl Drawer {
                 ..start.clone()
             },
             m0_kg: Some(state.m),
+            previous: Some(PreviousPlan {
+                tf_s: plan.end_s(),
+                elapsed_s: t_replan,
+            }),
         };
         d.problem(&self.config).map(|_| d)
     }

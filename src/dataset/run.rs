@@ -131,6 +131,7 @@ impl DrawSource {
             DrawSource::Sampler(s) => Draw {
                 theta: s.draw(index),
                 m0_kg: None,
+                previous: None,
             },
             DrawSource::Distribution(d) => d.draw(index),
         }

@@ -386,6 +386,8 @@ impl Samples {
         Draw {
             theta: self.theta_of(i),
             m0_kg: (!m.is_nan()).then_some(m),
+            // Datasets store the request's state, not the plan it was flying.
+            previous: None,
         }
     }
 

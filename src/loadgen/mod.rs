@@ -191,6 +191,7 @@ async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) 
         mode: s.mode,
         include_trajectory: s.include_trajectory,
         m0_kg: None,
+        previous_plan: None,
         on_infeasible: crate::api::OnInfeasible::Divert,
     };
     match client.solve(&body).await {

@@ -55,6 +55,48 @@ pub struct Problem {
     pub target: Vector3<f64>,
     /// What the free-final-time search does when no final time reaches the target.
     pub on_infeasible: OnInfeasible,
+    /// Time to go of the plan the vehicle flew last, s ([`PreviousPlan::time_to_go`]), when
+    /// the request reported it: the T-PDG pipeline's first final time. The full search ignores it.
+    pub tf_hint_s: Option<f64>,
+}
+
+/// The plan a re-planning vehicle flew last, as its request reports it (the service keeps no
+/// state between requests). A re-plan one period after that plan usually needs a final time
+/// within a fraction of a per cent of the plan's remaining time, closer than the model predicts
+/// it (`examples/first_try.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PreviousPlan {
+    /// That plan's final time, s from its start.
+    pub tf_s: f64,
+    /// Time flown on it since its start, s.
+    pub elapsed_s: f64,
+}
+
+impl PreviousPlan {
+    /// The plan's remaining time, s; or the field at fault and the rule it breaks.
+    pub fn time_to_go(&self) -> Result<f64, (&'static str, String)> {
+        if !(self.tf_s.is_finite() && self.tf_s > 0.0) {
+            return Err((
+                "tf_s",
+                format!("must be a positive time (got {})", self.tf_s),
+            ));
+        }
+        if !(self.elapsed_s.is_finite() && self.elapsed_s >= 0.0) {
+            let got = self.elapsed_s;
+            return Err(("elapsed_s", format!("must be finite and >= 0 (got {got})")));
+        }
+        if self.elapsed_s >= self.tf_s {
+            return Err((
+                "elapsed_s",
+                format!(
+                    "must be below tf_s {} (got {}: that plan has ended)",
+                    self.tf_s, self.elapsed_s
+                ),
+            ));
+        }
+        Ok(self.tf_s - self.elapsed_s)
+    }
 }
 
 /// What a free-final-time search answers when the target cannot be reached.
@@ -112,6 +154,7 @@ impl Problem {
             cos_pointing: theta.pointing.cos(),
             target: Vector3::zeros(),
             on_infeasible: OnInfeasible::Report,
+            tf_hint_s: None,
         }
     }
 

@@ -21,7 +21,7 @@ pub use crate::api::convert::{FIELD_METADATA, parse_grpc_timeout, to_proto};
 use crate::api::convert::{grpc_code, mode_from_proto, on_infeasible_from_proto, theta_from_proto};
 pub use crate::api::proto;
 use crate::api::{Mode, OnInfeasible};
-use crate::problem::Theta;
+use crate::problem::{PreviousPlan, Theta};
 
 use proto::guidance_server::{Guidance, GuidanceServer};
 
@@ -144,7 +144,12 @@ impl Guidance for GuidanceService {
         let result = async {
             let theta = theta_of(r.theta, "theta")?;
             let how = (mode_of(r.mode)?, on_infeasible_of(r.on_infeasible)?);
-            let resp = service::solve_one(st, &theta, r.m0_kg, how, deadline).await?;
+            let previous = r.previous_plan.map(|p| PreviousPlan {
+                tf_s: p.tf_s,
+                elapsed_s: p.elapsed_s,
+            });
+            let start = (r.m0_kg, previous);
+            let resp = service::solve_one(st, &theta, start, how, deadline).await?;
             Ok(to_proto(&resp, r.include_trajectory.unwrap_or(true)))
         }
         .await;

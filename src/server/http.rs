@@ -206,7 +206,7 @@ async fn solve(
     let result: Result<_, ApiError> = async {
         let ApiJson(req) = body?;
         let how = (req.mode, req.on_infeasible);
-        let resp = service::solve_one(&st, &req.theta, req.m0_kg, how, deadline).await?;
+        let resp = service::solve_one(&st, &req.theta, (req.m0_kg, req.previous_plan), how, deadline).await?;
         tracing::info!(id, route = "/solve", path = ?resp.path, status = ?resp.status, solves = resp.solves,
             total_ms = resp.timings_ms.total, predict_ms = resp.timings_ms.predict,
             reduced_ms = resp.timings_ms.reduced_solve, fallback_ms = resp.timings_ms.fallback, "solved");

@@ -12,7 +12,7 @@ use super::error::ApiError;
 use super::pool::{Lane, Refused};
 use super::state::AppState;
 use crate::api::Mode;
-use crate::problem::{OnInfeasible, Problem, Theta};
+use crate::problem::{OnInfeasible, PreviousPlan, Problem, Theta};
 use crate::solve::{NoPredictor, SolveResponse, Status, StrategyPredictor, solve_full, solve_tpdg};
 
 /// Solves one theta (validated here) on the pool within the deadline. A deadline that passed
@@ -20,7 +20,7 @@ use crate::solve::{NoPredictor, SolveResponse, Status, StrategyPredictor, solve_
 pub async fn solve_one(
     st: &Arc<AppState>,
     theta: &Theta,
-    m0_kg: Option<f64>,
+    (m0_kg, previous_plan): (Option<f64>, Option<PreviousPlan>),
     (mode, on_infeasible): (Mode, OnInfeasible),
     deadline: Instant,
 ) -> Result<SolveResponse, ApiError> {
@@ -52,6 +52,17 @@ pub async fn solve_one(
             .field("m0_kg")
         })?,
     };
+    if let Some(prev) = previous_plan {
+        let tf = prev.time_to_go().map_err(|(field, rule)| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid_request",
+                format!("`previous_plan.{field}` {rule}"),
+            )
+            .field(format!("previous_plan.{field}"))
+        })?;
+        problem.tf_hint_s = Some(tf);
+    }
     problem.on_infeasible = on_infeasible;
     let predictor = match mode {
         Mode::Tpdg => st.predictor.clone(),
@@ -158,7 +169,7 @@ pub async fn solve_batch(
         let st = st.clone();
         async move {
             let deadline = deadline(&st, client_deadline);
-            solve_one(&st, &theta, None, how, deadline)
+            solve_one(&st, &theta, (None, None), how, deadline)
                 .await
                 .map_err(|mut e| {
                     if let Some(f) = e.detail.field.take() {

@@ -32,7 +32,7 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use crate::api::{Mode, OnInfeasible, SolveRequest};
+use crate::api::{Mode, OnInfeasible, PreviousPlan, SolveRequest};
 use crate::client::{Client, ClientError};
 use crate::config::Config;
 use crate::problem::dynamics::{Plan, Vehicle, VehicleState};
@@ -270,7 +270,7 @@ pub async fn fly(
     let m_start = state.m;
     let mut logs = Vec::new();
 
-    let request = |theta: Theta, m0: Option<f64>| {
+    let request = |theta: Theta, m0: Option<f64>, previous_plan: Option<PreviousPlan>| {
         let client = client.clone();
         let mode = settings.mode;
         async move {
@@ -279,6 +279,7 @@ pub async fn fly(
                 mode,
                 include_trajectory: true,
                 m0_kg: m0,
+                previous_plan,
                 on_infeasible: OnInfeasible::Divert,
             };
             let t = Instant::now();
@@ -288,7 +289,7 @@ pub async fn fly(
     };
 
     // The first plan.
-    let (first, ms) = request(theta.clone(), None).await;
+    let (first, ms) = request(theta.clone(), None, None).await;
     let first = first?;
     let mut log = log_of(0.0, Some(&first), ms);
     let mut plan = match (first.status, plan_of(&first.body, 0.0)) {
@@ -347,7 +348,12 @@ pub async fn fly(
                 v0: state.v.iter().copied().collect(),
                 ..theta.clone()
             };
-            let (ans, ms) = request(current, Some(state.m)).await;
+            // The plan being flown, so the service can start from its time to go.
+            let previous = PreviousPlan {
+                tf_s: plan.end_s() - plan.start_s,
+                elapsed_s: t - plan.start_s,
+            };
+            let (ans, ms) = request(current, Some(state.m), Some(previous)).await;
             let mut log = log_of(t, ans.as_ref().ok(), ms);
             match ans
                 .ok()

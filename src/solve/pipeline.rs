@@ -378,9 +378,15 @@ pub fn solve_tpdg(
     let (lo, hi) = problem.tf_bounds();
     let mut keep = keep_mask(&cat, &strategy, cfg.dilate_nodes);
     keep_configured_families(problem, &cat, &mut keep);
-    let mut candidates: Vec<f64> = Vec::with_capacity(1 + cfg.tf_schedule_rel.len());
-    for rel in std::iter::once(0.0).chain(cfg.tf_schedule_rel.iter().copied()) {
-        let tf = (strategy.tf_s * (1.0 + rel)).clamp(lo, hi);
+    // The previous plan's time to go first when the request reported one (closer to a
+    // re-plan's tf* than the model's tf at the median), then the model's tf and its schedule.
+    let mut candidates: Vec<f64> = Vec::with_capacity(2 + cfg.tf_schedule_rel.len());
+    let model_tfs = std::iter::once(0.0)
+        .chain(cfg.tf_schedule_rel.iter().copied())
+        .map(|rel| strategy.tf_s * (1.0 + rel));
+    let hint = problem.tf_hint_s.filter(|_| cfg.use_previous_plan);
+    for tf in hint.into_iter().chain(model_tfs) {
+        let tf = tf.clamp(lo, hi);
         if !candidates.iter().any(|&c| (c - tf).abs() < 1e-9) {
             candidates.push(tf);
         }
