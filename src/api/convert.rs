@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use super::proto;
 use super::{Mode, OnInfeasible};
-use crate::problem::Theta;
 use crate::problem::assemble::ProblemSize;
+use crate::problem::{PreviousPlan, Theta};
 use crate::solve::{self, SolveResponse};
 
 /// Metadata key naming the request field of an INVALID_ARGUMENT.
@@ -52,6 +52,18 @@ pub fn theta_to_proto(t: &Theta) -> proto::Theta {
         r0: r0.clone(),
         v0: v0.clone(),
     }
+}
+
+/// The protobuf previous plan as the API's (field for field).
+pub fn previous_plan_from_proto(p: proto::PreviousPlan) -> PreviousPlan {
+    let proto::PreviousPlan { tf_s, elapsed_s } = p;
+    PreviousPlan { tf_s, elapsed_s }
+}
+
+/// The API's previous plan as protobuf (field for field).
+pub fn previous_plan_to_proto(p: &PreviousPlan) -> proto::PreviousPlan {
+    let PreviousPlan { tf_s, elapsed_s } = *p;
+    proto::PreviousPlan { tf_s, elapsed_s }
 }
 
 /// The protobuf mode (unspecified means the default, T-PDG), or `None` for an unknown value.

@@ -10,8 +10,8 @@ use std::time::Duration;
 
 use crate::api::SolveRequest;
 use crate::api::convert::{
-    FIELD_METADATA, code_name, http_status, mode_to_proto, on_infeasible_to_proto, proto_json,
-    theta_to_proto,
+    FIELD_METADATA, code_name, http_status, mode_to_proto, on_infeasible_to_proto,
+    previous_plan_to_proto, proto_json, theta_to_proto,
 };
 use crate::api::proto::{self, guidance_client::GuidanceClient};
 
@@ -181,10 +181,7 @@ impl GrpcClient {
             mode: mode_to_proto(body.mode) as i32,
             include_trajectory: Some(body.include_trajectory),
             m0_kg: body.m0_kg,
-            previous_plan: body.previous_plan.map(|p| proto::PreviousPlan {
-                tf_s: p.tf_s,
-                elapsed_s: p.elapsed_s,
-            }),
+            previous_plan: body.previous_plan.as_ref().map(previous_plan_to_proto),
             on_infeasible: on_infeasible_to_proto(body.on_infeasible) as i32,
         });
         req.set_timeout(self.timeout);

@@ -35,6 +35,11 @@ impl ApiError {
         }
     }
 
+    /// 422 `invalid_request` naming the request field at fault (its rule in the message).
+    pub fn invalid_request(field: &str, message: impl Into<String>) -> Self {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message).field(field)
+    }
+
     /// The same error, naming a field.
     pub fn field(mut self, field: impl Into<String>) -> Self {
         self.detail.field = Some(field.into());

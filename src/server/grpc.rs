@@ -8,7 +8,6 @@
 
 use std::sync::Arc;
 
-use axum::http::StatusCode;
 use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::{Request, Response, Status as GrpcStatus};
@@ -18,10 +17,13 @@ use super::error::ApiError;
 use super::service;
 use super::state::AppState;
 pub use crate::api::convert::{FIELD_METADATA, parse_grpc_timeout, to_proto};
-use crate::api::convert::{grpc_code, mode_from_proto, on_infeasible_from_proto, theta_from_proto};
+use crate::api::convert::{
+    grpc_code, mode_from_proto, on_infeasible_from_proto, previous_plan_from_proto,
+    theta_from_proto,
+};
 pub use crate::api::proto;
 use crate::api::{Mode, OnInfeasible};
-use crate::problem::{PreviousPlan, Theta};
+use crate::problem::Theta;
 
 use proto::guidance_server::{Guidance, GuidanceServer};
 
@@ -88,7 +90,7 @@ impl Interceptor for TokenCheck {
 }
 
 fn invalid(field: &str, message: String) -> ApiError {
-    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message).field(field)
+    ApiError::invalid_request(field, message)
 }
 
 fn theta_of(t: Option<proto::Theta>, field: &str) -> Result<Theta, ApiError> {
@@ -144,11 +146,7 @@ impl Guidance for GuidanceService {
         let result = async {
             let theta = theta_of(r.theta, "theta")?;
             let how = (mode_of(r.mode)?, on_infeasible_of(r.on_infeasible)?);
-            let previous = r.previous_plan.map(|p| PreviousPlan {
-                tf_s: p.tf_s,
-                elapsed_s: p.elapsed_s,
-            });
-            let start = (r.m0_kg, previous);
+            let start = (r.m0_kg, r.previous_plan.map(previous_plan_from_proto));
             let resp = service::solve_one(st, &theta, start, how, deadline).await?;
             Ok(to_proto(&resp, r.include_trajectory.unwrap_or(true)))
         }

@@ -43,23 +43,13 @@ pub async fn solve_one(
     }
     let mut problem = match m0_kg {
         None => Problem::new(&st.config, &si),
-        Some(m0) => Problem::with_initial_mass(&st.config, &si, m0).map_err(|rule| {
-            ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid_request",
-                format!("`m0_kg` {rule}"),
-            )
-            .field("m0_kg")
-        })?,
+        Some(m0) => Problem::with_initial_mass(&st.config, &si, m0)
+            .map_err(|rule| ApiError::invalid_request("m0_kg", format!("`m0_kg` {rule}")))?,
     };
     if let Some(prev) = previous_plan {
         let tf = prev.time_to_go().map_err(|(field, rule)| {
-            ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid_request",
-                format!("`previous_plan.{field}` {rule}"),
-            )
-            .field(format!("previous_plan.{field}"))
+            let field = format!("previous_plan.{field}");
+            ApiError::invalid_request(&field, format!("`{field}` {rule}"))
         })?;
         problem.tf_hint_s = Some(tf);
     }
