@@ -201,6 +201,14 @@ fn bad_config_names_the_key() {
     })
     .to_string();
     assert!(e.contains("unknown field `thrust_low`"), "{e}");
+    let e = config_err(|s| {
+        s.replace(
+            "previous_plan_tf_rel = [0.0,",
+            "previous_plan_tf_rel = [-1.0,",
+        )
+    })
+    .to_string();
+    assert!(e.contains("tpdg.previous_plan_tf_rel"), "{e}");
     let e = config_err(|s| s.replace("throttle_min = 0.3", "throttle_min = nan")).to_string();
     assert!(e.contains("vehicle.throttle_min"), "{e}");
     let e = config_err(|s| s.replace("throttle_max = 0.8", "throttle_max = 0.2")).to_string();

@@ -261,3 +261,42 @@ fn a_final_time_off_the_optimum_is_corrected_by_the_fuel_slope() {
         "{worse} of {n} corrected answers more than 0.01 % off the optimum"
     );
 }
+
+/// Re-plans a few seconds before touchdown whose previous plan's time to go is a fraction short
+/// of the shortest feasible final time (draws of the flight distribution, seed 2024, where tf* is
+/// 3.3 to 4.4 s and the time to go 0.3 to 2.6 % short). The first reduced solve is infeasible;
+/// the next tries sit just above the time to go (`tpdg.previous_plan_tf_rel`), not at the model's
+/// tf (11 to 173 % long there), and the correction bisects toward the infeasible side. Before,
+/// these answers cost 0.6 to 49.9 % more fuel than the full search's; now each is on the fast
+/// path within 0.1 % (the p99 bound; measured 0.0002 to 0.018 %, `examples/tf_gap.rs`).
+#[test]
+fn a_replan_whose_time_to_go_is_just_short_is_answered_near_the_optimum() {
+    use tpdg::dataset::{Distribution, Drawer};
+    use tpdg::predict::OnnxPredictor;
+    let cfg = Config::default();
+    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
+    let drawer = Drawer::new(Distribution::Flight, 2024, &cfg);
+    for i in [211, 214, 226, 55] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("draw {i}: feasible");
+        };
+        assert!(
+            hint < solution.tf_s,
+            "draw {i}: time to go {hint} vs tf* {}",
+            solution.tf_s
+        );
+        let r = solve_tpdg(&p, &onnx, None);
+        let sol = r.solution.as_ref().expect("an answer");
+        assert!(sol.guard.passed, "draw {i}");
+        assert!(
+            matches!(r.path, Path::Reduced | Path::Repaired),
+            "draw {i}: {:?}",
+            r.path
+        );
+        assert!(r.pipeline.as_ref().unwrap().tf_attempts >= 2, "draw {i}");
+        let gap = (sol.fuel_kg - solution.fuel_kg) / solution.fuel_kg;
+        assert!(gap <= 1e-3, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
+    }
+}

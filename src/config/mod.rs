@@ -211,6 +211,10 @@ pub struct TpdgConfig {
     pub tf_schedule_rel: Vec<f64>,
     /// Try the previous plan's time to go (a re-plan's `previous_plan`) as the first final time.
     pub use_previous_plan: bool,
+    /// Relative offsets of the previous plan's time to go tried, in order, before the model's
+    /// tf: near touchdown tf* sits at the shortest feasible tf, so a time to go a fraction short
+    /// is infeasible and the next tries belong just above it, not at the model's tf.
+    pub previous_plan_tf_rel: Vec<f64>,
     /// Constraint families kept whole in every reduced problem, whatever the strategy says.
     pub keep: FamilySet,
     /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose
@@ -491,6 +495,16 @@ impl Config {
             return Err(ConfigError::Invalid {
                 key: "tpdg.tf_schedule_rel",
                 rule: format!("entries must be finite and within (-1, 1) (got {bad})"),
+            });
+        }
+        if let Some(bad) = t
+            .previous_plan_tf_rel
+            .iter()
+            .find(|x| !(x.is_finite() && **x > -1.0 && **x <= 1.0))
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.previous_plan_tf_rel",
+                rule: format!("entries must be finite and within (-1, 1] (got {bad})"),
             });
         }
         if !(t.refine_width_rel.is_finite() && t.refine_width_rel > 0.0 && t.refine_width_rel < 1.0)

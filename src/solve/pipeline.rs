@@ -173,52 +173,110 @@ impl Run<'_> {
     /// k = `tf_curvature` fuel / tf^2; only while that exceeds `tf_correction_min_gain_rel` of
     /// the fuel, up to `tf_correction_max_solves` reduced solves: a Newton step tf - g / k, then
     /// secant steps with the curvature the last two slopes measure, each capped at
-    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`) and kept inside the
-    /// bracket the slopes' signs show; violated dropped constraints are added and the same tf
-    /// re-solved, a step that finds nothing is halved. Keeps the best verified solution.
+    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`). Once slopes of both
+    /// signs have been seen, tf* is bracketed and the next tf is where the two sides' tangents
+    /// meet (the fuel curve of the discrete problem has kinks where a thrust arc switches at a
+    /// node, and tf* often sits on one: the slope jumps there instead of passing zero, which
+    /// Newton and secant steps never find and tangents do); it stops when the tangents' lower
+    /// bound on the fuel leaves less than the minimum gain. Violated dropped constraints are
+    /// added and the same tf re-solved, a step that finds nothing is halved. Keeps the best
+    /// verified solution.
     ///
-    /// Why: the predicted tf is off tf* by the model's error; the fuel is flat near tf* (the
-    /// loss is quadratic in the error), so most answers gain nothing and pay nothing (one
-    /// assembly for the slope), and the few far enough off to matter get a few solves.
-    fn correct_tf(&mut self, mut best: Box<Solution>, keep: &[bool]) -> Box<Solution> {
+    /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
+    /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
+    /// and pay nothing (one assembly for the slope), and the few far enough off to matter get a
+    /// few solves.
+    fn correct_tf(
+        &mut self,
+        mut best: Box<Solution>,
+        keep: &[bool],
+        failed: &[f64],
+    ) -> Box<Solution> {
+        /// A verified point of the fuel curve: tf, fuel, slope.
+        #[derive(Clone, Copy)]
+        struct Point {
+            tf: f64,
+            fuel: f64,
+            slope: f64,
+        }
         let cfg = &self.problem.config.tpdg;
         let (lo, hi) = self.problem.tf_bounds();
         let t = Instant::now();
         let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
-        let worth =
-            |g: f64, k: f64, fuel: f64| g * g / (2.0 * k) > cfg.tf_correction_min_gain_rel * fuel;
+        let min_gain = cfg.tf_correction_min_gain_rel * best.fuel_kg;
         let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
         let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
         let cap = (cfg.tf_correction_max_step_rel * best.tf_s).max(cfg.tf_correction_max_step_s);
-        // What the slopes have shown: tf* lies above every point with a negative slope and
-        // below every point with a positive one. Steps stay inside that bracket (the fuel
-        // curve is far from quadratic near the shortest feasible tf, where Newton and secant
-        // steps overshoot).
-        let (mut above, mut below) = (None::<f64>, None::<f64>);
+        // The bracket the slopes show: the longest point with a negative slope (tf* lies above
+        // it) and the shortest with a positive one (tf* lies below).
+        let (mut left, mut right) = (None::<Point>, None::<Point>);
+        let mut fuel_a = best.fuel_kg;
         // A step whose solution violates dropped constraints is repaired like the first solve
         // (they are added and the same tf re-solved); one that found no solution (typically
         // past the shortest feasible tf) is halved and tried again from the same point.
         let mut keep = keep.to_vec();
-        let mut backtrack: Option<f64> = None;
         let mut retry: Option<f64> = None;
+        // The nearest final times on either side where no verified answer was found (the
+        // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
+        // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
+        // near touchdown sits).
+        let mut floor = failed
+            .iter()
+            .copied()
+            .filter(|&f| f < tf_a)
+            .reduce(f64::max);
+        let mut ceil = failed
+            .iter()
+            .copied()
+            .filter(|&f| f > tf_a)
+            .reduce(f64::min);
         for _ in 0..cfg.tf_correction_max_solves {
             let Some(g) = g_a else { break };
+            let here = Point {
+                tf: tf_a,
+                fuel: fuel_a,
+                slope: g,
+            };
             if g < 0.0 {
-                above = Some(above.map_or(tf_a, |a| a.max(tf_a)));
+                left = Some(left.map_or(here, |l| if tf_a > l.tf { here } else { l }));
             } else {
-                below = Some(below.map_or(tf_a, |b| b.min(tf_a)));
+                right = Some(right.map_or(here, |r| if tf_a < r.tf { here } else { r }));
             }
-            if !worth(g, k, best.fuel_kg) || self.expired() {
+            if self.expired() {
                 break;
             }
-            let step = backtrack.unwrap_or(-(g / k).clamp(-cap, cap));
-            let mut tf = (tf_a + step).clamp(lo, hi);
-            if let (Some(a), Some(b)) = (above, below) {
-                // Both sides seen: stay well inside the bracket.
-                let margin = 0.1 * (b - a).abs();
-                tf = tf.clamp(a.min(b) + margin, a.max(b) - margin);
+            let tf = if let Some(tf) = retry.take() {
+                tf
+            } else if let (Some(l), Some(r)) = (left, right) {
+                // Where the tangents meet, and the fuel they bound there from below.
+                let meet =
+                    (r.fuel - l.fuel + l.slope * l.tf - r.slope * r.tf) / (l.slope - r.slope);
+                let bound = l.fuel + l.slope * (meet - l.tf);
+                if !(meet.is_finite() && best.fuel_kg - bound > min_gain) {
+                    break;
+                }
+                let margin = 0.02 * (r.tf - l.tf);
+                meet.clamp(l.tf + margin, r.tf - margin)
+            } else {
+                if g * g / (2.0 * k) <= min_gain {
+                    break;
+                }
+                tf_a - (g / k).clamp(-cap, cap)
+            };
+            let mut tf = tf.clamp(lo, hi);
+            // Toward a failed tf, the fuel can fall by at most slope x distance (convexity).
+            if let Some(f) = floor.filter(|&f| tf <= f) {
+                if g * (tf_a - f) <= min_gain {
+                    break;
+                }
+                tf = 0.5 * (f + tf_a);
             }
-            let tf = retry.take().unwrap_or(tf);
+            if let Some(c) = ceil.filter(|&c| tf >= c) {
+                if -g * (c - tf_a) <= min_gain {
+                    break;
+                }
+                tf = 0.5 * (c + tf_a);
+            }
             if (tf - tf_a).abs() < 1e-9 * tf_a {
                 break;
             }
@@ -232,11 +290,14 @@ impl Run<'_> {
                     continue;
                 }
                 _ => {
-                    backtrack = Some((tf - tf_a) / 2.0);
+                    if tf < tf_a {
+                        floor = Some(floor.map_or(tf, |f| f.max(tf)));
+                    } else {
+                        ceil = Some(ceil.map_or(tf, |c| c.min(tf)));
+                    }
                     continue;
                 }
             };
-            backtrack = None;
             // The curvature the two slopes measure, when it is a convex one.
             if let Some(g_new) = sol.fuel_slope_kg_per_s {
                 let measured = (g_new - g) / (tf - tf_a);
@@ -244,7 +305,7 @@ impl Run<'_> {
                     k = measured;
                 }
             }
-            (tf_a, g_a) = (sol.tf_s, sol.fuel_slope_kg_per_s);
+            (tf_a, g_a, fuel_a) = (sol.tf_s, sol.fuel_slope_kg_per_s, sol.fuel_kg);
             if sol.fuel_kg < best.fuel_kg {
                 best = sol;
             }
@@ -384,8 +445,16 @@ pub fn solve_tpdg(
     let model_tfs = std::iter::once(0.0)
         .chain(cfg.tf_schedule_rel.iter().copied())
         .map(|rel| strategy.tf_s * (1.0 + rel));
-    let hint = problem.tf_hint_s.filter(|_| cfg.use_previous_plan);
-    for tf in hint.into_iter().chain(model_tfs) {
+    let hint_tfs = problem
+        .tf_hint_s
+        .filter(|_| cfg.use_previous_plan)
+        .into_iter()
+        .flat_map(|h| {
+            cfg.previous_plan_tf_rel
+                .iter()
+                .map(move |rel| h * (1.0 + rel))
+        });
+    for tf in hint_tfs.chain(model_tfs) {
         let tf = tf.clamp(lo, hi);
         if !candidates.iter().any(|&c| (c - tf).abs() < 1e-9) {
             candidates.push(tf);
@@ -393,6 +462,9 @@ pub fn solve_tpdg(
     }
 
     let mut accepted: Option<Box<Solution>> = None;
+    // Final times where the reduced problem found no verified answer (the correction stays
+    // clear of them).
+    let mut failed: Vec<f64> = Vec::new();
     'tf: for &tf in &candidates {
         if run.expired() {
             break;
@@ -408,10 +480,16 @@ pub fn solve_tpdg(
                     break 'tf;
                 }
                 // Certified infeasible (so is the full problem at this tf) or no verdict.
-                Reduced::NoSolution => continue 'tf,
+                Reduced::NoSolution => {
+                    failed.push(tf);
+                    continue 'tf;
+                }
                 // Convex constraints all hold but the checker failed: the relaxation is not
                 // lossless at this tf; another tf (or the full search) may be.
-                Reduced::Violated(v) if v.is_empty() => continue 'tf,
+                Reduced::Violated(v) if v.is_empty() => {
+                    failed.push(tf);
+                    continue 'tf;
+                }
                 Reduced::Violated(v) => {
                     if round == cfg.max_repair_rounds {
                         continue 'tf;
@@ -435,7 +513,7 @@ pub fn solve_tpdg(
                 Path::Repaired
             };
             if cfg.tf_correction && !run.expired() {
-                sol = run.correct_tf(sol, &keep);
+                sol = run.correct_tf(sol, &keep, &failed);
             }
             if cfg.refine && !run.expired() {
                 sol = run.refine(sol, &keep);
