@@ -1,0 +1,214 @@
+//! Final-time steps after a reduced answer is accepted: the slope-driven correction toward the
+//! fuel optimum (on by default) and the optional golden-section refinement. A child of the
+//! pipeline because both drive its private run state (deadline, timings, the reduced solve
+//! with its guard); kept apart because choosing a final time is its own concern, measured on
+//! its own (`examples/tf_gap.rs`).
+
+use std::time::Instant;
+
+use super::{Reduced, Run, ms};
+use crate::solve::solution::Solution;
+
+impl Run<'_> {
+    /// The final-time correction: from the accepted solution's fuel slope g (duals, no solve),
+    /// the saving a step would bring is about g^2 / (2 k) with the curvature prior
+    /// k = `tf_curvature` fuel / tf^2; only while that exceeds `tf_correction_min_gain_rel` of
+    /// the fuel, up to `tf_correction_max_solves` reduced solves: a Newton step tf - g / k, then
+    /// secant steps with the curvature the last two slopes measure, each capped at
+    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`). Once slopes of both
+    /// signs have been seen, tf* is bracketed and the next tf is where the two sides' tangents
+    /// meet (the fuel curve of the discrete problem has kinks where a thrust arc switches at a
+    /// node, and tf* often sits on one: the slope jumps there instead of passing zero, which
+    /// Newton and secant steps never find and tangents do); it stops when the tangents' lower
+    /// bound on the fuel leaves less than the minimum gain. Violated dropped constraints are
+    /// added and the same tf re-solved; a tf where nothing verified was found (a failed
+    /// candidate of the pipeline's, `failed`, or a failed step) is never reached again, the next
+    /// step goes halfway toward it. Keeps the best verified solution.
+    ///
+    /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
+    /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
+    /// and pay nothing (one assembly for the slope), and the few far enough off to matter get a
+    /// few solves.
+    pub(super) fn correct_tf(
+        &mut self,
+        mut best: Box<Solution>,
+        keep: &[bool],
+        failed: &[f64],
+    ) -> Box<Solution> {
+        /// A verified point of the fuel curve: tf, fuel, slope.
+        #[derive(Clone, Copy)]
+        struct Point {
+            tf: f64,
+            fuel: f64,
+            slope: f64,
+        }
+        let cfg = &self.problem.config.tpdg;
+        let (lo, hi) = self.problem.tf_bounds();
+        let t = Instant::now();
+        let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
+        let min_gain = cfg.tf_correction_min_gain_rel * best.fuel_kg;
+        let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
+        let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
+        let cap = (cfg.tf_correction_max_step_rel * best.tf_s).max(cfg.tf_correction_max_step_s);
+        // The bracket the slopes show: the longest point with a negative slope (tf* lies above
+        // it) and the shortest with a positive one (tf* lies below).
+        let (mut left, mut right) = (None::<Point>, None::<Point>);
+        let mut fuel_a = best.fuel_kg;
+        // A step whose solution violates dropped constraints is repaired like the first solve
+        // (they are added and the same tf re-solved); one that found no verified solution
+        // (typically past the shortest feasible tf) becomes the floor or ceiling below.
+        let mut keep = keep.to_vec();
+        let mut retry: Option<f64> = None;
+        // The nearest final times on either side where no verified answer was found (the
+        // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
+        // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
+        // near touchdown sits).
+        let mut floor = failed
+            .iter()
+            .copied()
+            .filter(|&f| f < tf_a)
+            .reduce(f64::max);
+        let mut ceil = failed
+            .iter()
+            .copied()
+            .filter(|&f| f > tf_a)
+            .reduce(f64::min);
+        for _ in 0..cfg.tf_correction_max_solves {
+            let Some(g) = g_a else { break };
+            let here = Point {
+                tf: tf_a,
+                fuel: fuel_a,
+                slope: g,
+            };
+            if g < 0.0 {
+                left = Some(left.map_or(here, |l| if tf_a > l.tf { here } else { l }));
+            } else {
+                right = Some(right.map_or(here, |r| if tf_a < r.tf { here } else { r }));
+            }
+            if self.expired() {
+                break;
+            }
+            let tf = if let Some(tf) = retry.take() {
+                tf
+            } else if let (Some(l), Some(r)) = (left, right) {
+                // Where the tangents meet, and the fuel they bound there from below.
+                let meet =
+                    (r.fuel - l.fuel + l.slope * l.tf - r.slope * r.tf) / (l.slope - r.slope);
+                let bound = l.fuel + l.slope * (meet - l.tf);
+                if !(meet.is_finite() && best.fuel_kg - bound > min_gain) {
+                    break;
+                }
+                let margin = 0.02 * (r.tf - l.tf);
+                meet.clamp(l.tf + margin, r.tf - margin)
+            } else {
+                if g * g / (2.0 * k) <= min_gain {
+                    break;
+                }
+                tf_a - (g / k).clamp(-cap, cap)
+            };
+            let mut tf = tf.clamp(lo, hi);
+            // Toward a failed tf, the fuel can fall by at most slope x distance (convexity).
+            if let Some(f) = floor.filter(|&f| tf <= f) {
+                if g * (tf_a - f) <= min_gain {
+                    break;
+                }
+                tf = 0.5 * (f + tf_a);
+            }
+            if let Some(c) = ceil.filter(|&c| tf >= c) {
+                if -g * (c - tf_a) <= min_gain {
+                    break;
+                }
+                tf = 0.5 * (c + tf_a);
+            }
+            if (tf - tf_a).abs() < 1e-9 * tf_a {
+                break;
+            }
+            let sol = match self.reduced(tf, &keep, false) {
+                Reduced::Passed(sol) => sol,
+                Reduced::Violated(v) if !v.is_empty() => {
+                    for i in v {
+                        keep[i] = true;
+                    }
+                    retry = Some(tf);
+                    continue;
+                }
+                _ => {
+                    if tf < tf_a {
+                        floor = Some(floor.map_or(tf, |f| f.max(tf)));
+                    } else {
+                        ceil = Some(ceil.map_or(tf, |c| c.min(tf)));
+                    }
+                    continue;
+                }
+            };
+            // The curvature the two slopes measure, when it is a convex one.
+            if let Some(g_new) = sol.fuel_slope_kg_per_s {
+                let measured = (g_new - g) / (tf - tf_a);
+                if measured.is_finite() && measured > 0.0 {
+                    k = measured;
+                }
+            }
+            (tf_a, g_a, fuel_a) = (sol.tf_s, sol.fuel_slope_kg_per_s, sol.fuel_kg);
+            if sol.fuel_kg < best.fuel_kg {
+                best = sol;
+            }
+        }
+        // Correction solves and their guards are accounted as refine only.
+        self.timings.repair = repair_before;
+        self.timings.guard = guard_before;
+        self.timings.refine += ms(t);
+        best
+    }
+
+    /// Golden-section refinement of tf around `sol` with reduced solves; keeps the best
+    /// verified solution.
+    pub(super) fn refine(&mut self, mut best: Box<Solution>, keep: &[bool]) -> Box<Solution> {
+        const INV_PHI: f64 = 0.618_033_988_749_894_8;
+        let cfg = &self.problem.config.tpdg;
+        let (lo, hi) = self.problem.tf_bounds();
+        let tf0 = best.tf_s;
+        let (mut a, mut b) = (
+            (tf0 * (1.0 - cfg.refine_width_rel)).max(lo),
+            (tf0 * (1.0 + cfg.refine_width_rel)).min(hi),
+        );
+        let budget = cfg.refine_max_solves;
+        let t = Instant::now();
+        let eval = |run: &mut Self, tf: f64, best: &mut Box<Solution>| -> f64 {
+            match run.reduced(tf, keep, false) {
+                Reduced::Passed(sol) => {
+                    let f = sol.fuel_kg;
+                    if f < best.fuel_kg {
+                        *best = sol;
+                    }
+                    f
+                }
+                _ => f64::INFINITY,
+            }
+        };
+        let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
+        let mut c = b - INV_PHI * (b - a);
+        let mut d = a + INV_PHI * (b - a);
+        let mut fc = eval(self, c, &mut best);
+        let mut fd = eval(self, d, &mut best);
+        let mut used = 2;
+        while used < budget && !self.expired() {
+            if fc < fd {
+                b = d;
+                (d, fd) = (c, fc);
+                c = b - INV_PHI * (b - a);
+                fc = eval(self, c, &mut best);
+            } else {
+                a = c;
+                (c, fc) = (d, fd);
+                d = a + INV_PHI * (b - a);
+                fd = eval(self, d, &mut best);
+            }
+            used += 1;
+        }
+        // Refinement solves and their guards are accounted as refine only.
+        self.timings.repair = repair_before;
+        self.timings.guard = guard_before;
+        self.timings.refine += ms(t);
+        best
+    }
+}
