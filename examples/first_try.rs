@@ -15,11 +15,10 @@ use std::collections::BTreeMap;
 use tpdg::dataset::{Distribution, Drawer};
 use tpdg::predict::OnnxPredictor;
 use tpdg::problem::Family;
-use tpdg::solve::{
-    FixedOutcome, SearchOutcome, Strategy, StrategyPredictor, keep_mask, solve_fixed_tf_kept,
-    solve_free_tf,
-};
+use tpdg::solve::{FixedOutcome, Strategy, keep_mask, solve_fixed_tf_kept};
 use tpdg::{Config, Problem};
+
+mod common;
 
 /// The outcome of one first reduced solve, in words.
 fn first_solve(
@@ -93,17 +92,9 @@ fn main() {
     let mut table: BTreeMap<(usize, &str), BTreeMap<String, usize>> = BTreeMap::new();
     let mut times: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
     let mut tf_err: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    for i in 0..count {
-        let draw = drawer.draw(i);
-        let Some(p) = draw.problem(&cfg) else {
-            continue;
-        };
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            continue;
-        };
-        let Ok(Some(pred)) = onnx.predict(&p) else {
-            continue;
-        };
+    for case in common::feasible_cases(&drawer, &cfg, &onnx, 0..count) {
+        let (draw, p, solution, pred) =
+            (&case.draw, &case.problem, &case.solution, &case.predicted);
         let tf_star = solution.tf_s;
         let bin = match (draw.m0_kg.is_none(), tf_star) {
             (true, _) => "first plan",
@@ -129,21 +120,21 @@ fn main() {
         ];
         let tf = pred.tf_s;
         let runs = [
-            first_solve(&p, &pred, tf, dilate, &[]),
-            first_solve(&p, &pred, tf_star, dilate, &[]),
-            first_solve(&p, &pred, tf, dilate, &[ThrustLower]),
-            first_solve(&p, &pred, tf * 1.01, dilate, &[ThrustLower]),
-            first_solve(&p, &pred, tf * 1.03, dilate, &[ThrustLower]),
-            first_solve(&p, &pred, tf, dilate, &[ThrustLower, Pointing]),
+            first_solve(p, pred, tf, dilate, &[]),
+            first_solve(p, pred, tf_star, dilate, &[]),
+            first_solve(p, pred, tf, dilate, &[ThrustLower]),
+            first_solve(p, pred, tf * 1.01, dilate, &[ThrustLower]),
+            first_solve(p, pred, tf * 1.03, dilate, &[ThrustLower]),
+            first_solve(p, pred, tf, dilate, &[ThrustLower, Pointing]),
             first_solve(
-                &p,
-                &pred,
+                p,
+                pred,
                 tf,
                 dilate,
                 &[ThrustLower, ThrustUpper, Pointing, Glideslope],
             ),
-            first_solve(&p, &pred, tf, dilate, &all),
-            first_solve(&p, &pred, tf * 1.03, dilate, &all),
+            first_solve(p, pred, tf, dilate, &all),
+            first_solve(p, pred, tf * 1.03, dilate, &all),
         ];
         for (v, (out, ms)) in runs.into_iter().enumerate() {
             times.entry(v).or_default().push(ms);

@@ -11,7 +11,9 @@
 use tpdg::Config;
 use tpdg::dataset::{Distribution, Drawer};
 use tpdg::predict::OnnxPredictor;
-use tpdg::solve::{SearchOutcome, StrategyPredictor, solve_free_tf, solve_tpdg};
+use tpdg::solve::solve_tpdg;
+
+mod common;
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -27,21 +29,10 @@ fn main() {
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(Distribution::Flight, seed, &cfg);
     let (mut first, mut gaps, mut ms) = (0, Vec::new(), Vec::new());
-    for i in 0..count {
-        if only.as_ref().is_some_and(|o| !o.contains(&i)) {
-            continue;
-        }
-        let draw = drawer.draw(i);
-        let Some(p) = draw.problem(&cfg) else {
-            continue;
-        };
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            continue;
-        };
-        let Ok(Some(pred)) = onnx.predict(&p) else {
-            continue;
-        };
-        let r = solve_tpdg(&p, &onnx, None);
+    let indices = (0..count).filter(|i| only.as_ref().is_none_or(|o| o.contains(i)));
+    for case in common::feasible_cases(&drawer, &cfg, &onnx, indices) {
+        let (i, p, solution, pred) = (case.index, &case.problem, &case.solution, &case.predicted);
+        let r = solve_tpdg(p, &onnx, None);
         let (Some(sol), Some(rep)) = (r.solution.as_ref(), r.pipeline.as_ref()) else {
             continue;
         };
