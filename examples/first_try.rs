@@ -77,16 +77,137 @@ fn main() {
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(distribution, seed, &cfg);
     let dilate = cfg.tpdg.dilate_nodes;
-    let variants = [
-        "predicted strategy at predicted tf",
-        "pred strategy at tf*",
-        "+thrust_lower",
-        "+thrust_lower, tf x 1.01",
-        "+thrust_lower, tf x 1.03",
-        "+thrust_lower, pointing",
-        "+thrust_lower/upper, pointing, glideslope",
-        "full problem at pred tf",
-        "full problem at pred tf x 1.03",
+    use Family::{Glideslope, MassLower, MassUpper, Pointing, ThrustLower, ThrustUpper, Velocity};
+    const ALL: [Family; 7] = [
+        Glideslope,
+        MassLower,
+        MassUpper,
+        Pointing,
+        ThrustLower,
+        ThrustUpper,
+        Velocity,
+    ];
+    // (name, tf: 0 predicted / 1 tf* / 2 the previous plan's time to go (predicted for first
+    // plans), tf factor, tight-probability threshold (None: the model's), dilation, families
+    // kept whole (a `replan` flag adds `tpdg.replan_keep` and `tpdg.short_replan_keep` for
+    // re-plans, as the pipeline does)).
+    type V = (
+        &'static str,
+        u8,
+        f64,
+        Option<f32>,
+        usize,
+        &'static [Family],
+        bool,
+    );
+    let variants: Vec<V> = vec![
+        (
+            "predicted strategy at predicted tf",
+            0,
+            1.0,
+            None,
+            dilate,
+            &[],
+            false,
+        ),
+        ("pred strategy at tf*", 1, 1.0, None, dilate, &[], false),
+        ("+thrust_lower", 0, 1.0, None, dilate, &[ThrustLower], false),
+        (
+            "+thrust_lower, tf x 1.03",
+            0,
+            1.03,
+            None,
+            dilate,
+            &[ThrustLower],
+            false,
+        ),
+        ("+pointing", 0, 1.0, None, dilate, &[Pointing], false),
+        (
+            "+thrust_lower, pointing",
+            0,
+            1.0,
+            None,
+            dilate,
+            &[ThrustLower, Pointing],
+            false,
+        ),
+        ("tight prob > 0.2", 0, 1.0, Some(0.2), dilate, &[], false),
+        ("tight prob > 0.05", 0, 1.0, Some(0.05), dilate, &[], false),
+        ("dilate 2", 0, 1.0, None, 2, &[], false),
+        ("dilate 3", 0, 1.0, None, 3, &[], false),
+        (
+            "pipeline (replan_keep) at time to go",
+            2,
+            1.0,
+            None,
+            dilate,
+            &[],
+            true,
+        ),
+        (
+            "pipeline at time to go x 1.01",
+            2,
+            1.01,
+            None,
+            dilate,
+            &[],
+            true,
+        ),
+        (
+            "pipeline at time to go x 1.03",
+            2,
+            1.03,
+            None,
+            dilate,
+            &[],
+            true,
+        ),
+        (
+            "pipeline +thrust_upper at time to go",
+            2,
+            1.0,
+            None,
+            dilate,
+            &[ThrustUpper],
+            true,
+        ),
+        (
+            "pipeline +glideslope at time to go",
+            2,
+            1.0,
+            None,
+            dilate,
+            &[Glideslope],
+            true,
+        ),
+        (
+            "pipeline +velocity, mass at time to go",
+            2,
+            1.0,
+            None,
+            dilate,
+            &[Velocity, MassLower, MassUpper],
+            true,
+        ),
+        (
+            "pipeline, prob > 0.05, at time to go",
+            2,
+            1.0,
+            Some(0.05),
+            dilate,
+            &[],
+            true,
+        ),
+        ("full problem at pred tf", 0, 1.0, None, dilate, &ALL, false),
+        (
+            "full problem at pred tf x 1.03",
+            0,
+            1.03,
+            None,
+            dilate,
+            &ALL,
+            false,
+        ),
     ];
     // (variant, time-to-go bin) -> outcome -> count
     let mut table: BTreeMap<(usize, &str), BTreeMap<String, usize>> = BTreeMap::new();
@@ -106,36 +227,31 @@ fn main() {
             .entry(bin)
             .or_default()
             .push((pred.tf_s - tf_star) / tf_star);
-        use Family::{
-            Glideslope, MassLower, MassUpper, Pointing, ThrustLower, ThrustUpper, Velocity,
-        };
-        let all = [
-            Glideslope,
-            MassLower,
-            MassUpper,
-            Pointing,
-            ThrustLower,
-            ThrustUpper,
-            Velocity,
-        ];
-        let tf = pred.tf_s;
-        let runs = [
-            first_solve(p, pred, tf, dilate, &[]),
-            first_solve(p, pred, tf_star, dilate, &[]),
-            first_solve(p, pred, tf, dilate, &[ThrustLower]),
-            first_solve(p, pred, tf * 1.01, dilate, &[ThrustLower]),
-            first_solve(p, pred, tf * 1.03, dilate, &[ThrustLower]),
-            first_solve(p, pred, tf, dilate, &[ThrustLower, Pointing]),
-            first_solve(
-                p,
-                pred,
-                tf,
-                dilate,
-                &[ThrustLower, ThrustUpper, Pointing, Glideslope],
-            ),
-            first_solve(p, pred, tf, dilate, &all),
-            first_solve(p, pred, tf * 1.03, dilate, &all),
-        ];
+        let replan = p.m_wet < cfg.vehicle.wet_mass_kg;
+        let runs: Vec<(String, f64)> = variants
+            .iter()
+            .map(|&(_, which, factor, thr, dil, fams, rk)| {
+                let tf = match which {
+                    0 => pred.tf_s,
+                    1 => tf_star,
+                    _ => p.tf_hint_s.unwrap_or(pred.tf_s),
+                } * factor;
+                let mut s = pred.clone();
+                if let (Some(t), Some(prob)) = (thr, pred.probabilities.as_ref()) {
+                    s.tight = prob.iter().map(|&q| q > t).collect();
+                }
+                let mut fams = fams.to_vec();
+                let to_go = p.tf_hint_s.unwrap_or(pred.tf_s);
+                if rk && replan {
+                    let t = &cfg.tpdg;
+                    fams.extend(Family::ORDER.into_iter().filter(|f| {
+                        f.in_set(&t.replan_keep)
+                            || (to_go < t.short_replan_s && f.in_set(&t.short_replan_keep))
+                    }));
+                }
+                first_solve(p, &s, tf, dil, &fams)
+            })
+            .collect();
         for (v, (out, ms)) in runs.into_iter().enumerate() {
             times.entry(v).or_default().push(ms);
             for b in [bin, "all"] {
@@ -155,7 +271,7 @@ fn main() {
         let rest: Vec<String> = rest.iter().map(|(k, c)| format!("{k} {c}")).collect();
         println!(
             "{:44} {:20} n {n:4}  pass {:6.2} %  | {}",
-            variants[*v],
+            variants[*v].0,
             bin,
             100.0 * pass as f64 / n as f64,
             rest.join(", ")
@@ -165,7 +281,7 @@ fn main() {
         t.sort_by(f64::total_cmp);
         println!(
             "{:44} solve ms p50 {:.2}  mean {:.2}",
-            variants[*v],
+            variants[*v].0,
             t[t.len() / 2],
             t.iter().sum::<f64>() / t.len() as f64
         );

@@ -262,40 +262,53 @@ fn a_final_time_off_the_optimum_is_corrected_by_the_fuel_slope() {
     );
 }
 
-/// Re-plans a few seconds before touchdown whose previous plan's time to go is a fraction short
-/// of the shortest feasible final time (draws of the flight distribution, seed 2024, where tf* is
-/// 3.3 to 4.4 s and the time to go 0.3 to 2.6 % short). The first reduced solve is infeasible;
-/// the next tries sit just above the time to go (`tpdg.previous_plan_tf_rel`), not at the model's
-/// tf (11 to 173 % long there), and the correction bisects toward the infeasible side. Before,
-/// these answers cost 0.6 to 49.9 % more fuel than the full search's; now each is on the fast
-/// path within 0.1 % (the p99 bound; measured 0.0002 to 0.018 %, `examples/tf_gap.rs`).
+/// Re-plans a few seconds before touchdown (draws of the flight distribution, seed 2024, tf* 3.3
+/// to 7.8 s), where tf* is most often the shortest feasible final time: the previous plan's time
+/// to go is 0.3 to 2.6 % short of it on draws 211, 214, 226, 55 (infeasible there) and 0.01 to
+/// 0.05 % long on draws 20, 89. Under `tpdg.near_touchdown_s` the first final time tried is 3 %
+/// above the time to go (`tpdg.near_touchdown_tf_rel`), on the feasible side in both cases, so
+/// the first reduced solve is feasible; the correction then tries the time to go itself (its
+/// probe) and bisects toward the edge. Before, the short ones needed 2 to 3 final times (and
+/// before that cost 0.6 to 49.9 % more fuel); now each is answered from its first final time,
+/// all but 226 (one repair round) at the first try, within 0.1 % of the full search's fuel (the
+/// issue's p99 bound; measured 0.001 to 0.029 %, `examples/tf_gap.rs`).
 #[test]
-fn a_replan_whose_time_to_go_is_just_short_is_answered_near_the_optimum() {
+fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimum() {
     use tpdg::dataset::{Distribution, Drawer};
     use tpdg::predict::OnnxPredictor;
     let cfg = Config::default();
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(Distribution::Flight, 2024, &cfg);
-    for i in [211, 214, 226, 55] {
+    for (i, short, first_try) in [
+        (211, true, true),
+        (214, true, true),
+        (55, true, true),
+        (226, true, false),
+        (20, false, true),
+        (89, false, true),
+    ] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        assert!(hint < cfg.tpdg.near_touchdown_s, "draw {i}: {hint} s to go");
         let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
             panic!("draw {i}: feasible");
         };
-        assert!(
+        assert_eq!(
             hint < solution.tf_s,
+            short,
             "draw {i}: time to go {hint} vs tf* {}",
             solution.tf_s
         );
         let r = solve_tpdg(&p, &onnx, None);
         let sol = r.solution.as_ref().expect("an answer");
         assert!(sol.guard.passed, "draw {i}");
-        assert!(
-            matches!(r.path, Path::Reduced | Path::Repaired),
-            "draw {i}: {:?}",
-            r.path
-        );
-        assert!(r.pipeline.as_ref().unwrap().tf_attempts >= 2, "draw {i}");
+        let expected = if first_try {
+            Path::Reduced
+        } else {
+            Path::Repaired
+        };
+        assert_eq!(r.path, expected, "draw {i}");
+        assert_eq!(r.pipeline.as_ref().unwrap().tf_attempts, 1, "draw {i}");
         let gap = (sol.fuel_kg - solution.fuel_kg) / solution.fuel_kg;
         assert!(gap <= 1e-3, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
     }

@@ -11,7 +11,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 mod server;
+mod tpdg;
 pub use server::{GRPC_PORT_OFFSET, ServerConfig};
+pub use tpdg::{FamilySet, TpdgConfig};
 
 /// The shipped default configuration, reproducing `shared/reference/problem.md`.
 pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");
@@ -173,95 +175,6 @@ pub struct ModelsConfig {
     pub dir: std::path::PathBuf,
 }
 
-/// A set of inequality-constraint families, by the names of the strategy layout (the
-/// thrust-norm cones are not here: every reduced problem keeps them). A table of flags rather
-/// than a list of names so that a misspelt family is refused when the configuration loads.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FamilySet {
-    /// Speed bound, every node.
-    pub velocity: bool,
-    /// Glideslope facets, every node.
-    pub glideslope: bool,
-    /// Thrust lower bound, every interval.
-    pub thrust_lower: bool,
-    /// Thrust upper bound, every interval.
-    pub thrust_upper: bool,
-    /// Log-mass lower bound, every node.
-    pub mass_lower: bool,
-    /// Log-mass upper bound, every node.
-    pub mass_upper: bool,
-    /// Thrust pointing limit, every interval.
-    pub pointing: bool,
-    /// Dry-mass bound at touchdown.
-    pub dry_mass: bool,
-}
-
-/// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TpdgConfig {
-    /// Repair rounds after the first reduced solve.
-    pub max_repair_rounds: usize,
-    /// Also keep this many neighbouring nodes of every predicted-tight entry (same family).
-    pub dilate_nodes: usize,
-    /// Normalised slack below `-guard_slack_tol` marks a dropped constraint as violated.
-    pub guard_slack_tol: f64,
-    /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
-    pub tf_schedule_rel: Vec<f64>,
-    /// Try the previous plan's time to go (a re-plan's `previous_plan`) as the first final time.
-    pub use_previous_plan: bool,
-    /// Relative offsets of the previous plan's time to go tried, in order, before the model's
-    /// tf: near touchdown tf* sits at the shortest feasible tf, so a time to go a fraction short
-    /// is infeasible and the next tries belong just above it, not at the model's tf.
-    pub previous_plan_tf_rel: Vec<f64>,
-    /// Constraint families kept whole in every reduced problem, whatever the strategy says.
-    pub keep: FamilySet,
-    /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose
-    /// predicted tf is off by more and whose strategy at that tf is less certain
-    /// (`examples/first_try.rs`).
-    pub replan_keep: FamilySet,
-    /// Move tf toward the fuel optimum when the accepted answer's fuel slope says it pays
-    /// (see `config/default.toml`).
-    pub tf_correction: bool,
-    /// Smallest predicted fuel saving, relative to the fuel, that triggers the correction.
-    pub tf_correction_min_gain_rel: f64,
-    /// Dimensionless curvature prior c of the fuel over tf: d2(fuel)/d(tf)2 ~ c fuel / tf^2.
-    pub tf_curvature: f64,
-    /// Reduced solves the correction may spend.
-    pub tf_correction_max_solves: usize,
-    /// Largest correction step, relative to tf ...
-    pub tf_correction_max_step_rel: f64,
-    /// ... or this many seconds, whichever is larger (short re-plans near touchdown).
-    pub tf_correction_max_step_s: f64,
-    /// Refine tf around the accepted one with a few reduced solves.
-    pub refine: bool,
-    /// Half-width of the refinement bracket, relative to tf.
-    pub refine_width_rel: f64,
-    /// Reduced solves the refinement may spend.
-    pub refine_max_solves: usize,
-    /// Clarabel's gap and feasibility tolerances for reduced solves. Looser than the full
-    /// search's: a reduced answer is only a candidate (the guard re-checks it against the full
-    /// problem), while the search compares fuels of nearby final times and needs them exact.
-    pub reduced_tol: f64,
-    /// Clarabel's Ruiz equilibration for reduced solves.
-    pub reduced_equilibrate: bool,
-}
-
-impl Config {
-    /// Solver settings of a reduced T-PDG solve: the `[solver]` section with the `[tpdg]`
-    /// reduced-solve overrides.
-    pub fn reduced_solver(&self) -> SolverConfig {
-        SolverConfig {
-            tol_gap_abs: self.tpdg.reduced_tol,
-            tol_gap_rel: self.tpdg.reduced_tol,
-            tol_feas: self.tpdg.reduced_tol,
-            equilibrate: self.tpdg.reduced_equilibrate,
-            ..self.solver.clone()
-        }
-    }
-}
-
 /// Tight-constraint extraction settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -314,7 +227,7 @@ impl Default for Config {
     }
 }
 
-fn positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
+pub(crate) fn positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
@@ -479,66 +392,7 @@ impl Config {
             });
         }
 
-        let t = &self.tpdg;
-        if t.max_repair_rounds > 50 {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.max_repair_rounds",
-                rule: format!("must be <= 50 (got {})", t.max_repair_rounds),
-            });
-        }
-        positive("tpdg.guard_slack_tol", t.guard_slack_tol)?;
-        if let Some(bad) = t
-            .tf_schedule_rel
-            .iter()
-            .find(|x| !(x.is_finite() && x.abs() < 1.0))
-        {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.tf_schedule_rel",
-                rule: format!("entries must be finite and within (-1, 1) (got {bad})"),
-            });
-        }
-        if let Some(bad) = t
-            .previous_plan_tf_rel
-            .iter()
-            .find(|x| !(x.is_finite() && **x > -1.0 && **x <= 1.0))
-        {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.previous_plan_tf_rel",
-                rule: format!("entries must be finite and within (-1, 1] (got {bad})"),
-            });
-        }
-        if !(t.refine_width_rel.is_finite() && t.refine_width_rel > 0.0 && t.refine_width_rel < 1.0)
-        {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.refine_width_rel",
-                rule: format!("must be within (0, 1) (got {})", t.refine_width_rel),
-            });
-        }
-        positive("tpdg.reduced_tol", t.reduced_tol)?;
-        positive(
-            "tpdg.tf_correction_min_gain_rel",
-            t.tf_correction_min_gain_rel,
-        )?;
-        positive("tpdg.tf_curvature", t.tf_curvature)?;
-        positive("tpdg.tf_correction_max_step_s", t.tf_correction_max_step_s)?;
-        if !(t.tf_correction_max_step_rel.is_finite()
-            && t.tf_correction_max_step_rel > 0.0
-            && t.tf_correction_max_step_rel < 1.0)
-        {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.tf_correction_max_step_rel",
-                rule: format!(
-                    "must be within (0, 1) (got {})",
-                    t.tf_correction_max_step_rel
-                ),
-            });
-        }
-        if t.refine && t.refine_max_solves < 2 {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.refine_max_solves",
-                rule: "must be >= 2 when tpdg.refine is on".into(),
-            });
-        }
+        self.tpdg.validate()?;
 
         positive("tightness.slack_tol", self.tightness.slack_tol)?;
 

@@ -82,12 +82,17 @@ pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<boo
 
 /// Marks kept every entry of the families the configuration keeps whole for `problem`:
 /// `tpdg.keep` always, `tpdg.replan_keep` too for an in-flight re-plan (initial mass below the
-/// vehicle's wet mass).
-pub fn keep_configured_families(problem: &Problem, cat: &Catalogue, keep: &mut [bool]) {
+/// vehicle's wet mass), and `tpdg.short_replan_keep` for a re-plan whose time to go `tf_s` (the
+/// previous plan's, else the model's tf) is below `tpdg.short_replan_s`.
+pub fn keep_configured_families(problem: &Problem, cat: &Catalogue, tf_s: f64, keep: &mut [bool]) {
     let cfg = &problem.config.tpdg;
     let replan = problem.m_wet < problem.config.vehicle.wet_mass_kg;
+    let short = replan && tf_s < cfg.short_replan_s;
     for family in Family::ORDER {
-        if family.in_set(&cfg.keep) || (replan && family.in_set(&cfg.replan_keep)) {
+        if family.in_set(&cfg.keep)
+            || (replan && family.in_set(&cfg.replan_keep))
+            || (short && family.in_set(&cfg.short_replan_keep))
+        {
             for (i, _) in cat.family_entries(family) {
                 keep[i] = true;
             }
@@ -239,7 +244,11 @@ pub fn solve_tpdg(
     let cfg = &problem.config.tpdg;
     let (lo, hi) = problem.tf_bounds();
     let mut keep = keep_mask(&cat, &strategy, cfg.dilate_nodes);
-    keep_configured_families(problem, &cat, &mut keep);
+    let time_to_go = problem
+        .tf_hint_s
+        .filter(|_| cfg.use_previous_plan)
+        .unwrap_or(strategy.tf_s);
+    keep_configured_families(problem, &cat, time_to_go, &mut keep);
     // The previous plan's time to go first when the request reported one (closer to a
     // re-plan's tf* than the model's tf at the median), then the model's tf and its schedule.
     let mut candidates: Vec<f64> = Vec::with_capacity(2 + cfg.tf_schedule_rel.len());
@@ -251,9 +260,12 @@ pub fn solve_tpdg(
         .filter(|_| cfg.use_previous_plan)
         .into_iter()
         .flat_map(|h| {
-            cfg.previous_plan_tf_rel
-                .iter()
-                .map(move |rel| h * (1.0 + rel))
+            let rels = if h < cfg.near_touchdown_s {
+                &cfg.near_touchdown_tf_rel
+            } else {
+                &cfg.previous_plan_tf_rel
+            };
+            rels.iter().map(move |rel| h * (1.0 + rel))
         });
     for tf in hint_tfs.chain(model_tfs) {
         let tf = tf.clamp(lo, hi);
@@ -314,7 +326,11 @@ pub fn solve_tpdg(
                 Path::Repaired
             };
             if cfg.tf_correction && !run.expired() {
-                sol = run.correct_tf(sol, &keep, &failed);
+                let probe = problem
+                    .tf_hint_s
+                    .filter(|_| cfg.use_previous_plan)
+                    .map(|h| h.clamp(lo, hi));
+                sol = run.correct_tf(sol, &keep, &failed, probe);
             }
             if cfg.refine && !run.expired() {
                 sol = run.refine(sol, &keep);
@@ -403,7 +419,8 @@ mod tests {
     }
 
     /// `tpdg.replan_keep` applies to re-plans only (initial mass below the wet mass),
-    /// `tpdg.keep` to every request, each family whole.
+    /// `tpdg.short_replan_keep` to re-plans under `tpdg.short_replan_s` to go, `tpdg.keep` to
+    /// every request, each family whole.
     #[test]
     fn configured_families_are_kept_whole_for_the_requests_they_name() {
         let mut cfg = crate::Config::default();
@@ -412,27 +429,36 @@ mod tests {
             thrust_lower: true,
             ..Default::default()
         };
+        cfg.tpdg.short_replan_s = 25.0;
+        cfg.tpdg.short_replan_keep = crate::config::FamilySet {
+            thrust_upper: true,
+            ..Default::default()
+        };
         let theta = crate::Theta::nominal().validate(&cfg.limits).unwrap();
         let first = Problem::new(&cfg, &theta);
         let replan = Problem::with_initial_mass(&cfg, &theta, 1800.0).unwrap();
         let cat = first.catalogue();
-        let count = |p: &Problem| {
+        let count = |p: &Problem, tf_s: f64| {
             let mut keep = vec![false; cat.len()];
-            keep_configured_families(p, &cat, &mut keep);
+            keep_configured_families(p, &cat, tf_s, &mut keep);
             keep
         };
-        assert!(count(&first).iter().all(|&b| !b));
-        let k = count(&replan);
-        let lower: Vec<usize> = cat
-            .family_entries(Family::ThrustLower)
-            .map(|(i, _)| i)
-            .collect();
+        let entries = |f: Family| -> Vec<usize> { cat.family_entries(f).map(|(i, _)| i).collect() };
+        assert!(count(&first, 30.0).iter().all(|&b| !b));
+        // A first plan is never a short re-plan, however short its tf.
+        assert!(count(&first, 10.0).iter().all(|&b| !b));
+        let k = count(&replan, 30.0);
+        let lower = entries(Family::ThrustLower);
         assert_eq!(lower.len(), 49);
         assert!(lower.iter().all(|&i| k[i]));
         assert_eq!(k.iter().filter(|&&b| b).count(), lower.len());
+        let k = count(&replan, 20.0);
+        let upper = entries(Family::ThrustUpper);
+        assert!(lower.iter().chain(&upper).all(|&i| k[i]));
+        assert_eq!(k.iter().filter(|&&b| b).count(), lower.len() + upper.len());
         cfg.tpdg.keep.pointing = true;
         let first = Problem::new(&cfg, &theta);
-        let k = count(&first);
+        let k = count(&first, 30.0);
         assert!(cat.family_entries(Family::Pointing).all(|(i, _)| k[i]));
         assert_eq!(k.iter().filter(|&&b| b).count(), 49);
     }

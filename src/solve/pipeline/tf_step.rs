@@ -23,7 +23,11 @@ impl Run<'_> {
     /// bound on the fuel leaves less than the minimum gain. Violated dropped constraints are
     /// added and the same tf re-solved; a tf where nothing verified was found (a failed
     /// candidate of the pipeline's, `failed`, or a failed step) is never reached again, the next
-    /// step goes halfway toward it. Keeps the best verified solution.
+    /// step goes halfway toward it. `probe` (the previous plan's time to go, when a re-plan
+    /// reported one) is the first step when the slope points toward it: a re-plan near
+    /// touchdown is first tried a few per cent above its time to go (`tpdg.near_touchdown_tf_rel`),
+    /// and the time to go is the best guess of the feasible edge below (when it fails, it is the
+    /// floor the next steps bisect toward). Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
     /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
@@ -34,6 +38,7 @@ impl Run<'_> {
         mut best: Box<Solution>,
         keep: &[bool],
         failed: &[f64],
+        mut probe: Option<f64>,
     ) -> Box<Solution> {
         /// A verified point of the fuel curve: tf, fuel, slope.
         #[derive(Clone, Copy)]
@@ -88,8 +93,14 @@ impl Run<'_> {
             if self.expired() {
                 break;
             }
+            let probe_here = probe
+                .take()
+                .filter(|&p| g > 0.0 && p < tf_a && floor.is_none_or(|f| p > f))
+                .filter(|&p| g * (tf_a - p) > min_gain);
             let tf = if let Some(tf) = retry.take() {
                 tf
+            } else if let Some(p) = probe_here {
+                p
             } else if let (Some(l), Some(r)) = (left, right) {
                 // Where the tangents meet, and the fuel they bound there from below.
                 let meet =
