@@ -250,7 +250,9 @@ pub fn solve_tpdg(
         .unwrap_or(strategy.tf_s);
     keep_configured_families(problem, &cat, time_to_go, &mut keep);
     // The previous plan's time to go first when the request reported one (closer to a
-    // re-plan's tf* than the model's tf at the median), then the model's tf and its schedule.
+    // re-plan's tf* than the model's tf at the median; under `near_touchdown_s` a few per cent
+    // above it, the feasible side of the edge tf* sits on there), then the model's tf and its
+    // schedule.
     let mut candidates: Vec<f64> = Vec::with_capacity(2 + cfg.tf_schedule_rel.len());
     let model_tfs = std::iter::once(0.0)
         .chain(cfg.tf_schedule_rel.iter().copied())
