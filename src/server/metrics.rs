@@ -1,8 +1,8 @@
 //! Prometheus metrics, all prefixed `tpdg_` and in base units (seconds).
 //!
 //! - `tpdg_phase_seconds{phase}`: histogram per pipeline phase (`predict`, `reduced_solve`,
-//!   `guard`, `repair`, `refine`, `fallback`, `total`), buckets 0.5 ms .. 2.5 s around the 1 s
-//!   budget.
+//!   `guard`, `repair`, `refine`, `fallback`, `total`), buckets 20 us .. 2.5 s (sub-millisecond
+//!   phases resolved, the 1 s budget bracketed).
 //! - `tpdg_requests_total{path, status}`: answered solves by path taken and verdict.
 //! - `tpdg_truncated_total{reason}`: verified answers of a search cut short (`deadline`,
 //!   `max_solves`): safe trajectories not known to be optimal.
@@ -26,9 +26,13 @@ use super::pool::{Lane, Pool};
 
 use crate::solve::SolveResponse;
 
-/// Histogram buckets, seconds.
-pub const BUCKETS: [f64; 13] = [
-    0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 1.5, 2.5,
+/// Histogram buckets, seconds: from 20 us, so that the sub-millisecond phases (the guard's tens
+/// of microseconds, a prediction's fraction of a millisecond) have buckets of their own and the
+/// quantiles Prometheus computes for them are not interpolation across [0, 0.5 ms], up to 2.5 s
+/// around the 1 s budget.
+pub const BUCKETS: [f64; 17] = [
+    0.00002, 0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25,
+    0.5, 1.0, 1.5, 2.5,
 ];
 
 /// The service's metrics and their registry.
@@ -229,5 +233,30 @@ impl Metrics {
 impl Default for Metrics {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sub-millisecond phases land in buckets of their own: a 40 us guard between the 20 and
+    /// 50 us bounds, a 0.4 ms prediction between 0.25 and 0.5 ms.
+    #[test]
+    fn sub_millisecond_phases_are_resolved() {
+        let m = Metrics::new();
+        m.phase("guard").observe(40e-6);
+        m.phase("predict").observe(400e-6);
+        let text = m.render();
+        let bucket = |phase: &str, le: &str| -> f64 {
+            let key = format!("tpdg_phase_seconds_bucket{{phase=\"{phase}\",le=\"{le}\"}} ");
+            let line = text.lines().find(|l| l.starts_with(&key));
+            line.and_then(|l| l[key.len()..].trim().parse().ok())
+                .unwrap_or_else(|| panic!("no bucket {key} in\n{text}"))
+        };
+        assert_eq!(bucket("guard", "0.00002"), 0.0);
+        assert_eq!(bucket("guard", "0.00005"), 1.0);
+        assert_eq!(bucket("predict", "0.00025"), 0.0);
+        assert_eq!(bucket("predict", "0.0005"), 1.0);
     }
 }
