@@ -201,27 +201,32 @@ fn bad_config_names_the_key() {
     })
     .to_string();
     assert!(e.contains("unknown field `thrust_low`"), "{e}");
-    let e = config_err(|s| {
-        s.replace(
+    // The [tpdg] keys' rules, each refusal naming its key.
+    for (from, to, key) in [
+        (
             "previous_plan_tf_rel = [0.0,",
             "previous_plan_tf_rel = [-1.0,",
-        )
-    })
-    .to_string();
-    assert!(e.contains("tpdg.previous_plan_tf_rel"), "{e}");
-    let e = config_err(|s| {
-        s.replace(
+            "tpdg.previous_plan_tf_rel",
+        ),
+        (
             "near_touchdown_tf_rel = [0.03,",
             "near_touchdown_tf_rel = [1.5,",
-        )
-    })
-    .to_string();
-    assert!(e.contains("tpdg.near_touchdown_tf_rel"), "{e}");
-    let e =
-        config_err(|s| s.replace("near_touchdown_s = 10.0", "near_touchdown_s = -1.0")).to_string();
-    assert!(e.contains("tpdg.near_touchdown_s"), "{e}");
-    let e = config_err(|s| s.replace("short_replan_s = 25.0", "short_replan_s = nan")).to_string();
-    assert!(e.contains("tpdg.short_replan_s"), "{e}");
+            "tpdg.near_touchdown_tf_rel",
+        ),
+        (
+            "near_touchdown_s = 10.0",
+            "near_touchdown_s = -1.0",
+            "tpdg.near_touchdown_s",
+        ),
+        (
+            "short_replan_s = 25.0",
+            "short_replan_s = nan",
+            "tpdg.short_replan_s",
+        ),
+    ] {
+        let e = config_err(|s| s.replace(from, to)).to_string();
+        assert!(e.contains(key), "{key}: {e}");
+    }
     let e = config_err(|s| s.replace("throttle_min = 0.3", "throttle_min = nan")).to_string();
     assert!(e.contains("vehicle.throttle_min"), "{e}");
     let e = config_err(|s| s.replace("throttle_max = 0.8", "throttle_max = 0.2")).to_string();

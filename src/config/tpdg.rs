@@ -142,11 +142,16 @@ impl TpdgConfig {
                 });
             }
         }
-        if !(t.near_touchdown_s.is_finite() && t.near_touchdown_s >= 0.0) {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.near_touchdown_s",
-                rule: format!("must be finite and >= 0 (got {})", t.near_touchdown_s),
-            });
+        for (key, v) in [
+            ("tpdg.near_touchdown_s", t.near_touchdown_s),
+            ("tpdg.short_replan_s", t.short_replan_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    rule: format!("must be finite and >= 0 (got {v})"),
+                });
+            }
         }
         if !(t.refine_width_rel.is_finite() && t.refine_width_rel > 0.0 && t.refine_width_rel < 1.0)
         {
@@ -178,12 +183,6 @@ impl TpdgConfig {
             return Err(ConfigError::Invalid {
                 key: "tpdg.refine_max_solves",
                 rule: "must be >= 2 when tpdg.refine is on".into(),
-            });
-        }
-        if !(self.short_replan_s.is_finite() && self.short_replan_s >= 0.0) {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.short_replan_s",
-                rule: format!("must be finite and >= 0 (got {})", self.short_replan_s),
             });
         }
         Ok(())

@@ -244,11 +244,9 @@ pub fn solve_tpdg(
     let cfg = &problem.config.tpdg;
     let (lo, hi) = problem.tf_bounds();
     let mut keep = keep_mask(&cat, &strategy, cfg.dilate_nodes);
-    let time_to_go = problem
-        .tf_hint_s
-        .filter(|_| cfg.use_previous_plan)
-        .unwrap_or(strategy.tf_s);
-    keep_configured_families(problem, &cat, time_to_go, &mut keep);
+    // The previous plan's time to go, when the request reported one and the config uses it.
+    let hint = problem.tf_hint_s.filter(|_| cfg.use_previous_plan);
+    keep_configured_families(problem, &cat, hint.unwrap_or(strategy.tf_s), &mut keep);
     // The previous plan's time to go first when the request reported one (closer to a
     // re-plan's tf* than the model's tf at the median; under `near_touchdown_s` a few per cent
     // above it, the feasible side of the edge tf* sits on there), then the model's tf and its
@@ -257,18 +255,14 @@ pub fn solve_tpdg(
     let model_tfs = std::iter::once(0.0)
         .chain(cfg.tf_schedule_rel.iter().copied())
         .map(|rel| strategy.tf_s * (1.0 + rel));
-    let hint_tfs = problem
-        .tf_hint_s
-        .filter(|_| cfg.use_previous_plan)
-        .into_iter()
-        .flat_map(|h| {
-            let rels = if h < cfg.near_touchdown_s {
-                &cfg.near_touchdown_tf_rel
-            } else {
-                &cfg.previous_plan_tf_rel
-            };
-            rels.iter().map(move |rel| h * (1.0 + rel))
-        });
+    let hint_tfs = hint.into_iter().flat_map(|h| {
+        let rels = if h < cfg.near_touchdown_s {
+            &cfg.near_touchdown_tf_rel
+        } else {
+            &cfg.previous_plan_tf_rel
+        };
+        rels.iter().map(move |rel| h * (1.0 + rel))
+    });
     for tf in hint_tfs.chain(model_tfs) {
         let tf = tf.clamp(lo, hi);
         if !candidates.iter().any(|&c| (c - tf).abs() < 1e-9) {
@@ -328,10 +322,7 @@ pub fn solve_tpdg(
                 Path::Repaired
             };
             if cfg.tf_correction && !run.expired() {
-                let probe = problem
-                    .tf_hint_s
-                    .filter(|_| cfg.use_previous_plan)
-                    .map(|h| h.clamp(lo, hi));
+                let probe = hint.map(|h| h.clamp(lo, hi));
                 sol = run.correct_tf(sol, &keep, &failed, probe);
             }
             if cfg.refine && !run.expired() {
