@@ -223,6 +223,11 @@ fn bad_config_names_the_key() {
             "short_replan_s = nan",
             "tpdg.short_replan_s",
         ),
+        (
+            "replan_expand_rel = [0.2,",
+            "replan_expand_rel = [0.0,",
+            "tpdg.replan_expand_rel",
+        ),
     ] {
         let e = config_err(|s| s.replace(from, to)).to_string();
         assert!(e.contains(key), "{key}: {e}");

@@ -313,3 +313,63 @@ fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimu
         assert!(gap <= 1e-3, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
     }
 }
+
+/// Re-plans far off their plan (flight draws 181 and 218 of seed 20261218: after seconds of
+/// disturbance and execution error the previous plan's time to go is 29 and 39 % short of
+/// tf*, the model's tf 22 and 21 %): every final time of the first tries, the longest
+/// included (time to go + 30 %, model tf + 10 %), is infeasible. `tpdg.replan_expand_rel` then
+/// tries longer ones before the full search, and the correction walks the answer back toward
+/// tf* (bounded below by the failed tries): on the fast path (not the full search), above
+/// every first try, within 0.1 % of the full search's fuel (measured 0.0006 and 0.0013 %,
+/// `examples/tf_gap.rs`). Without the expansion both fall back to the full search.
+#[test]
+fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_path() {
+    use tpdg::dataset::{Distribution, Drawer};
+    use tpdg::predict::OnnxPredictor;
+    let cfg = Config::default();
+    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
+    let drawer = Drawer::new(Distribution::Flight, 20261218, &cfg);
+    let mut no_expand = cfg.clone();
+    no_expand.tpdg.replan_expand_rel.clear();
+    for i in [181, 218] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("draw {i}: feasible");
+        };
+        assert!(
+            hint < 0.75 * solution.tf_s,
+            "draw {i}: {hint} s to go, tf* {}",
+            solution.tf_s
+        );
+        let r = solve_tpdg(&p, &onnx, None);
+        assert_eq!(r.path, Path::Repaired, "draw {i}");
+        let sol = r.solution.as_ref().expect("an answer");
+        assert!(sol.guard.passed, "draw {i}");
+        let model_tf = sol.strategy.predicted_tf_s.expect("the model's tf");
+        let t = &cfg.tpdg;
+        let rels = if hint < t.near_touchdown_s {
+            &t.near_touchdown_tf_rel
+        } else {
+            &t.previous_plan_tf_rel
+        };
+        let most = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+        let longest_first =
+            (hint * (1.0 + most(rels))).max(model_tf * (1.0 + most(&t.tf_schedule_rel)));
+        assert!(
+            longest_first < solution.tf_s,
+            "draw {i}: {longest_first} s tried first"
+        );
+        assert!(
+            sol.tf_s > longest_first,
+            "draw {i}: answered at {} s",
+            sol.tf_s
+        );
+        let gap = (sol.fuel_kg - solution.fuel_kg) / solution.fuel_kg;
+        assert!(gap <= 1e-3, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
+
+        let q = drawer.draw(i).problem(&no_expand).expect("valid draw");
+        let r = solve_tpdg(&q, &onnx, None);
+        assert_eq!(r.path, Path::Fallback, "draw {i} without the expansion");
+    }
+}

@@ -55,6 +55,10 @@ pub struct TpdgConfig {
     pub near_touchdown_s: f64,
     /// Relative offsets of a time to go below `near_touchdown_s`, tried in order.
     pub near_touchdown_tf_rel: Vec<f64>,
+    /// A re-plan whose every final time tried (the longest included) found no answer is far off
+    /// its plan, with tf* above them all: these offsets of the longest are tried, in order,
+    /// before the full search.
+    pub replan_expand_rel: Vec<f64>,
     /// Constraint families kept whole in every reduced problem, whatever the strategy says.
     pub keep: FamilySet,
     /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose
@@ -141,6 +145,16 @@ impl TpdgConfig {
                     rule: format!("entries must be finite and within (-1, 1] (got {bad})"),
                 });
             }
+        }
+        if let Some(bad) = t
+            .replan_expand_rel
+            .iter()
+            .find(|x| !(x.is_finite() && **x > 0.0 && **x <= 4.0))
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.replan_expand_rel",
+                rule: format!("entries must be finite and within (0, 4] (got {bad})"),
+            });
         }
         for (key, v) in [
             ("tpdg.near_touchdown_s", t.near_touchdown_s),

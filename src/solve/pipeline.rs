@@ -176,6 +176,57 @@ impl Run<'_> {
     }
 }
 
+impl Run<'_> {
+    /// Tries the final times `candidates` in order, each with up to `tpdg.max_repair_rounds`
+    /// repairs (violated dropped entries added to `keep`, the same tf re-solved): the first
+    /// verified answer, or `None`. Final times where no verified answer was found go to
+    /// `failed`.
+    fn try_candidates(
+        &mut self,
+        candidates: &[f64],
+        keep: &mut [bool],
+        failed: &mut Vec<f64>,
+        report: &mut PipelineReport,
+    ) -> Option<Box<Solution>> {
+        let max_rounds = self.problem.config.tpdg.max_repair_rounds;
+        'tf: for &tf in candidates {
+            if self.expired() {
+                break;
+            }
+            report.tf_attempts += 1;
+            for round in 0..=max_rounds {
+                if self.expired() {
+                    break 'tf;
+                }
+                match self.reduced(tf, keep, round == 0) {
+                    Reduced::Passed(sol) => return Some(sol),
+                    // Certified infeasible (so is the full problem at this tf) or no verdict.
+                    Reduced::NoSolution => {
+                        failed.push(tf);
+                        continue 'tf;
+                    }
+                    // Convex constraints all hold but the checker failed: the relaxation is
+                    // not lossless at this tf; another tf (or the full search) may be.
+                    Reduced::Violated(v) if v.is_empty() => {
+                        failed.push(tf);
+                        continue 'tf;
+                    }
+                    Reduced::Violated(v) => {
+                        if round == max_rounds {
+                            continue 'tf;
+                        }
+                        for i in v {
+                            keep[i] = true;
+                        }
+                        report.repair_rounds += 1;
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
 enum Reduced {
     Passed(Box<Solution>),
     Violated(Vec<usize>),
@@ -270,45 +321,22 @@ pub fn solve_tpdg(
         }
     }
 
-    let mut accepted: Option<Box<Solution>> = None;
     // Final times where the reduced problem found no verified answer (the correction stays
     // clear of them).
     let mut failed: Vec<f64> = Vec::new();
-    'tf: for &tf in &candidates {
-        if run.expired() {
-            break;
-        }
-        report.tf_attempts += 1;
-        for round in 0..=cfg.max_repair_rounds {
-            if run.expired() {
-                break 'tf;
-            }
-            match run.reduced(tf, &keep, round == 0) {
-                Reduced::Passed(sol) => {
-                    accepted = Some(sol);
-                    break 'tf;
-                }
-                // Certified infeasible (so is the full problem at this tf) or no verdict.
-                Reduced::NoSolution => {
-                    failed.push(tf);
-                    continue 'tf;
-                }
-                // Convex constraints all hold but the checker failed: the relaxation is not
-                // lossless at this tf; another tf (or the full search) may be.
-                Reduced::Violated(v) if v.is_empty() => {
-                    failed.push(tf);
-                    continue 'tf;
-                }
-                Reduced::Violated(v) => {
-                    if round == cfg.max_repair_rounds {
-                        continue 'tf;
-                    }
-                    for i in v {
-                        keep[i] = true;
-                    }
-                    report.repair_rounds += 1;
-                }
-            }
+    let mut accepted = run.try_candidates(&candidates, &mut keep, &mut failed, &mut report);
+    // A re-plan far off its plan: every final time tried, the longest included, found no
+    // answer, so tf* lies above them all; longer ones before the full search.
+    if accepted.is_none() && hint.is_some() {
+        let longest = candidates.iter().copied().fold(f64::NAN, f64::max);
+        if failed.contains(&longest) {
+            let longer: Vec<f64> = cfg
+                .replan_expand_rel
+                .iter()
+                .map(|rel| longest * (1.0 + rel))
+                .filter(|&tf| tf <= hi)
+                .collect();
+            accepted = run.try_candidates(&longer, &mut keep, &mut failed, &mut report);
         }
     }
     report.reduced_size = Some(problem_size(problem.n, Some(&keep)));
