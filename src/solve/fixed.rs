@@ -7,10 +7,11 @@
 
 use std::time::Instant;
 
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus as Cs};
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, SolverStatus as Cs};
 use nalgebra::Vector3;
 
 use super::check::check;
+use super::reuse;
 use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use super::tightness::{Primal, slacks, tight_indices};
 use crate::config::SolverConfig;
@@ -372,26 +373,35 @@ pub(crate) fn run_clarabel(
         .iterative_refinement_enable(sc.iterative_refinement)
         .build()
         .expect("validated solver settings");
-    let mut solver =
-        match DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings) {
-            Ok(s) => s,
-            Err(e) => {
-                return Err(FixedOutcome::Failed {
-                    reason: format!("solver setup: {e}"),
-                });
-            }
-        };
-    solver.solve();
-    let sol = &solver.solution;
-    let iterations = sol.iterations;
-    let status = match sol.status {
+    let read = |solver: &DefaultSolver<f64>| {
+        let sol = &solver.solution;
+        (sol.status, sol.iterations, sol.x.clone(), sol.z.clone())
+    };
+    let (cs, iterations, x, z) = match reuse::solve(
+        &socp.p,
+        &socp.q,
+        &socp.a,
+        &socp.b,
+        &socp.cones,
+        socp.tf,
+        settings,
+        read,
+    ) {
+        Ok(out) => out,
+        Err(e) => {
+            return Err(FixedOutcome::Failed {
+                reason: format!("solver setup: {e}"),
+            });
+        }
+    };
+    let status = match cs {
         Cs::Solved => SolverStatus::Solved,
         Cs::AlmostSolved => SolverStatus::AlmostSolved,
         Cs::PrimalInfeasible | Cs::AlmostPrimalInfeasible => {
             return Err(FixedOutcome::Infeasible {
                 reason: format!(
                     "fixed-tf problem at tf = {:.3} s is primal infeasible ({:?})",
-                    socp.tf, sol.status
+                    socp.tf, cs
                 ),
                 iterations,
             });
@@ -406,8 +416,8 @@ pub(crate) fn run_clarabel(
         }
     };
     Ok(RawSolution {
-        x: std::mem::take(&mut solver.solution.x),
-        z: std::mem::take(&mut solver.solution.z),
+        x,
+        z,
         status,
         iterations,
     })

@@ -10,6 +10,7 @@ mod divert_search;
 pub mod fixed;
 pub mod pipeline;
 pub mod response;
+pub mod reuse;
 pub mod search;
 pub mod solution;
 pub mod strategy;

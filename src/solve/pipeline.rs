@@ -239,6 +239,15 @@ pub fn solve_tpdg(
     predictor: &dyn StrategyPredictor,
     deadline: Option<Instant>,
 ) -> SolveResponse {
+    super::reuse::scoped(|| pipeline(problem, predictor, deadline))
+}
+
+/// [`solve_tpdg`] inside its solver-reuse scope.
+fn pipeline(
+    problem: &Problem,
+    predictor: &dyn StrategyPredictor,
+    deadline: Option<Instant>,
+) -> SolveResponse {
     let start = Instant::now();
     let cat = problem.catalogue();
     let mut run = Run {

@@ -413,6 +413,11 @@ pub(super) fn dyadic_level(lo: f64, w: f64, level: u32) -> (f64, impl Iterator<I
 /// Searches the fuel-optimal final time of `problem` over [tf_min, tf_max], stopping early
 /// at `deadline` if one is given.
 pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
+    super::reuse::scoped(|| search(problem, deadline))
+}
+
+/// [`solve_free_tf`] inside its solver-reuse scope.
+fn search(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
     let (lo, hi) = problem.tf_bounds();
     let mut s = Searcher {
         problem,

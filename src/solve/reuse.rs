@@ -1,0 +1,210 @@
+//! Clarabel solver reuse within one request: a fixed-tf problem whose sparsity pattern (and
+//! cones) match a problem solved earlier in the same search or pipeline run, at a nearby final
+//! time, is solved by the earlier solver with its data overwritten (`update_A`, `update_b`,
+//! `update_q`) instead of a new one.
+//!
+//! Why: the constraint rows depend on the keep mask (and the landing kind) only, so the probes
+//! of a full search, the correction steps of a T-PDG answer and the probes of a divert search
+//! share patterns; a new solver re-does the equilibration, the KKT assembly, the AMD ordering
+//! and the symbolic factorisation each time, about 12 % of a solve here (`cargo run --release
+//! --example solver_reuse`, BENCHMARKS.md "Solver reuse"). The iterations are the same.
+//!
+//! What is shared: only Clarabel's equilibration scaling (computed from the first problem's
+//! data) carries over, and only between final times within [`REUSE_TF_REL`] of each other, so
+//! the scaling stays close to the one a new solver would compute; the termination criteria are
+//! Clarabel's own, on the unscaled problem, and every answer still passes the full-problem
+//! checker. Reuse is scoped ([`scoped`]): it starts empty when the outermost scope of a thread is
+//! entered and is dropped when it is left, so an answer depends on its request alone (the
+//! sequence of solves inside one request is fixed), never on what the thread solved before.
+
+use std::cell::RefCell;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
+
+/// Largest relative distance between the final time a cached solver was built at and one it
+/// is reused for (its equilibration comes from the first).
+pub const REUSE_TF_REL: f64 = 0.1;
+
+/// Cached solvers per thread (a divert search alternates two landing problems and the fuel
+/// problem; a T-PDG answer that falls back adds the full problem).
+const SLOTS: usize = 4;
+
+/// A cached solver with the pattern it was built for.
+struct Slot {
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
+    p_colptr: Vec<usize>,
+    p_rowval: Vec<usize>,
+    cones: Vec<SupportedConeT<f64>>,
+    tf: f64,
+    solver: DefaultSolver<f64>,
+}
+
+impl Slot {
+    fn fits(
+        &self,
+        p: &CscMatrix<f64>,
+        a: &CscMatrix<f64>,
+        cones: &[SupportedConeT<f64>],
+        tf: f64,
+    ) -> bool {
+        (tf - self.tf).abs() <= REUSE_TF_REL * self.tf
+            && self.a_colptr == a.colptr
+            && self.a_rowval == a.rowval
+            && self.p_colptr == p.colptr
+            && self.p_rowval == p.rowval
+            && self.cones == cones
+    }
+}
+
+#[derive(Default)]
+struct Reuse {
+    depth: usize,
+    slots: Vec<Slot>,
+    /// Solves answered by a cached solver in this scope.
+    reused: usize,
+}
+
+thread_local! {
+    static REUSE: RefCell<Reuse> = RefCell::new(Reuse::default());
+}
+
+/// Leaves a scope when dropped (also on unwinding).
+struct Scope;
+
+impl Drop for Scope {
+    fn drop(&mut self) {
+        REUSE.with(|r| {
+            let mut r = r.borrow_mut();
+            r.depth -= 1;
+            if r.depth == 0 {
+                r.slots.clear();
+                r.reused = 0;
+            }
+        });
+    }
+}
+
+/// Runs `f` with solver reuse on for this thread (see the module docs); nested scopes share
+/// the outermost one's cache.
+pub fn scoped<R>(f: impl FnOnce() -> R) -> R {
+    REUSE.with(|r| r.borrow_mut().depth += 1);
+    let _scope = Scope;
+    f()
+}
+
+/// The fixed-tf problem (`p`, `q`, `a`, `b`, `cones`, at final time `tf`) solved with
+/// `settings`; `read` reads the answer off the solver. Inside a [`scoped`] call a cached
+/// solver with the same pattern at a nearby tf is reused; otherwise, or when Clarabel refuses
+/// the update, a new one is built (and cached inside a scope). `Err` is Clarabel's setup error.
+#[allow(clippy::too_many_arguments)]
+pub fn solve<R>(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+    tf: f64,
+    settings: DefaultSettings<f64>,
+    read: impl FnOnce(&DefaultSolver<f64>) -> R,
+) -> Result<R, String> {
+    REUSE.with(|r| {
+        let mut r = r.borrow_mut();
+        if r.depth == 0 {
+            let mut solver =
+                DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| e.to_string())?;
+            solver.solve();
+            return Ok(read(&solver));
+        }
+        let nearest = r
+            .slots
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.fits(p, a, cones, tf))
+            .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
+            .map(|(i, _)| i);
+        if let Some(i) = nearest {
+            let slot = &mut r.slots[i];
+            let s = &mut slot.solver;
+            let updated = s.update_P(&p.nzval).is_ok()
+                && s.update_A(&a.nzval).is_ok()
+                && s.update_q(&q.to_vec()).is_ok()
+                && s.update_b(&b.to_vec()).is_ok()
+                && s.update_settings(settings.clone()).is_ok();
+            if updated {
+                s.solve();
+                let out = read(s);
+                r.reused += 1;
+                return Ok(out);
+            }
+            r.slots.remove(i);
+        }
+        let mut solver =
+            DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| e.to_string())?;
+        solver.solve();
+        let out = read(&solver);
+        if r.slots.len() == SLOTS {
+            r.slots.remove(0);
+        }
+        r.slots.push(Slot {
+            a_colptr: a.colptr.clone(),
+            a_rowval: a.rowval.clone(),
+            p_colptr: p.colptr.clone(),
+            p_rowval: p.rowval.clone(),
+            cones: cones.to_vec(),
+            tf,
+            solver,
+        });
+        Ok(out)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Config;
+    use crate::problem::{Problem, Theta};
+    use crate::solve::{FixedOutcome, solve_fixed_tf};
+
+    /// The nominal full problem at 0.99 x a first tf, solved with a new solver and with the
+    /// first tf's solver reused: one solver cached and reused once, the same verdict and fuel (the only thing
+    /// carried over is the equilibration, so the optima agree to the solver's tolerance, 1e-9
+    /// relative gap; measured 5e-10 at most, `examples/solver_reuse.rs`).
+    #[test]
+    fn a_reused_solver_gives_a_new_ones_answer() {
+        let cfg = Config::default();
+        let theta = Theta::nominal().validate(&cfg.limits).expect("valid");
+        let p = Problem::new(&cfg, &theta);
+        let fuel = |o: FixedOutcome| match o {
+            FixedOutcome::Optimal(s) => s.fuel_kg,
+            other => panic!("optimal expected, got {other:?}"),
+        };
+        let (tf, near) = (50.0, 49.5);
+        let new = fuel(solve_fixed_tf(&p, near, 10.0));
+        let (reused, counts) = scoped(|| {
+            fuel(solve_fixed_tf(&p, tf, 10.0));
+            let f = fuel(solve_fixed_tf(&p, near, 10.0));
+            (
+                f,
+                REUSE.with(|r| (r.borrow().slots.len(), r.borrow().reused)),
+            )
+        });
+        assert_eq!(counts, (1, 1), "the second solve reused the first's solver");
+        assert!(((reused - new) / new).abs() < 1e-8, "{reused} vs {new} kg");
+    }
+
+    /// Reuse is off outside a scope, on inside, and the cache is gone after the scope.
+    #[test]
+    fn the_cache_lives_only_inside_the_outermost_scope() {
+        let cached = || REUSE.with(|r| r.borrow().slots.len());
+        let depth = || REUSE.with(|r| r.borrow().depth);
+        assert_eq!(depth(), 0);
+        scoped(|| {
+            assert_eq!(depth(), 1);
+            scoped(|| assert_eq!(depth(), 2));
+            assert_eq!(depth(), 1);
+        });
+        assert_eq!((depth(), cached()), (0, 0));
+    }
+}
