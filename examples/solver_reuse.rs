@@ -1,10 +1,11 @@
 //! What reusing a Clarabel solver within a request saves (`tpdg::solve::reuse`):
 //! `cargo run --release --example solver_reuse -- COUNT`. For COUNT flight draws (seed 777),
 //! the reduced problem the pipeline would solve first (the model's strategy, the pipeline's
-//! keep sets, at the time to go or the model's tf) and the full problem are solved at tf, then
-//! at 0.995, 0.99 and 1.01 x tf: each second solve once with a new solver (outside a reuse
-//! scope) and once reusing the first solve's (inside one). Prints the medians of the second
-//! solves' times, their iterations and the largest relative fuel difference between the two.
+//! keep sets, at the time to go or the model's tf) is solved at tf, then at 0.995, 0.99 and
+//! 1.01 x tf: each second solve once with a new solver (outside a reuse scope) and once reusing
+//! the first solve's (inside one). Prints the medians of the second solves' times, how many
+//! took the same iterations and the largest relative fuel difference between the two (0: the
+//! reduced solves skip equilibration, so a reused solve is a new one's bit for bit).
 
 use std::time::Instant;
 
@@ -21,7 +22,7 @@ fn main() {
     let onnx = tpdg::predict::OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(Distribution::Flight, 777, &cfg);
     let reduced = cfg.reduced_solver();
-    for full in [false, true] {
+    {
         let (mut fresh, mut reused, mut it, mut diff) = (vec![], vec![], vec![], 0.0_f64);
         for i in 0..count {
             let Some(p) = drawer.draw(i).problem(&cfg) else {
@@ -34,12 +35,7 @@ fn main() {
             let mut keep = keep_mask(&cat, &s, cfg.tpdg.dilate_nodes);
             let tf = p.tf_hint_s.unwrap_or(s.tf_s);
             keep_configured_families(&p, &cat, tf, &mut keep);
-            let (kept, sc) = if full {
-                (None, &cfg.solver)
-            } else {
-                (Some(&keep[..]), &reduced)
-            };
-            let solve = |t: f64| solve_fixed_tf_kept(&p, t, kept, sc, 10.0);
+            let solve = |t: f64| solve_fixed_tf_kept(&p, t, Some(&keep[..]), &reduced, 10.0);
             for f in [0.995, 0.99, 1.01] {
                 let t0 = Instant::now();
                 let a = solve(tf * f);
@@ -65,8 +61,7 @@ fn main() {
         };
         let same = it.iter().filter(|(a, b)| a == b).count();
         println!(
-            "{} problems ({} solves): new solver {:.2} ms, reused {:.2} ms (median); same iterations on {same}; largest relative fuel difference {diff:.1e}",
-            if full { "full" } else { "reduced" },
+            "reduced problems ({} solves): new solver {:.2} ms, reused {:.2} ms (median); same iterations on {same}; largest relative fuel difference {diff:.1e}",
             fresh.len(),
             med(&mut fresh),
             med(&mut reused),

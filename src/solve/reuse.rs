@@ -3,19 +3,22 @@
 //! time, is solved by the earlier solver with its data overwritten (`update_A`, `update_b`,
 //! `update_q`) instead of a new one.
 //!
-//! Why: the constraint rows depend on the keep mask (and the landing kind) only, so the probes
-//! of a full search, the correction steps of a T-PDG answer and the probes of a divert search
-//! share patterns; a new solver re-does the equilibration, the KKT assembly, the AMD ordering
-//! and the symbolic factorisation each time, about 12 % of a solve here (`cargo run --release
-//! --example solver_reuse`, BENCHMARKS.md "Solver reuse"). The iterations are the same.
+//! Why: the constraint rows depend on the keep mask only, so the final-time correction's steps
+//! of a T-PDG answer share the first reduced solve's pattern; a new solver re-does the KKT
+//! assembly, the AMD ordering and the symbolic factorisation each time, 7 % of a reduced solve
+//! here (`cargo run --release --example solver_reuse`, BENCHMARKS.md "reduced-solver reuse"). The
+//! iterations are the same.
 //!
-//! What is shared: only Clarabel's equilibration scaling (computed from the first problem's
-//! data) carries over, and only between final times within [`REUSE_TF_REL`] of each other, so
-//! the scaling stays close to the one a new solver would compute; the termination criteria are
-//! Clarabel's own, on the unscaled problem, and every answer still passes the full-problem
-//! checker. Reuse is scoped ([`scoped`]): it starts empty when the outermost scope of a thread is
-//! entered and is dropped when it is left, so an answer depends on its request alone (the
-//! sequence of solves inside one request is fixed), never on what the thread solved before.
+//! Only where it is exact: a solver is reused only when Clarabel's equilibration is off (the
+//! T-PDG reduced solves, `tpdg.reduced_equilibrate = false`), so that nothing numerical carries
+//! over (the KKT pattern, its ordering and symbolic factorisation belong to the pattern) and a
+//! reused solve is bit for bit a new solver's. With equilibration on (the full search, the
+//! divert search) the scaling computed from the first problem's data would carry over and
+//! move the optima by ~1e-10 relative, enough to move a search's tf* in the seventh digit and
+//! break the datasets' bit-for-bit labels (`tests/dataset.rs`), so those solves always get a
+//! new solver. The final times must also be within [`REUSE_TF_REL`] of each other. Reuse is
+//! scoped ([`scoped`]): the cache starts empty when the outermost scope of a thread is entered
+//! and is dropped when it is left.
 
 use std::cell::RefCell;
 
@@ -23,11 +26,12 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 
 /// Largest relative distance between the final time a cached solver was built at and one it
-/// is reused for (its equilibration comes from the first).
+/// is reused for (the correction's steps are a few per cent; the bound keeps a cache slot per
+/// region of a wide scan).
 pub const REUSE_TF_REL: f64 = 0.1;
 
-/// Cached solvers per thread (a divert search alternates two landing problems and the fuel
-/// problem; a T-PDG answer that falls back adds the full problem).
+/// Cached solvers per thread (a repair adds kept entries, a new pattern, and later final times
+/// may be solved with either).
 const SLOTS: usize = 4;
 
 /// A cached solver with the pattern it was built for.
@@ -95,9 +99,10 @@ pub fn scoped<R>(f: impl FnOnce() -> R) -> R {
 }
 
 /// The fixed-tf problem (`p`, `q`, `a`, `b`, `cones`, at final time `tf`) solved with
-/// `settings`; `read` reads the answer off the solver. Inside a [`scoped`] call a cached
-/// solver with the same pattern at a nearby tf is reused; otherwise, or when Clarabel refuses
-/// the update, a new one is built (and cached inside a scope). `Err` is Clarabel's setup error.
+/// `settings`; `read` reads the answer off the solver. Inside a [`scoped`] call, with
+/// equilibration off, a cached solver with the same pattern at a nearby tf is reused; otherwise,
+/// or when Clarabel refuses the update, a new one is built (and cached when it may be reused).
+/// `Err` is Clarabel's setup error.
 #[allow(clippy::too_many_arguments)]
 pub fn solve<R>(
     p: &CscMatrix<f64>,
@@ -111,7 +116,7 @@ pub fn solve<R>(
 ) -> Result<R, String> {
     REUSE.with(|r| {
         let mut r = r.borrow_mut();
-        if r.depth == 0 {
+        if r.depth == 0 || settings.equilibrate_enable {
             let mut solver =
                 DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| e.to_string())?;
             solver.solve();
@@ -165,33 +170,41 @@ mod tests {
     use super::*;
     use crate::Config;
     use crate::problem::{Problem, Theta};
-    use crate::solve::{FixedOutcome, solve_fixed_tf};
+    use crate::solve::{FixedOutcome, solve_fixed_tf_kept};
 
-    /// The nominal full problem at 0.99 x a first tf, solved with a new solver and with the
-    /// first tf's solver reused: one solver cached and reused once, the same verdict and fuel (the only thing
-    /// carried over is the equilibration, so the optima agree to the solver's tolerance, 1e-9
-    /// relative gap; measured 5e-10 at most, `examples/solver_reuse.rs`).
+    /// The nominal problem at 0.99 x a first tf with the reduced solves' settings (equilibration
+    /// off), solved with a new solver and with the first tf's solver reused: one solver cached
+    /// and reused once, and the answer bit for bit the new solver's. With the full search's
+    /// settings (equilibration on) nothing is reused.
     #[test]
-    fn a_reused_solver_gives_a_new_ones_answer() {
+    fn a_reused_solver_gives_a_new_ones_answer_bit_for_bit() {
         let cfg = Config::default();
         let theta = Theta::nominal().validate(&cfg.limits).expect("valid");
         let p = Problem::new(&cfg, &theta);
-        let fuel = |o: FixedOutcome| match o {
-            FixedOutcome::Optimal(s) => s.fuel_kg,
+        let reduced = cfg.reduced_solver();
+        assert!(!reduced.equilibrate && cfg.solver.equilibrate);
+        let answer = |o: FixedOutcome| match o {
+            FixedOutcome::Optimal(s) => (s.fuel_kg, s.tf_s, s.iterations),
             other => panic!("optimal expected, got {other:?}"),
         };
         let (tf, near) = (50.0, 49.5);
-        let new = fuel(solve_fixed_tf(&p, near, 10.0));
-        let (reused, counts) = scoped(|| {
-            fuel(solve_fixed_tf(&p, tf, 10.0));
-            let f = fuel(solve_fixed_tf(&p, near, 10.0));
-            (
-                f,
-                REUSE.with(|r| (r.borrow().slots.len(), r.borrow().reused)),
-            )
-        });
-        assert_eq!(counts, (1, 1), "the second solve reused the first's solver");
-        assert!(((reused - new) / new).abs() < 1e-8, "{reused} vs {new} kg");
+        for (sc, reuses) in [(&reduced, true), (&cfg.solver, false)] {
+            let new = answer(solve_fixed_tf_kept(&p, near, None, sc, 10.0));
+            let (reused, counts) = scoped(|| {
+                answer(solve_fixed_tf_kept(&p, tf, None, sc, 10.0));
+                let a = answer(solve_fixed_tf_kept(&p, near, None, sc, 10.0));
+                (
+                    a,
+                    REUSE.with(|r| (r.borrow().slots.len(), r.borrow().reused)),
+                )
+            });
+            if reuses {
+                assert_eq!(counts, (1, 1), "the second solve reused the first's solver");
+            } else {
+                assert_eq!(counts, (0, 0), "nothing cached with equilibration on");
+            }
+            assert_eq!(reused, new);
+        }
     }
 
     /// Reuse is off outside a scope, on inside, and the cache is gone after the scope.
