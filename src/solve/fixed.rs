@@ -377,16 +377,7 @@ pub(crate) fn run_clarabel(
         let sol = &solver.solution;
         (sol.status, sol.iterations, sol.x.clone(), sol.z.clone())
     };
-    let (cs, iterations, x, z) = match reuse::solve(
-        &socp.p,
-        &socp.q,
-        &socp.a,
-        &socp.b,
-        &socp.cones,
-        socp.tf,
-        settings,
-        read,
-    ) {
+    let (cs, iterations, x, z) = match reuse::solve(socp, settings, read) {
         Ok(out) => out,
         Err(e) => {
             return Err(FixedOutcome::Failed {

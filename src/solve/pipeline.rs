@@ -174,9 +174,7 @@ impl Run<'_> {
             }
         }
     }
-}
 
-impl Run<'_> {
     /// Tries the final times `candidates` in order, each with up to `tpdg.max_repair_rounds`
     /// repairs (violated dropped entries added to `keep`, the same tf re-solved): the first
     /// verified answer, or `None`. Final times where no verified answer was found go to

@@ -25,6 +25,8 @@ use std::cell::RefCell;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 
+use crate::problem::assemble::Socp;
+
 /// Largest relative distance between the final time a cached solver was built at and one it
 /// is reused for (the correction's steps are a few per cent; the bound keeps a cache slot per
 /// region of a wide scan).
@@ -98,69 +100,61 @@ pub fn scoped<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
-/// The fixed-tf problem (`p`, `q`, `a`, `b`, `cones`, at final time `tf`) solved with
-/// `settings`; `read` reads the answer off the solver. Inside a [`scoped`] call, with
-/// equilibration off, a cached solver with the same pattern at a nearby tf is reused; otherwise,
-/// or when Clarabel refuses the update, a new one is built (and cached when it may be reused).
-/// `Err` is Clarabel's setup error.
-#[allow(clippy::too_many_arguments)]
+/// The fixed-tf problem `socp` solved with `settings`; `read` reads the answer off the solver.
+/// Inside a [`scoped`] call, with equilibration off, a cached solver with the same pattern at a
+/// nearby tf is reused; otherwise, or when Clarabel refuses the update, a new one is built (and
+/// cached when it may be reused). `Err` is Clarabel's setup error.
 pub fn solve<R>(
-    p: &CscMatrix<f64>,
-    q: &[f64],
-    a: &CscMatrix<f64>,
-    b: &[f64],
-    cones: &[SupportedConeT<f64>],
-    tf: f64,
+    socp: &Socp,
     settings: DefaultSettings<f64>,
     read: impl FnOnce(&DefaultSolver<f64>) -> R,
 ) -> Result<R, String> {
+    let (p, a, cones, tf) = (&socp.p, &socp.a, &socp.cones, socp.tf);
     REUSE.with(|r| {
         let mut r = r.borrow_mut();
-        if r.depth == 0 || settings.equilibrate_enable {
-            let mut solver =
-                DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| e.to_string())?;
-            solver.solve();
-            return Ok(read(&solver));
-        }
-        let nearest = r
-            .slots
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.fits(p, a, cones, tf))
-            .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
-            .map(|(i, _)| i);
-        if let Some(i) = nearest {
-            let slot = &mut r.slots[i];
-            let s = &mut slot.solver;
-            let updated = s.update_P(&p.nzval).is_ok()
-                && s.update_A(&a.nzval).is_ok()
-                && s.update_q(&q.to_vec()).is_ok()
-                && s.update_b(&b.to_vec()).is_ok()
-                && s.update_settings(settings.clone()).is_ok();
-            if updated {
-                s.solve();
-                let out = read(s);
-                r.reused += 1;
-                return Ok(out);
+        let cache = r.depth > 0 && !settings.equilibrate_enable;
+        if cache {
+            let nearest = r
+                .slots
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.fits(p, a, cones, tf))
+                .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
+                .map(|(i, _)| i);
+            if let Some(i) = nearest {
+                let s = &mut r.slots[i].solver;
+                let updated = s.update_P(&p.nzval).is_ok()
+                    && s.update_A(&a.nzval).is_ok()
+                    && s.update_q(&socp.q).is_ok()
+                    && s.update_b(&socp.b).is_ok()
+                    && s.update_settings(settings.clone()).is_ok();
+                if updated {
+                    s.solve();
+                    let out = read(s);
+                    r.reused += 1;
+                    return Ok(out);
+                }
+                r.slots.remove(i);
             }
-            r.slots.remove(i);
         }
-        let mut solver =
-            DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| e.to_string())?;
+        let mut solver = DefaultSolver::new(p, &socp.q, a, &socp.b, cones, settings)
+            .map_err(|e| e.to_string())?;
         solver.solve();
         let out = read(&solver);
-        if r.slots.len() == SLOTS {
-            r.slots.remove(0);
+        if cache {
+            if r.slots.len() == SLOTS {
+                r.slots.remove(0);
+            }
+            r.slots.push(Slot {
+                a_colptr: a.colptr.clone(),
+                a_rowval: a.rowval.clone(),
+                p_colptr: p.colptr.clone(),
+                p_rowval: p.rowval.clone(),
+                cones: cones.clone(),
+                tf,
+                solver,
+            });
         }
-        r.slots.push(Slot {
-            a_colptr: a.colptr.clone(),
-            a_rowval: a.rowval.clone(),
-            p_colptr: p.colptr.clone(),
-            p_rowval: p.rowval.clone(),
-            cones: cones.to_vec(),
-            tf,
-            solver,
-        });
         Ok(out)
     })
 }
