@@ -228,6 +228,16 @@ fn bad_config_names_the_key() {
             "replan_expand_rel = [0.0,",
             "tpdg.replan_expand_rel",
         ),
+        (
+            "reduced_lossless_rounds = 1",
+            "reduced_lossless_rounds = 5",
+            "tpdg.reduced_lossless_rounds",
+        ),
+        (
+            "probe_step_rel = 0.005",
+            "probe_step_rel = 0.0",
+            "tpdg.probe_step_rel",
+        ),
     ] {
         let e = config_err(|s| s.replace(from, to)).to_string();
         assert!(e.contains(key), "{key}: {e}");

@@ -373,3 +373,62 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
         assert_eq!(r.path, Path::Fallback, "draw {i} without the expansion");
     }
 }
+
+/// Two faults of the final-time correction on flight draws of seed 777 (`examples/tf_gap.rs`),
+/// each fixed and each shown broken with its fix turned off:
+///
+/// - draws 59 and 226 (tf* 15.8 and 19.9 s, answered first at the time to go, 0.8 and 0.6 %
+///   long): every step toward tf* meets final times where the relaxation is not lossless (the
+///   checker finds thrust below rho_min, no dropped constraint violated). The reduced problem
+///   there gets the full search's lossless round (`tpdg.reduced_lossless_rounds`), so the steps
+///   verify and reach tf*; without it the answer stays at its first tf, 0.29 and 0.36 % over
+///   the full search's fuel.
+/// - draws 154 and 245 (tf* 7.2 and 6.2 s, near touchdown, the time to go 0.36 and 1.25 % long
+///   of tf*, which is the feasible edge): once the time to go verified, the steps below it are
+///   capped at `tpdg.probe_step_rel` of tf (0.5 %); with the old 0.5 s cap (7 and 8 % of tf)
+///   the first step lands far below the edge and the bisection back never reaches
+///   it within the correction's solves (0.13 % over on draw 154).
+///
+/// The bound: 0.05 %, half the p99 gap (measured with both on: 0.0014, 0.0034, 0.0067,
+/// 0.0061 %; the correction stops once it bounds the remaining gain below 0.01 %).
+#[test]
+fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_edge() {
+    use tpdg::dataset::{Distribution, Drawer};
+    use tpdg::predict::OnnxPredictor;
+    let cfg = Config::default();
+    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
+    let drawer = Drawer::new(Distribution::Flight, 777, &cfg);
+    let mut no_rounds = cfg.clone();
+    no_rounds.tpdg.reduced_lossless_rounds = 0;
+    let mut wide_steps = cfg.clone();
+    wide_steps.tpdg.probe_step_rel = 0.99;
+    let gap = |c: &Config, i: u64, fuel: f64| {
+        let p = drawer.draw(i).problem(c).expect("valid draw");
+        let r = solve_tpdg(&p, &onnx, None);
+        assert!(matches!(r.path, Path::Reduced | Path::Repaired), "draw {i}");
+        let sol = r.solution.as_ref().expect("an answer");
+        assert!(sol.guard.passed, "draw {i}");
+        (sol.fuel_kg - fuel) / fuel
+    };
+    for (i, off) in [(59, &no_rounds), (226, &no_rounds), (154, &wide_steps)] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("draw {i}: feasible");
+        };
+        let fuel = solution.fuel_kg;
+        let on = gap(&cfg, i, fuel);
+        assert!(on <= 5e-4, "draw {i}: fuel gap {:.4} %", 100.0 * on);
+        let without = gap(off, i, fuel);
+        assert!(
+            without > 1e-3,
+            "draw {i} without the fix: fuel gap {:.4} %",
+            100.0 * without
+        );
+    }
+    let p = drawer.draw(245).problem(&cfg).expect("valid draw");
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+        panic!("draw 245: feasible");
+    };
+    let on = gap(&cfg, 245, solution.fuel_kg);
+    assert!(on <= 5e-4, "draw 245: fuel gap {:.4} %", 100.0 * on);
+}

@@ -31,6 +31,11 @@ pub struct FamilySet {
     pub dry_mass: bool,
 }
 
+/// Most lossless rounds a reduced solution may get (`tpdg.reduced_lossless_rounds`): the full
+/// search's own bound (`solve::fixed::LOSSLESS_MAX_ROUNDS`); the rounds verify within two on
+/// every case measured, so more only spends solves.
+pub const REDUCED_LOSSLESS_ROUNDS_MAX: usize = 4;
+
 /// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -41,6 +46,11 @@ pub struct TpdgConfig {
     pub dilate_nodes: usize,
     /// Normalised slack below `-guard_slack_tol` marks a dropped constraint as violated.
     pub guard_slack_tol: f64,
+    /// A reduced solution that fails the checker only because the relaxation is not lossless
+    /// at its tf (thrust below rho_min, nothing dropped violated) gets up to this many of the
+    /// full search's successive-convexification rounds on the same reduced problem (0: none,
+    /// the tf counts as failed).
+    pub reduced_lossless_rounds: usize,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
     pub tf_schedule_rel: Vec<f64>,
     /// Try the previous plan's time to go (a re-plan's `previous_plan`) as the first final time.
@@ -83,6 +93,10 @@ pub struct TpdgConfig {
     pub tf_correction_max_step_rel: f64,
     /// ... or this many seconds, whichever is larger (short re-plans near touchdown).
     pub tf_correction_max_step_s: f64,
+    /// Largest correction step below a re-plan's time to go once that verified (a re-plan near
+    /// touchdown tried above it first), relative to tf: tf* is the feasible edge there, within
+    /// about 1 % below.
+    pub probe_step_rel: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,
     /// Half-width of the refinement bracket, relative to tf.
@@ -122,6 +136,13 @@ impl TpdgConfig {
             });
         }
         positive("tpdg.guard_slack_tol", t.guard_slack_tol)?;
+        let most = REDUCED_LOSSLESS_ROUNDS_MAX;
+        if t.reduced_lossless_rounds > most {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.reduced_lossless_rounds",
+                rule: format!("must be <= {most} (got {})", t.reduced_lossless_rounds),
+            });
+        }
         if let Some(bad) = t
             .tf_schedule_rel
             .iter()
@@ -191,6 +212,12 @@ impl TpdgConfig {
                     "must be within (0, 1) (got {})",
                     t.tf_correction_max_step_rel
                 ),
+            });
+        }
+        if !(t.probe_step_rel.is_finite() && t.probe_step_rel > 0.0 && t.probe_step_rel < 1.0) {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.probe_step_rel",
+                rule: format!("must be within (0, 1) (got {})", t.probe_step_rel),
             });
         }
         if t.refine && t.refine_max_solves < 2 {

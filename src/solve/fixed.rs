@@ -83,10 +83,8 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
     let start = Instant::now();
     let relaxation = solve_fixed_tf(problem, tf, time_limit_s);
     let mut solves = 1;
-    let mut current = match &relaxation {
-        FixedOutcome::Optimal(s) if !s.guard.passed && s.relaxation_gap > LOSSLESS_GAP_TOL => {
-            s.clone()
-        }
+    let current = match &relaxation {
+        FixedOutcome::Optimal(s) if !s.guard.passed && s.relaxation_gap > LOSSLESS_GAP_TOL => s,
         // Verified, infeasible or failed: nothing to make lossless.
         _ => {
             return LosslessOutcome {
@@ -96,17 +94,58 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
             };
         }
     };
+    let (best, rounds) = lossless_rounds(
+        problem,
+        current,
+        None,
+        &problem.config.solver,
+        time_limit_s,
+        start,
+        LOSSLESS_MAX_ROUNDS,
+    );
+    solves += rounds;
+    let outcome = match best {
+        Some(mut sol) => {
+            sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
+            FixedOutcome::Optimal(sol)
+        }
+        None => relaxation.clone(),
+    };
+    LosslessOutcome {
+        outcome,
+        relaxation,
+        solves,
+    }
+}
+
+/// The successive-convexification rounds of [`solve_fixed_tf_lossless`] from `relaxed`, a
+/// relaxation optimum at its tf that is not lossless, on the problem with the catalogue entries
+/// `keep` (all when `None`, in the formulation [`assemble`] picks for them), solved with
+/// `solver` within `time_limit_s` of `start`, at most `max_rounds`: the best verified round
+/// (with its fuel slope when `keep` is given: a reduced T-PDG solve) and the solves spent.
+fn lossless_rounds(
+    problem: &Problem,
+    relaxed: &Solution,
+    keep: Option<&[bool]>,
+    solver: &SolverConfig,
+    time_limit_s: f64,
+    start: Instant,
+    max_rounds: usize,
+) -> (Option<Box<Solution>>, usize) {
+    let mut current = Box::new(relaxed.clone());
     let mut best: Option<Box<Solution>> = None;
-    for _ in 0..LOSSLESS_MAX_ROUNDS {
+    let mut solves = 0;
+    let (tf, formulation) = (relaxed.tf_s, Formulation::for_keep(problem.n, keep));
+    for _ in 0..max_rounds {
         let left = time_limit_s - start.elapsed().as_secs_f64();
         if left <= 0.0 {
             break;
         }
         let dirs = lossless_directions(&current);
-        let socp = assemble_with(problem, tf, None, Formulation::Sparse, &dirs);
+        let socp = assemble_with(problem, tf, keep, formulation, &dirs);
         solves += 1;
         let FixedOutcome::Optimal(sol) =
-            solve_socp(problem, &socp, &problem.config.solver, left, Instant::now())
+            solve_socp_inner(problem, &socp, solver, left, Instant::now(), keep.is_some())
         else {
             break;
         };
@@ -120,18 +159,40 @@ pub fn solve_fixed_tf_lossless(problem: &Problem, tf: f64, time_limit_s: f64) ->
         }
         current = sol;
     }
-    let outcome = match best {
-        Some(mut sol) => {
-            sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
-            FixedOutcome::Optimal(sol)
-        }
-        None => relaxation.clone(),
-    };
-    LosslessOutcome {
-        outcome,
-        relaxation,
-        solves,
+    (best, solves)
+}
+
+/// A reduced T-PDG solution `relaxed` (catalogue entries `keep`, Clarabel settings `solver`)
+/// that failed the full-problem check only because the relaxation is not lossless at its tf
+/// (thrust below rho_min at some nodes, no dropped constraint violated), made lossless by the
+/// rounds of [`solve_fixed_tf_lossless`] on the same reduced problem, at most `rounds`: the best
+/// verified round, with its fuel slope, and the solves spent. `None` when `relaxed` is not such a solution or
+/// no round verifies.
+///
+/// Why: near some final times the relaxation's optimum thrusts below rho_min (a degenerate
+/// optimal face); the full search already answers there through the rounds, and without them a
+/// T-PDG answer sees those final times as unusable and stops short of tf* (0.29-0.38 % more
+/// fuel on three of 281 flight draws of seed 777, `examples/tf_gap.rs`).
+pub fn make_reduced_lossless(
+    problem: &Problem,
+    relaxed: &Solution,
+    keep: &[bool],
+    solver: &SolverConfig,
+    time_limit_s: f64,
+    rounds: usize,
+) -> (Option<Box<Solution>>, usize) {
+    if rounds == 0 || relaxed.guard.passed || relaxed.relaxation_gap <= LOSSLESS_GAP_TOL {
+        return (None, 0);
     }
+    lossless_rounds(
+        problem,
+        relaxed,
+        Some(keep),
+        solver,
+        time_limit_s,
+        Instant::now(),
+        rounds,
+    )
 }
 
 /// What [`solve_fixed_tf_lossless`] found.
@@ -271,7 +332,7 @@ pub fn fuel_slope(
         socp.tf + h,
         Some(&socp.kept),
         socp.formulation,
-        &[],
+        &socp.lossless,
     );
     let rows = socp.rows();
     if other.rows() != rows || other.columns() != socp.columns() || z.len() != rows {

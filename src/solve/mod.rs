@@ -20,8 +20,8 @@ pub mod trajectory;
 pub use check::{CheckReport, MaxViolation, check};
 pub use divert::{Divert, reference_min_miss};
 pub use fixed::{
-    FixedOutcome, LosslessOutcome, solve_fixed_tf, solve_fixed_tf_kept, solve_fixed_tf_lossless,
-    solve_fixed_tf_reduced,
+    FixedOutcome, LosslessOutcome, make_reduced_lossless, solve_fixed_tf, solve_fixed_tf_kept,
+    solve_fixed_tf_lossless, solve_fixed_tf_reduced,
 };
 pub use pipeline::{keep_configured_families, keep_mask, solve_tpdg};
 pub use response::{Optimality, Path, PipelineReport, SolveResponse, Status, Timings, solve_full};

@@ -28,7 +28,9 @@ mod tf_step;
 use std::time::Instant;
 
 use super::divert::{no_landing_certificate, starts_outside_glideslope};
-use super::fixed::{FixedOutcome, solve_fixed_tf_kept, solve_fixed_tf_reduced};
+use super::fixed::{
+    FixedOutcome, make_reduced_lossless, solve_fixed_tf_kept, solve_fixed_tf_reduced,
+};
 use super::response::{Optimality, Path, PipelineReport, SolveResponse, Timings};
 use super::search::solve_free_tf;
 use super::solution::Solution;
@@ -118,6 +120,8 @@ struct Run<'a> {
     deadline: Option<Instant>,
     timings: Timings,
     solves: usize,
+    /// Reduced solutions made lossless by [`Run::lossless`] so far.
+    made_lossless: usize,
 }
 
 impl Run<'_> {
@@ -159,10 +163,12 @@ impl Run<'_> {
                     self.timings.repair += solve_ms;
                 }
                 if violated.is_empty() && passed {
-                    Reduced::Passed(sol)
-                } else {
-                    Reduced::Violated(violated)
+                    return Reduced::Passed(sol);
                 }
+                if !violated.is_empty() {
+                    return Reduced::Violated(violated);
+                }
+                self.lossless(&sol, keep, first)
             }
             FixedOutcome::Infeasible { .. } | FixedOutcome::Failed { .. } => {
                 if first {
@@ -172,6 +178,41 @@ impl Run<'_> {
                 }
                 Reduced::NoSolution
             }
+        }
+    }
+
+    /// A reduced solution that failed the checker with no dropped entry violated, made
+    /// lossless by [`make_reduced_lossless`] when that is why it failed: `Passed` with the
+    /// verified round, else `Violated` with nothing named (a failed tf to the callers).
+    fn lossless(&mut self, relaxed: &Solution, keep: &[bool], first: bool) -> Reduced {
+        let t = Instant::now();
+        let solver = self.problem.config.reduced_solver();
+        let rounds = self.problem.config.tpdg.reduced_lossless_rounds;
+        let (made, solves) = make_reduced_lossless(
+            self.problem,
+            relaxed,
+            keep,
+            &solver,
+            self.time_limit(),
+            rounds,
+        );
+        self.solves += solves;
+        let elapsed = ms(t);
+        if first {
+            self.timings.reduced_solve += elapsed;
+        } else {
+            self.timings.repair += elapsed;
+        }
+        match made {
+            Some(sol)
+                if guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol)
+                    .0
+                    .is_empty() =>
+            {
+                self.made_lossless += 1;
+                Reduced::Passed(sol)
+            }
+            _ => Reduced::Violated(Vec::new()),
         }
     }
 
@@ -196,8 +237,15 @@ impl Run<'_> {
                 if self.expired() {
                     break 'tf;
                 }
+                let lossless_before = self.made_lossless;
                 match self.reduced(tf, keep, round == 0) {
-                    Reduced::Passed(sol) => return Some(sol),
+                    // A lossless round is a solve beyond the strategy's: a repair, not a first try.
+                    Reduced::Passed(sol) => {
+                        if self.made_lossless > lossless_before {
+                            report.repair_rounds += 1;
+                        }
+                        return Some(sol);
+                    }
                     // Certified infeasible (so is the full problem at this tf) or no verdict.
                     Reduced::NoSolution => {
                         failed.push(tf);
@@ -253,6 +301,7 @@ fn pipeline(
         deadline,
         timings: Timings::default(),
         solves: 0,
+        made_lossless: 0,
     };
     let full_size = problem_size(problem.n, None);
     let mut report = PipelineReport {

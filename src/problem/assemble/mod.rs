@@ -64,6 +64,10 @@ pub struct Socp {
     pub formulation: Formulation,
     /// For a condensed problem, the recursion that rebuilds the eliminated states.
     pub states: Option<StateRecursion>,
+    /// The thrust directions of [`assemble_with`]'s lossless rows (empty for the relaxation),
+    /// so that a problem re-assembled at a nearby tf (the fuel slope's finite difference) has
+    /// the same rows.
+    pub lossless: Vec<NodeDirection>,
 }
 
 impl Socp {
@@ -509,6 +513,7 @@ fn assemble_inner(
         kept,
         formulation,
         states,
+        lossless: lossless.to_vec(),
     }
 }
 

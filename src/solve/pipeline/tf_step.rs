@@ -27,7 +27,10 @@ impl Run<'_> {
     /// reported one) is the first step when the slope points toward it: a re-plan near
     /// touchdown is first tried a few per cent above its time to go (`tpdg.near_touchdown_tf_rel`),
     /// and the time to go is the best guess of the feasible edge below (when it fails, it is the
-    /// floor the next steps bisect toward). Keeps the best verified solution.
+    /// floor the next steps bisect toward); once it verified, the steps below it are at most
+    /// `tpdg.probe_step_rel` of tf (tf* is the feasible edge a fraction of a per cent below
+    /// there, and a step far past it costs a bisection back).
+    /// Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
     /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
@@ -64,6 +67,8 @@ impl Run<'_> {
         // (typically past the shortest feasible tf) becomes the floor or ceiling below.
         let mut keep = keep.to_vec();
         let mut retry: Option<f64> = None;
+        // The probe, once stepped to (the steps below it are capped by `tpdg.probe_step_rel`).
+        let mut probed: Option<f64> = None;
         // The nearest final times on either side where no verified answer was found (the
         // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
         // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
@@ -97,6 +102,9 @@ impl Run<'_> {
                 .take()
                 .filter(|&p| g > 0.0 && p < tf_a && floor.is_none_or(|f| p > f))
                 .filter(|&p| g * (tf_a - p) > min_gain);
+            if probe_here.is_some() {
+                probed = probe_here;
+            }
             let tf = if let Some(tf) = retry.take() {
                 tf
             } else if let Some(p) = probe_here {
@@ -115,7 +123,13 @@ impl Run<'_> {
                 if g * g / (2.0 * k) <= min_gain {
                     break;
                 }
-                tf_a - (g / k).clamp(-cap, cap)
+                // At or below a time to go that verified, the feasible edge (tf*) is close:
+                // small steps.
+                let step_cap = match probed {
+                    Some(p) if tf_a <= p => (cfg.probe_step_rel * tf_a).min(cap),
+                    _ => cap,
+                };
+                tf_a - (g / k).clamp(-step_cap, step_cap)
             };
             let mut tf = tf.clamp(lo, hi);
             // Toward a failed tf, the fuel can fall by at most slope x distance (convexity).
