@@ -1,6 +1,7 @@
 //! Per-draw T-PDG answers against the full search:
-//! `cargo run --release --example tf_gap -- SEED COUNT` (flight draws; `TF_GAP_CONFIG=FILE`
-//! layers a config over the defaults, `TF_GAP_ONLY=I,J,..` runs only those draws).
+//! `cargo run --release --example tf_gap -- SEED COUNT` (flight draws, or `TF_GAP_DIST=paper|box`;
+//! `TF_GAP_CONFIG=FILE` layers a config over the defaults, `TF_GAP_ONLY=I,J,..` runs only those
+//! draws).
 //!
 //! One line per feasible draw: path, tf*, the previous plan's time to go and the model's tf
 //! relative to tf*, the answer's tf, attempts, repair rounds, solves, fuel gap and time; then
@@ -27,7 +28,12 @@ fn main() {
             .collect()
     });
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
-    let drawer = Drawer::new(Distribution::Flight, seed, &cfg);
+    let distribution = match std::env::var("TF_GAP_DIST").as_deref() {
+        Ok("paper") => Distribution::Paper,
+        Ok("box") => Distribution::Box,
+        _ => Distribution::Flight,
+    };
+    let drawer = Drawer::new(distribution, seed, &cfg);
     let (mut first, mut gaps, mut ms) = (0, Vec::new(), Vec::new());
     let indices = (0..count).filter(|i| only.as_ref().is_none_or(|o| o.contains(i)));
     for case in common::feasible_cases(&drawer, &cfg, &onnx, indices) {
