@@ -166,13 +166,13 @@ fn lossless_rounds(
 /// that failed the full-problem check only because the relaxation is not lossless at its tf
 /// (thrust below rho_min at some nodes, no dropped constraint violated), made lossless by the
 /// rounds of [`solve_fixed_tf_lossless`] on the same reduced problem, at most `rounds`: the best
-/// verified round, with its fuel slope, and the solves spent. `None` when `relaxed` is not such a solution or
-/// no round verifies.
+/// verified round, with its fuel slope, and the solves spent. `None` when `relaxed` is not such
+/// a solution or no round verifies.
 ///
 /// Why: near some final times the relaxation's optimum thrusts below rho_min (a degenerate
 /// optimal face); the full search already answers there through the rounds, and without them a
 /// T-PDG answer sees those final times as unusable and stops short of tf* (0.29-0.38 % more
-/// fuel on three of 281 flight draws of seed 777, `examples/tf_gap.rs`).
+/// fuel on three of 282 flight draws of seed 777, `examples/tf_gap.rs`).
 pub fn make_reduced_lossless(
     problem: &Problem,
     relaxed: &Solution,
