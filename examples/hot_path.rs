@@ -15,12 +15,9 @@ use tpdg::solve::solve_tpdg;
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
-    let dist = match a.first().map_or("flight", String::as_str) {
-        "paper" => Distribution::Paper,
-        "box" => Distribution::Box,
-        "flight" => Distribution::Flight,
-        other => panic!("DIST must be paper, box or flight (got {other})"),
-    };
+    let dist: Distribution =
+        clap::ValueEnum::from_str(a.first().map_or("flight", String::as_str), true)
+            .expect("DIST: paper, box or flight");
     let seed: u64 = a.get(1).map_or(777, |s| s.parse().expect("SEED"));
     let count: u64 = a.get(2).map_or(100, |s| s.parse().expect("COUNT"));
     let repeat: usize = a.get(3).map_or(3, |s| s.parse().expect("REPEAT"));

@@ -28,11 +28,9 @@ fn main() {
             .collect()
     });
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
-    let distribution = match std::env::var("TF_GAP_DIST").as_deref() {
-        Ok("paper") => Distribution::Paper,
-        Ok("box") => Distribution::Box,
-        _ => Distribution::Flight,
-    };
+    let distribution = std::env::var("TF_GAP_DIST").map_or(Distribution::Flight, |d| {
+        clap::ValueEnum::from_str(&d, true).expect("TF_GAP_DIST: paper, box or flight")
+    });
     let drawer = Drawer::new(distribution, seed, &cfg);
     let (mut first, mut gaps, mut ms) = (0, Vec::new(), Vec::new());
     let indices = (0..count).filter(|i| only.as_ref().is_none_or(|o| o.contains(i)));

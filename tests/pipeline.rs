@@ -1,8 +1,10 @@
 //! The T-PDG pipeline: an oracle strategy takes the reduced path at full-search fuel; corrupted
 //! strategies are repaired or fall back, and never produce an unverified trajectory.
 
-use tpdg::dataset::ThetaSampler;
-use tpdg::predict::{FixedPredictor, NoPredictor, OraclePredictor, PerturbPredictor, Strategy};
+use tpdg::dataset::{Distribution, Drawer, ThetaSampler};
+use tpdg::predict::{
+    FixedPredictor, NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, Strategy,
+};
 use tpdg::solve::{Path, SearchOutcome, Status, solve_free_tf, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
@@ -12,6 +14,14 @@ fn problem(theta: &Theta) -> Problem {
 }
 
 /// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
+/// The default config, the shipped models and the flight distribution's drawer for `seed`.
+fn flight_draws(seed: u64) -> (Config, OnnxPredictor, Drawer) {
+    let cfg = Config::default();
+    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
+    let drawer = Drawer::new(Distribution::Flight, seed, &cfg);
+    (cfg, onnx, drawer)
+}
+
 fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
     let sampler = ThetaSampler::paper(seed);
     let mut out = Vec::new();
@@ -274,11 +284,7 @@ fn a_final_time_off_the_optimum_is_corrected_by_the_fuel_slope() {
 /// issue's p99 bound; measured 0.001 to 0.029 %, `examples/tf_gap.rs`).
 #[test]
 fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimum() {
-    use tpdg::dataset::{Distribution, Drawer};
-    use tpdg::predict::OnnxPredictor;
-    let cfg = Config::default();
-    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
-    let drawer = Drawer::new(Distribution::Flight, 2024, &cfg);
+    let (cfg, onnx, drawer) = flight_draws(2024);
     for (i, short, first_try) in [
         (211, true, true),
         (214, true, true),
@@ -324,11 +330,7 @@ fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimu
 /// `examples/tf_gap.rs`). Without the expansion both fall back to the full search.
 #[test]
 fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_path() {
-    use tpdg::dataset::{Distribution, Drawer};
-    use tpdg::predict::OnnxPredictor;
-    let cfg = Config::default();
-    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
-    let drawer = Drawer::new(Distribution::Flight, 20261218, &cfg);
+    let (cfg, onnx, drawer) = flight_draws(20261218);
     let mut no_expand = cfg.clone();
     no_expand.tpdg.replan_expand_rel.clear();
     for i in [181, 218] {
@@ -393,11 +395,7 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
 /// 0.0061 %; the correction stops once it bounds the remaining gain below 0.01 %).
 #[test]
 fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_edge() {
-    use tpdg::dataset::{Distribution, Drawer};
-    use tpdg::predict::OnnxPredictor;
-    let cfg = Config::default();
-    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
-    let drawer = Drawer::new(Distribution::Flight, 777, &cfg);
+    let (cfg, onnx, drawer) = flight_draws(777);
     let mut no_rounds = cfg.clone();
     no_rounds.tpdg.reduced_lossless_rounds = 0;
     let mut wide_steps = cfg.clone();
@@ -410,7 +408,14 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
         assert!(sol.guard.passed, "draw {i}");
         (sol.fuel_kg - fuel) / fuel
     };
-    for (i, off) in [(59, &no_rounds), (226, &no_rounds), (154, &wide_steps)] {
+    // Draw 245 is within 0.1 % without the fix too (0.084 %): no contrast asserted there.
+    let cases = [
+        (59, Some(&no_rounds)),
+        (226, Some(&no_rounds)),
+        (154, Some(&wide_steps)),
+        (245, None),
+    ];
+    for (i, off) in cases {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
             panic!("draw {i}: feasible");
@@ -418,17 +423,13 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
         let fuel = solution.fuel_kg;
         let on = gap(&cfg, i, fuel);
         assert!(on <= 5e-4, "draw {i}: fuel gap {:.4} %", 100.0 * on);
-        let without = gap(off, i, fuel);
-        assert!(
-            without > 1e-3,
-            "draw {i} without the fix: fuel gap {:.4} %",
-            100.0 * without
-        );
+        if let Some(off) = off {
+            let without = gap(off, i, fuel);
+            assert!(
+                without > 1e-3,
+                "draw {i} without the fix: fuel gap {:.4} %",
+                100.0 * without
+            );
+        }
     }
-    let p = drawer.draw(245).problem(&cfg).expect("valid draw");
-    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-        panic!("draw 245: feasible");
-    };
-    let on = gap(&cfg, 245, solution.fuel_kg);
-    assert!(on <= 5e-4, "draw 245: fuel gap {:.4} %", 100.0 * on);
 }

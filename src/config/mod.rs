@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 mod server;
 mod tpdg;
 pub use server::{GRPC_PORT_OFFSET, ServerConfig};
-pub use tpdg::{FamilySet, TpdgConfig};
+pub use tpdg::{FamilySet, LOSSLESS_MAX_ROUNDS, TpdgConfig};
 
 /// The shipped default configuration, reproducing `shared/reference/problem.md`.
 pub const DEFAULT_TOML: &str = include_str!("../../config/default.toml");

@@ -31,10 +31,10 @@ pub struct FamilySet {
     pub dry_mass: bool,
 }
 
-/// Most lossless rounds a reduced solution may get (`tpdg.reduced_lossless_rounds`): the full
-/// search's own bound (`solve::fixed::LOSSLESS_MAX_ROUNDS`); the rounds verify within two on
-/// every case measured, so more only spends solves.
-pub const REDUCED_LOSSLESS_ROUNDS_MAX: usize = 4;
+/// Most successive-convexification (lossless) rounds a solve gets: the full search's, and the
+/// bound of `tpdg.reduced_lossless_rounds`; the rounds verify within two on every case
+/// measured, so more only spends solves.
+pub const LOSSLESS_MAX_ROUNDS: usize = 4;
 
 /// The online T-PDG pipeline: reduced solve, guard, repair, tf schedule, refinement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -136,7 +136,7 @@ impl TpdgConfig {
             });
         }
         positive("tpdg.guard_slack_tol", t.guard_slack_tol)?;
-        let most = REDUCED_LOSSLESS_ROUNDS_MAX;
+        let most = LOSSLESS_MAX_ROUNDS;
         if t.reduced_lossless_rounds > most {
             return Err(ConfigError::Invalid {
                 key: "tpdg.reduced_lossless_rounds",

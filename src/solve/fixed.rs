@@ -62,8 +62,9 @@ pub const LOSSLESS_GAP_TOL: f64 = 1e-6;
 /// ~200 kg is 2 g; the rounds after the first gain 0.05 %, 0.01 %, ...).
 pub const LOSSLESS_IMPROVEMENT: f64 = 1e-5;
 
-/// Successive-convexification rounds [`solve_fixed_tf_lossless`] spends at most.
-pub const LOSSLESS_MAX_ROUNDS: usize = 4;
+/// Successive-convexification rounds [`solve_fixed_tf_lossless`] spends at most (also the
+/// bound of `tpdg.reduced_lossless_rounds`, so the configuration owns the number).
+pub const LOSSLESS_MAX_ROUNDS: usize = crate::config::LOSSLESS_MAX_ROUNDS;
 
 /// The full fixed-tf problem at `tf`, made lossless where the relaxation is not.
 ///
@@ -132,16 +133,16 @@ fn lossless_rounds(
     start: Instant,
     max_rounds: usize,
 ) -> (Option<Box<Solution>>, usize) {
-    let mut current = Box::new(relaxed.clone());
     let mut best: Option<Box<Solution>> = None;
     let mut solves = 0;
     let (tf, formulation) = (relaxed.tf_s, Formulation::for_keep(problem.n, keep));
+    // Each round's directions come from the previous round's solution (the first from `relaxed`).
+    let mut dirs = lossless_directions(relaxed);
     for _ in 0..max_rounds {
         let left = time_limit_s - start.elapsed().as_secs_f64();
         if left <= 0.0 {
             break;
         }
-        let dirs = lossless_directions(&current);
         let socp = assemble_with(problem, tf, keep, formulation, &dirs);
         solves += 1;
         let FixedOutcome::Optimal(sol) =
@@ -149,15 +150,15 @@ fn lossless_rounds(
         else {
             break;
         };
+        dirs = lossless_directions(&sol);
         let improved = best
             .as_ref()
             .is_none_or(|b| sol.fuel_kg < b.fuel_kg * (1.0 - LOSSLESS_IMPROVEMENT));
         if sol.guard.passed && improved {
-            best = Some(sol.clone());
+            best = Some(sol);
         } else if best.is_some() {
             break;
         }
-        current = sol;
     }
     (best, solves)
 }

@@ -120,8 +120,6 @@ struct Run<'a> {
     deadline: Option<Instant>,
     timings: Timings,
     solves: usize,
-    /// Reduced solutions made lossless by [`Run::lossless`] so far.
-    made_lossless: usize,
 }
 
 impl Run<'_> {
@@ -135,6 +133,15 @@ impl Run<'_> {
 
     fn expired(&self) -> bool {
         self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    /// Charges `ms` of reduced solving to the first solve's phase or to the repairs'.
+    fn charge(&mut self, first: bool, ms: f64) {
+        if first {
+            self.timings.reduced_solve += ms;
+        } else {
+            self.timings.repair += ms;
+        }
     }
 
     /// One reduced solve plus guard. Returns the solution when it passed, or the outcome.
@@ -156,12 +163,7 @@ impl Run<'_> {
                     guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol);
                 let guard_ms = ms(tg) + sol.check_time_ms;
                 self.timings.guard += guard_ms;
-                let solve_ms = elapsed - sol.check_time_ms;
-                if first {
-                    self.timings.reduced_solve += solve_ms;
-                } else {
-                    self.timings.repair += solve_ms;
-                }
+                self.charge(first, elapsed - sol.check_time_ms);
                 if violated.is_empty() && passed {
                     return Reduced::Passed(sol);
                 }
@@ -171,18 +173,14 @@ impl Run<'_> {
                 self.lossless(&sol, keep, first)
             }
             FixedOutcome::Infeasible { .. } | FixedOutcome::Failed { .. } => {
-                if first {
-                    self.timings.reduced_solve += elapsed;
-                } else {
-                    self.timings.repair += elapsed;
-                }
+                self.charge(first, elapsed);
                 Reduced::NoSolution
             }
         }
     }
 
     /// A reduced solution that failed the checker with no dropped entry violated, made
-    /// lossless by [`make_reduced_lossless`] when that is why it failed: `Passed` with the
+    /// lossless by [`make_reduced_lossless`] when that is why it failed: `MadeLossless` with the
     /// verified round, else `Violated` with nothing named (a failed tf to the callers).
     fn lossless(&mut self, relaxed: &Solution, keep: &[bool], first: bool) -> Reduced {
         let t = Instant::now();
@@ -197,20 +195,14 @@ impl Run<'_> {
             rounds,
         );
         self.solves += solves;
-        let elapsed = ms(t);
-        if first {
-            self.timings.reduced_solve += elapsed;
-        } else {
-            self.timings.repair += elapsed;
-        }
+        self.charge(first, ms(t));
         match made {
             Some(sol)
                 if guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol)
                     .0
                     .is_empty() =>
             {
-                self.made_lossless += 1;
-                Reduced::Passed(sol)
+                Reduced::MadeLossless(sol)
             }
             _ => Reduced::Violated(Vec::new()),
         }
@@ -237,13 +229,11 @@ impl Run<'_> {
                 if self.expired() {
                     break 'tf;
                 }
-                let lossless_before = self.made_lossless;
                 match self.reduced(tf, keep, round == 0) {
+                    Reduced::Passed(sol) => return Some(sol),
                     // A lossless round is a solve beyond the strategy's: a repair, not a first try.
-                    Reduced::Passed(sol) => {
-                        if self.made_lossless > lossless_before {
-                            report.repair_rounds += 1;
-                        }
+                    Reduced::MadeLossless(sol) => {
+                        report.repair_rounds += 1;
                         return Some(sol);
                     }
                     // Certified infeasible (so is the full problem at this tf) or no verdict.
@@ -273,9 +263,16 @@ impl Run<'_> {
     }
 }
 
+/// What one reduced solve (and its guard) gave.
 enum Reduced {
+    /// Verified as solved.
     Passed(Box<Solution>),
+    /// Verified after a lossless round on the same reduced problem ([`Run::lossless`]): one
+    /// solve more, a repair on a first try.
+    MadeLossless(Box<Solution>),
+    /// Dropped entries it violates (none named: the checker failed otherwise).
     Violated(Vec<usize>),
+    /// Certified infeasible, or no verdict.
     NoSolution,
 }
 
@@ -301,7 +298,6 @@ fn pipeline(
         deadline,
         timings: Timings::default(),
         solves: 0,
-        made_lossless: 0,
     };
     let full_size = problem_size(problem.n, None);
     let mut report = PipelineReport {

@@ -149,7 +149,7 @@ impl Run<'_> {
                 break;
             }
             let sol = match self.reduced(tf, &keep, false) {
-                Reduced::Passed(sol) => sol,
+                Reduced::Passed(sol) | Reduced::MadeLossless(sol) => sol,
                 Reduced::Violated(v) if !v.is_empty() => {
                     for i in v {
                         keep[i] = true;
@@ -200,7 +200,7 @@ impl Run<'_> {
         let t = Instant::now();
         let eval = |run: &mut Self, tf: f64, best: &mut Box<Solution>| -> f64 {
             match run.reduced(tf, keep, false) {
-                Reduced::Passed(sol) => {
+                Reduced::Passed(sol) | Reduced::MadeLossless(sol) => {
                     let f = sol.fuel_kg;
                     if f < best.fuel_kg {
                         *best = sol;
