@@ -2,7 +2,7 @@
 //! condensed) and Clarabel's settings (tolerance, equilibration, step fraction, presolve):
 //! `cargo run --release --example reduced_profile -- DATA COUNT`. Uses the dataset's own
 //! strategy (dilated as the pipeline does) at the dataset's tf*, so the prediction is not in
-//! the measurement.
+//! the measurement. A flight dataset's re-plans are solved at their stored mass.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -33,7 +33,12 @@ fn main() {
         let (mut ta, mut ts, mut ti, mut it) = (vec![], vec![], vec![], vec![]);
         for r in 0..count.min(s.len()) {
             let theta = s.theta_of(r).validate(&cfg.limits).expect("valid");
-            let p = Problem::new(&cfg, &theta);
+            let m0 = s.m0(r);
+            let p = if m0.is_nan() {
+                Problem::new(&cfg, &theta)
+            } else {
+                Problem::with_initial_mass(&cfg, &theta, m0).expect("stored mass")
+            };
             let strat = Strategy {
                 fingerprint: String::new(),
                 tight: s.strategy_row(r).iter().map(|&b| b != 0).collect(),
