@@ -8,11 +8,11 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
+use tpdg::Config;
 use tpdg::dataset::store;
 use tpdg::predict::Strategy;
 use tpdg::problem::assemble::{Formulation, assemble_as};
 use tpdg::solve::pipeline::keep_mask;
-use tpdg::{Config, Problem};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -32,13 +32,10 @@ fn main() {
         let mut rows = 0;
         let (mut ta, mut ts, mut ti, mut it) = (vec![], vec![], vec![], vec![]);
         for r in 0..count.min(s.len()) {
-            let theta = s.theta_of(r).validate(&cfg.limits).expect("valid");
-            let m0 = s.m0(r);
-            let p = if m0.is_nan() {
-                Problem::new(&cfg, &theta)
-            } else {
-                Problem::with_initial_mass(&cfg, &theta, m0).expect("stored mass")
-            };
+            let p = s
+                .draw_of(r)
+                .problem(&cfg)
+                .expect("a stored draw is a valid request");
             let strat = Strategy {
                 fingerprint: String::new(),
                 tight: s.strategy_row(r).iter().map(|&b| b != 0).collect(),
