@@ -13,7 +13,6 @@ fn problem(theta: &Theta) -> Problem {
     Problem::new(&cfg, &theta.validate(&cfg.limits).expect("valid theta"))
 }
 
-/// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
 /// The default config, the shipped models and the flight distribution's drawer for `seed`.
 fn flight_draws(seed: u64) -> (Config, OnnxPredictor, Drawer) {
     let cfg = Config::default();
@@ -22,6 +21,7 @@ fn flight_draws(seed: u64) -> (Config, OnnxPredictor, Drawer) {
     (cfg, onnx, drawer)
 }
 
+/// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
 fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
     let sampler = ThetaSampler::paper(seed);
     let mut out = Vec::new();

@@ -14,7 +14,7 @@ use super::check::check;
 use super::reuse;
 use super::solution::{Solution, SolverStatus, StrategyReport, Trajectory};
 use super::tightness::{Primal, slacks, tight_indices};
-use crate::config::SolverConfig;
+use crate::config::{LOSSLESS_MAX_ROUNDS, SolverConfig};
 use crate::problem::Problem;
 use crate::problem::assemble::{Formulation, NodeDirection, Socp, assemble, assemble_with};
 
@@ -61,10 +61,6 @@ pub const LOSSLESS_GAP_TOL: f64 = 1e-6;
 /// Relative fuel improvement below which [`solve_fixed_tf_lossless`] stops iterating (1e-5 of
 /// ~200 kg is 2 g; the rounds after the first gain 0.05 %, 0.01 %, ...).
 pub const LOSSLESS_IMPROVEMENT: f64 = 1e-5;
-
-/// Successive-convexification rounds [`solve_fixed_tf_lossless`] spends at most (also the
-/// bound of `tpdg.reduced_lossless_rounds`, so the configuration owns the number).
-pub const LOSSLESS_MAX_ROUNDS: usize = crate::config::LOSSLESS_MAX_ROUNDS;
 
 /// The full fixed-tf problem at `tf`, made lossless where the relaxation is not.
 ///
