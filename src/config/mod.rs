@@ -136,6 +136,12 @@ pub struct SolverConfig {
     pub equilibrate: bool,
     /// Clarabel's iterative refinement of each KKT solve.
     pub iterative_refinement: bool,
+    /// Solve a condensed problem with the structured interior-point method first
+    /// ([`crate::solve::ipm`]), Clarabel only when it does not converge. Not a key of the
+    /// `[solver]` section (the full search always uses Clarabel): set for reduced solves from
+    /// `tpdg.reduced_structured` by [`Config::reduced_solver`].
+    #[serde(skip)]
+    pub structured: bool,
 }
 
 /// Free-final-time search settings.

@@ -109,6 +109,9 @@ pub struct TpdgConfig {
     pub reduced_tol: f64,
     /// Clarabel's Ruiz equilibration for reduced solves.
     pub reduced_equilibrate: bool,
+    /// Reduced solves in the condensed formulation go to the structured interior-point method
+    /// ([`crate::solve::ipm`]) first; Clarabel solves what it does not converge on.
+    pub reduced_structured: bool,
 }
 
 impl Config {
@@ -120,6 +123,7 @@ impl Config {
             tol_gap_rel: self.tpdg.reduced_tol,
             tol_feas: self.tpdg.reduced_tol,
             equilibrate: self.tpdg.reduced_equilibrate,
+            structured: self.tpdg.reduced_structured,
             ..self.solver.clone()
         }
     }

@@ -376,13 +376,28 @@ fn solve_socp_inner(
     start: Instant,
     slope: bool,
 ) -> FixedOutcome {
-    let raw = match run_clarabel(socp, sc, time_limit_s) {
-        Ok(raw) => raw,
-        Err(verdict) => return verdict,
+    // The structured method's answer, unless it stopped short of its tolerances and that
+    // point fails the checker: then Clarabel solves the problem as if it had not been tried.
+    let structured = sc
+        .structured
+        .then(|| run_structured(socp, sc))
+        .flatten()
+        .map(|raw| {
+            let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
+            (raw, solution)
+        })
+        .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
+    let (raw, mut solution) = match structured {
+        Some(answer) => answer,
+        None => match run_clarabel(socp, sc, time_limit_s) {
+            Ok(raw) => {
+                let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
+                (raw, solution)
+            }
+            Err(verdict) => return verdict,
+        },
     };
-    let x = extract(socp, &raw.x);
     let status = raw.status;
-    let mut solution = build_solution(problem, &x, status);
     if slope && solution.guard.passed {
         solution.fuel_slope_kg_per_s =
             fuel_slope(problem, socp, &raw.x, &raw.z, solution.final_mass_kg);
@@ -411,6 +426,35 @@ pub(crate) struct RawSolution {
     pub status: SolverStatus,
     /// Interior-point iterations.
     pub iterations: u32,
+}
+
+/// The structured interior-point method's answer to `socp` ([`super::ipm::solve_with`]) in
+/// the form Clarabel's takes here, or `None` (then Clarabel decides).
+pub(crate) fn run_structured(socp: &Socp, sc: &SolverConfig) -> Option<RawSolution> {
+    let sol = super::ipm::solve_with(socp, sc)?;
+    Some(RawSolution {
+        status: match sol.status {
+            super::ipm::IpmStatus::Solved => SolverStatus::Solved,
+            _ => SolverStatus::AlmostSolved,
+        },
+        x: sol.x,
+        z: sol.z,
+        iterations: sol.iterations,
+    })
+}
+
+/// Clarabel's objective and iterations on `socp` at settings `sc` when it solves it (the
+/// comparison point of `examples/structured_ipm.rs`).
+pub fn clarabel_objective(socp: &Socp, sc: &SolverConfig) -> Option<(f64, u32)> {
+    let sc = SolverConfig {
+        structured: false,
+        ..sc.clone()
+    };
+    let raw = run_clarabel(socp, &sc, 10.0).ok()?;
+    Some((
+        socp.q.iter().zip(&raw.x).map(|(q, x)| q * x).sum(),
+        raw.iterations,
+    ))
 }
 
 /// Runs Clarabel on `socp`: its primal-dual answer when (almost) solved, else the verdict

@@ -8,6 +8,7 @@ pub mod check;
 pub mod divert;
 mod divert_search;
 pub mod fixed;
+pub mod ipm;
 pub mod pipeline;
 pub mod response;
 pub mod reuse;

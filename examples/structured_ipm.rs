@@ -1,0 +1,124 @@
+//! The structured interior-point method ([`tpdg::solve::ipm`]) against Clarabel on the same
+//! reduced problems: `cargo run --release --example structured_ipm -- DATA COUNT`. Each stored
+//! draw's own strategy (dilated as the pipeline does) at its tf* and 3 % either side, in the
+//! condensed formulation, solved by both at the reduced solves' settings; prints statuses,
+//! iterations and median times of each, and the largest objective difference.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use tpdg::Config;
+use tpdg::dataset::store;
+use tpdg::predict::Strategy;
+use tpdg::problem::assemble::{Formulation, assemble};
+use tpdg::solve::ipm::{IpmSettings, IpmStatus, solve_socp, solve_socp_from};
+use tpdg::solve::pipeline::keep_mask;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let data = PathBuf::from(args.get(1).map(String::as_str).unwrap_or("data/flight-20k"));
+    let count: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let cfg = Config::default();
+    let sc = cfg.reduced_solver();
+    let settings = IpmSettings {
+        tol_feas: sc.tol_feas,
+        tol_gap_abs: sc.tol_gap_abs,
+        tol_gap_rel: sc.tol_gap_rel,
+        ..IpmSettings::default()
+    };
+    let (_, s) = store::load(&data).expect("dataset");
+    let (mut t_ipm, mut t_cl, mut it_ipm, mut it_cl) = (vec![], vec![], vec![], vec![]);
+    let mut statuses = std::collections::BTreeMap::new();
+    let (mut worst, mut both) = (0.0f64, 0usize);
+    let mut clarabel_only = 0;
+    let (mut warm_it, mut cold_it, mut warm_t, mut cold_t) = (vec![], vec![], vec![], vec![]);
+    for r in 0..count.min(s.len()) {
+        let Some(p) = s.draw_of(r).problem(&cfg) else {
+            continue;
+        };
+        if !s.tf_s[r].is_finite() {
+            continue;
+        }
+        let strat = Strategy {
+            fingerprint: String::new(),
+            tight: s.strategy_row(r).iter().map(|&b| b != 0).collect(),
+            tf_s: s.tf_s[r],
+            probabilities: None,
+        };
+        let keep = keep_mask(&p.catalogue(), &strat, 1);
+        // Warm start: the solution at tf* starts the solve at 1 % and 3 % longer.
+        let base = assemble(&p, s.tf_s[r], Some(&keep));
+        let first = solve_socp(&base, &settings);
+        if first.status == IpmStatus::Solved {
+            for f in [1.01, 1.03] {
+                let next = assemble(&p, f * s.tf_s[r], Some(&keep));
+                let t0 = Instant::now();
+                let cold = solve_socp(&next, &settings);
+                let t1 = Instant::now();
+                let warm = solve_socp_from(&next, &settings, Some(&first));
+                let t2 = Instant::now();
+                if cold.status == IpmStatus::Solved {
+                    cold_it.push(cold.iterations as f64);
+                    warm_it.push(if warm.status == IpmStatus::Solved {
+                        warm.iterations as f64
+                    } else {
+                        f64::NAN
+                    });
+                    cold_t.push((t1 - t0).as_secs_f64() * 1e3);
+                    warm_t.push((t2 - t1).as_secs_f64() * 1e3);
+                }
+            }
+        }
+        for f in [0.97, 1.0, 1.03] {
+            let socp = assemble(&p, f * s.tf_s[r], Some(&keep));
+            if socp.formulation != Formulation::Condensed {
+                continue;
+            }
+            let t0 = Instant::now();
+            let ours = solve_socp(&socp, &settings);
+            let t1 = Instant::now();
+            let theirs = tpdg::solve::fixed::clarabel_objective(&socp, &sc);
+            let t2 = Instant::now();
+            *statuses.entry(format!("{:?}", ours.status)).or_insert(0) += 1;
+            t_ipm.push((t1 - t0).as_secs_f64() * 1e3);
+            t_cl.push((t2 - t1).as_secs_f64() * 1e3);
+            it_ipm.push(ours.iterations as f64);
+            match theirs {
+                Some((obj, iters)) => {
+                    it_cl.push(iters as f64);
+                    if matches!(ours.status, IpmStatus::Solved | IpmStatus::AlmostSolved) {
+                        let mine: f64 = socp.q.iter().zip(&ours.x).map(|(q, x)| q * x).sum();
+                        worst = worst.max((mine - obj).abs() / obj.abs());
+                        both += 1;
+                    } else {
+                        clarabel_only += 1;
+                    }
+                }
+                None => it_cl.push(f64::NAN),
+            }
+        }
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.retain(|x| x.is_finite());
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[(v.len() * 99) / 100])
+    };
+    println!("problems {}: structured statuses {statuses:?}", t_ipm.len());
+    println!(
+        "solved by both {both}: largest relative objective difference {worst:.2e}; solved by Clarabel only {clarabel_only}"
+    );
+    let wfail = warm_it.iter().filter(|v| v.is_nan()).count();
+    let (wi, wi99) = med(&mut warm_it);
+    let (ci, ci99) = med(&mut cold_it);
+    let (wt, _) = med(&mut warm_t);
+    let (ct, _) = med(&mut cold_t);
+    println!(
+        "warm start at +1 %, +3 %: iterations p50 / p99 {wi} / {wi99} (cold {ci} / {ci99}), {wfail} warm not solved; time p50 {wt:.3} ms (cold {ct:.3})"
+    );
+    let (a, a99) = med(&mut t_ipm);
+    let (b, b99) = med(&mut t_cl);
+    let (ia, _) = med(&mut it_ipm);
+    let (ib, _) = med(&mut it_cl);
+    println!("structured: p50 {a:.3} ms, p99 {a99:.3} ms, iterations p50 {ia}");
+    println!("Clarabel:   p50 {b:.3} ms, p99 {b99:.3} ms, iterations p50 {ib}");
+}

@@ -1,0 +1,66 @@
+//! The structured method on the landing problem's assembled SOCPs: which columns form a
+//! stage, and the entry point the fixed-tf solve uses ([`solve_with`]: an answer, or `None` so
+//! that Clarabel decides).
+
+use super::{ConeProgram, IpmSettings, IpmSolution, IpmStatus, solve_from, unstructured};
+use crate::config::SolverConfig;
+use crate::problem::assemble::Socp;
+
+/// The stage of every column of a condensed landing problem: node k's log-mass, thrust and
+/// slack form stage k. `None` for the sparse formulation: there the states of nodes without a
+/// kept state constraint have no curvature at all, their pivots are the regularisation alone,
+/// and without pivoting the band factorisation loses its accuracy near the optimum (measured
+/// on the nominal reduced problem); Clarabel solves those.
+pub fn stages_of(socp: &Socp) -> Option<Vec<usize>> {
+    use crate::problem::assemble::Formulation;
+    let n = socp.layout.n;
+    if socp.formulation != Formulation::Condensed {
+        return None;
+    }
+    Some(
+        (0..socp.columns())
+            .map(|c| if c < n { c } else { (c - n) / 4 })
+            .collect(),
+    )
+}
+
+/// Runs [`solve`] on an assembled landing problem (see [`stages_of`]).
+pub fn solve_socp(socp: &Socp, settings: &IpmSettings) -> IpmSolution {
+    solve_socp_from(socp, settings, None)
+}
+
+/// [`solve_socp`] from a warm start ([`solve_from`]).
+pub fn solve_socp_from(
+    socp: &Socp,
+    settings: &IpmSettings,
+    warm: Option<&IpmSolution>,
+) -> IpmSolution {
+    let Some(stage) = stages_of(socp) else {
+        return unstructured(socp.columns(), socp.rows());
+    };
+    solve_from(
+        &ConeProgram {
+            a: &socp.a,
+            b: &socp.b,
+            q: &socp.q,
+            cones: &socp.cones,
+            stage: &stage,
+        },
+        settings,
+        warm,
+    )
+}
+
+/// Runs the structured method on `socp` with the tolerances of `sc`: its answer when it
+/// converged (`AlmostSolved` only to its reduced tolerances), `None` when it did not or the
+/// problem has no stage structure it uses (then Clarabel decides).
+pub fn solve_with(socp: &Socp, sc: &SolverConfig) -> Option<IpmSolution> {
+    let settings = IpmSettings {
+        max_iter: sc.max_iter.min(IpmSettings::default().max_iter),
+        tol_feas: sc.tol_feas,
+        tol_gap_abs: sc.tol_gap_abs,
+        tol_gap_rel: sc.tol_gap_rel,
+    };
+    let sol = solve_socp(socp, &settings);
+    matches!(sol.status, IpmStatus::Solved | IpmStatus::AlmostSolved).then_some(sol)
+}

@@ -1,0 +1,598 @@
+//! A primal-dual interior-point method for the landing problem's SOCPs that uses their stage
+//! structure: one band factorisation of the Newton system per iteration (see [`kkt`]) instead
+//! of a general sparse LDL'.
+//!
+//! Why: a reduced T-PDG solve with Clarabel costs about 17 iterations of 0.14 ms on this
+//! machine, most of it in the general machinery (KKT assembly over the expanded cone blocks,
+//! sparse factorisation, equilibration, cone bookkeeping) of a problem whose Newton system is
+//! banded once ordered node by node. Issue 19 asks for the answer in about a millisecond.
+//!
+//! What it is not: a replacement for Clarabel. It runs the infeasible-start Mehrotra
+//! predictor-corrector method of CVXOPT's `coneqp` (Vandenberghe 2010) with Nesterov-Todd
+//! scaling, without a homogeneous embedding, so it certifies nothing when a problem is
+//! infeasible: it reports [`IpmStatus::MaxIterations`] or a stall, and the caller
+//! ([`crate::solve::fixed`]) hands the problem to Clarabel, whose verdict stands. Every answer
+//! it gives is still checked against the full problem like any other. The tests cross-check
+//! its optima against Clarabel's on the reduced problems of the shipped fixtures.
+
+// Dense and banded linear algebra reads as the formulas do when it indexes.
+#![allow(clippy::needless_range_loop)]
+
+mod band;
+mod cones;
+mod kkt;
+mod landing;
+
+pub use landing::{solve_socp, solve_socp_from, solve_with, stages_of};
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::SupportedConeT;
+
+use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step, min_eig};
+use self::kkt::{Kkt, Rows, Unstructured, Work};
+
+/// Stopping rules of [`solve`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IpmSettings {
+    /// Iterations at most.
+    pub max_iter: u32,
+    /// Primal and dual residuals, relative to 1 + the data's norm.
+    pub tol_feas: f64,
+    /// Duality gap, absolute.
+    pub tol_gap_abs: f64,
+    /// Duality gap, relative to the objective.
+    pub tol_gap_rel: f64,
+}
+
+impl Default for IpmSettings {
+    /// Clarabel's default tolerances (1e-8), 40 iterations: the reduced problems converge in
+    /// 10 to 20.
+    fn default() -> Self {
+        IpmSettings {
+            max_iter: 40,
+            tol_feas: 1e-8,
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+        }
+    }
+}
+
+/// Iterative refinement rounds of the predictor's and of the corrector's Newton solves (the
+/// predictor only sets the centring, so it needs less; without any refinement the iterates
+/// stall near the optimum, `examples/structured_ipm.rs`).
+const AFFINE_REFINE: usize = 1;
+const COMBINED_REFINE: usize = 1;
+
+/// Residuals (relative) of an [`IpmStatus::AlmostSolved`] point.
+pub const ALMOST_FEAS: f64 = 1e-7;
+/// Relative duality gap of an [`IpmStatus::AlmostSolved`] point (fuel to a millionth).
+pub const ALMOST_GAP_REL: f64 = 1e-6;
+
+/// How [`solve`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IpmStatus {
+    /// Converged to the tolerances.
+    Solved,
+    /// Stopped short (the Newton system lost accuracy) at a point within the reduced
+    /// tolerances ([`ALMOST_FEAS`], [`ALMOST_GAP_REL`]); callers accept it only when the
+    /// full-problem checker passes, as they do Clarabel's `AlmostSolved`.
+    AlmostSolved,
+    /// The iteration limit was reached (an infeasible problem ends here too).
+    MaxIterations,
+    /// The step collapsed or the iterates left the cones (numerics or infeasibility).
+    Stalled,
+    /// The problem has no usable stage structure (too wide a band or border), or a cone this
+    /// solver does not handle.
+    Unstructured,
+}
+
+/// The answer of [`solve`].
+#[derive(Debug, Clone)]
+pub struct IpmSolution {
+    /// How it ended; the vectors are meaningful only when [`IpmStatus::Solved`].
+    pub status: IpmStatus,
+    /// Primal solution.
+    pub x: Vec<f64>,
+    /// Dual solution over every row (Clarabel's convention: `q + A' z = 0`).
+    pub z: Vec<f64>,
+    /// Primal slacks over every row (zero on equality rows).
+    pub s: Vec<f64>,
+    /// Iterations run.
+    pub iterations: u32,
+}
+
+/// The problem in Clarabel's form, `min q'x s.t. A x + s = b, s in K`, with the stage of each
+/// column (columns of one stage are coupled by local rows; see [`kkt`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ConeProgram<'a> {
+    /// Constraint matrix.
+    pub a: &'a CscMatrix<f64>,
+    /// Right-hand side.
+    pub b: &'a [f64],
+    /// Linear cost.
+    pub q: &'a [f64],
+    /// Cones in row order (zero, nonnegative and second-order cones of dimension <= 4).
+    pub cones: &'a [SupportedConeT<f64>],
+    /// Stage of every column.
+    pub stage: &'a [usize],
+}
+
+fn unstructured(n: usize, m: usize) -> IpmSolution {
+    IpmSolution {
+        status: IpmStatus::Unstructured,
+        x: vec![0.0; n],
+        z: vec![0.0; m],
+        s: vec![0.0; m],
+        iterations: 0,
+    }
+}
+
+fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
+}
+
+/// Solves `prog` (see the module documentation for what a status other than `Solved` means).
+pub fn solve(prog: &ConeProgram, settings: &IpmSettings) -> IpmSolution {
+    solve_from(prog, settings, None)
+}
+
+/// Fraction by which a warm start's slacks and duals are pushed inside their cones (each
+/// cone's smallest eigenvalue raised to at least this).
+pub const WARM_SHIFT: f64 = 1e-2;
+
+/// [`solve`] starting from an earlier solution of a problem of the same shape (a nearby
+/// final time), its slacks and duals pushed [`WARM_SHIFT`] inside the cones, instead of the
+/// least-squares starting point.
+pub fn solve_from(
+    prog: &ConeProgram,
+    settings: &IpmSettings,
+    warm: Option<&IpmSolution>,
+) -> IpmSolution {
+    let (n, m) = (prog.a.n, prog.a.m);
+    // Rows by kind; cones over the inequality rows.
+    let (mut eq_rows, mut ineq_rows, mut cones) = (Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0;
+    for c in prog.cones {
+        match *c {
+            SupportedConeT::ZeroConeT(k) => {
+                eq_rows.extend(row..row + k);
+                row += k;
+            }
+            SupportedConeT::NonnegativeConeT(k) => {
+                for r in row..row + k {
+                    cones.push(Cone {
+                        start: ineq_rows.len(),
+                        dim: 1,
+                        soc: false,
+                    });
+                    ineq_rows.push(r);
+                }
+                row += k;
+            }
+            SupportedConeT::SecondOrderConeT(k) if (2..=cones::MAX_SOC).contains(&k) => {
+                cones.push(Cone {
+                    start: ineq_rows.len(),
+                    dim: k,
+                    soc: true,
+                });
+                ineq_rows.extend(row..row + k);
+                row += k;
+            }
+            _ => return unstructured(n, m),
+        }
+    }
+    if row != m || prog.stage.len() != n || prog.q.len() != n || prog.b.len() != m {
+        return unstructured(n, m);
+    }
+    let rows = transpose(prog.a);
+    let mut kkt = match Kkt::new(
+        &rows,
+        prog.stage,
+        eq_rows.clone(),
+        ineq_rows.clone(),
+        &cones,
+    ) {
+        Ok(kkt) => kkt,
+        Err(Unstructured::Band(_) | Unstructured::Border(_)) => return unstructured(n, m),
+    };
+    let mut ipm = Ipm::new(prog, &rows, eq_rows, ineq_rows, cones);
+    let warm = warm.filter(|w| w.x.len() == n && w.z.len() == m && w.s.len() == m);
+    ipm.run(&mut kkt, settings, warm)
+}
+
+/// Row-major copy of `a`.
+fn transpose(a: &CscMatrix<f64>) -> Rows {
+    let mut count = vec![0usize; a.m + 1];
+    for &r in &a.rowval {
+        count[r + 1] += 1;
+    }
+    for r in 0..a.m {
+        count[r + 1] += count[r];
+    }
+    let mut next = count.clone();
+    let nnz = a.rowval.len();
+    let (mut col, mut val) = (vec![0; nnz], vec![0.0; nnz]);
+    for j in 0..a.n {
+        for p in a.colptr[j]..a.colptr[j + 1] {
+            let r = a.rowval[p];
+            col[next[r]] = j;
+            val[next[r]] = a.nzval[p];
+            next[r] += 1;
+        }
+    }
+    Rows {
+        ptr: count,
+        col,
+        val,
+    }
+}
+
+/// The iterates and the problem data in the solver's split form.
+struct Ipm<'a> {
+    rows: &'a Rows,
+    q: &'a [f64],
+    be: Vec<f64>,
+    h: Vec<f64>,
+    eq_rows: Vec<usize>,
+    ineq_rows: Vec<usize>,
+    cones: Vec<Cone>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    s: Vec<f64>,
+}
+
+impl<'a> Ipm<'a> {
+    fn new(
+        prog: &'a ConeProgram,
+        rows: &'a Rows,
+        eq_rows: Vec<usize>,
+        ineq_rows: Vec<usize>,
+        cones: Vec<Cone>,
+    ) -> Ipm<'a> {
+        let n = prog.a.n;
+        let be = eq_rows.iter().map(|&r| prog.b[r]).collect();
+        let h = ineq_rows.iter().map(|&r| prog.b[r]).collect();
+        let (me, mi) = (eq_rows.len(), ineq_rows.len());
+        Ipm {
+            rows,
+            q: prog.q,
+            be,
+            h,
+            eq_rows,
+            ineq_rows,
+            cones,
+            x: vec![0.0; n],
+            y: vec![0.0; me],
+            z: vec![0.0; mi],
+            s: vec![0.0; mi],
+        }
+    }
+
+    /// `out = A_rows x` for the given rows.
+    fn times(&self, which: &[usize], x: &[f64], out: &mut [f64]) {
+        for (o, &r) in out.iter_mut().zip(which) {
+            *o = self.rows.row(r).map(|(c, v)| v * x[c]).sum();
+        }
+    }
+
+    /// `out = Ae' y + G' z`.
+    fn times_t(&self, y: &[f64], z: &[f64], out: &mut [f64]) {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        for (&r, &yv) in self.eq_rows.iter().zip(y) {
+            for (c, v) in self.rows.row(r) {
+                out[c] += v * yv;
+            }
+        }
+        for (&r, &zv) in self.ineq_rows.iter().zip(z) {
+            for (c, v) in self.rows.row(r) {
+                out[c] += v * zv;
+            }
+        }
+    }
+
+    /// Shifts `v` into the interior of the cones (CVXOPT's starting point rule).
+    fn shift_inside(cones: &[Cone], v: &mut [f64]) {
+        let worst = cones
+            .iter()
+            .map(|c| -min_eig(c, &v[c.rows()]))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let norm = norm_inf(v).max(1.0);
+        if worst >= -1e-8 * norm {
+            let t = 1.0 + worst.max(0.0);
+            for c in cones {
+                v[c.start] += t;
+            }
+        }
+    }
+
+    fn step_to_boundary(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
+        let mut a = 1.0f64;
+        for c in &self.cones {
+            let r = c.rows();
+            a = max_step(c, &s[r.clone()], &ds[r.clone()], a);
+            a = max_step(c, &z[r.clone()], &dz[r], a);
+        }
+        a
+    }
+
+    fn run(&mut self, kkt: &mut Kkt, st: &IpmSettings, warm: Option<&IpmSolution>) -> IpmSolution {
+        let (n, me, mi) = (self.x.len(), self.y.len(), self.z.len());
+        let cones = self.cones.clone();
+        let mut work = Work::new(n, me, mi);
+        let mut w = vec![Scaling::default(); cones.len()];
+        let identity = Scaling::new(
+            &Cone {
+                start: 0,
+                dim: 1,
+                soc: false,
+            },
+            &[1.0],
+            &[1.0],
+        )
+        .expect("unit scaling");
+        // Starting point: the least-squares primal and dual at W = I, shifted inside.
+        for (wi, c) in w.iter_mut().zip(&cones) {
+            *wi = if c.soc {
+                let mut e = Scaling {
+                    eta: 1.0,
+                    ..Scaling::default()
+                };
+                e.w[0] = 1.0;
+                e
+            } else {
+                identity
+            };
+        }
+        kkt.factor(&cones, &w);
+        let zero_n = vec![0.0; n];
+        let (zero_e, zero_i) = (vec![0.0; me], vec![0.0; mi]);
+        let (mut dx, mut dy, mut dz) = (vec![0.0; n], vec![0.0; me], vec![0.0; mi]);
+        let (be, h) = (self.be.clone(), self.h.clone());
+        kkt.solve(
+            self.rows,
+            &cones,
+            &w,
+            (&zero_n, &be, &h),
+            &mut dx,
+            &mut dy,
+            &mut dz,
+            &mut work,
+            2,
+        );
+        self.x.copy_from_slice(&dx);
+        for i in 0..mi {
+            self.s[i] = -dz[i];
+        }
+        let mq: Vec<f64> = self.q.iter().map(|v| -v).collect();
+        kkt.solve(
+            self.rows,
+            &cones,
+            &w,
+            (&mq, &zero_e, &zero_i),
+            &mut dx,
+            &mut dy,
+            &mut dz,
+            &mut work,
+            2,
+        );
+        self.y.copy_from_slice(&dy);
+        self.z.copy_from_slice(&dz);
+        Self::shift_inside(&cones, &mut self.s);
+        Self::shift_inside(&cones, &mut self.z);
+        if let Some(ws) = warm {
+            self.x.copy_from_slice(&ws.x);
+            for (e, &r) in self.eq_rows.iter().enumerate() {
+                self.y[e] = ws.z[r];
+            }
+            for (i, &r) in self.ineq_rows.iter().enumerate() {
+                self.z[i] = ws.z[r];
+                self.s[i] = ws.s[r];
+            }
+            for c in &cones {
+                for v in [&mut self.s, &mut self.z] {
+                    let e = min_eig(c, &v[c.rows()]);
+                    if e < WARM_SHIFT {
+                        v[c.start] += WARM_SHIFT - e;
+                    }
+                }
+            }
+        }
+
+        let degree = cones.len() as f64;
+        let (nq, nb) = (norm_inf(self.q), norm_inf(&self.be).max(norm_inf(&self.h)));
+        let (mut rx, mut ry, mut rz) = (vec![0.0; n], vec![0.0; me], vec![0.0; mi]);
+        let (mut lambda, mut ds, mut dsa) = (vec![0.0; mi], vec![0.0; mi], vec![0.0; mi]);
+        let mut rhs_x = vec![0.0; n];
+        let (mut rhs_y, mut rhs_z) = (vec![0.0; me], vec![0.0; mi]);
+        let mut t1 = vec![0.0; mi];
+        let mut t2 = vec![0.0; mi];
+        for iter in 0..=st.max_iter {
+            // Residuals and the stopping test.
+            self.times_t(&self.y, &self.z, &mut rx);
+            rx.iter_mut().zip(self.q).for_each(|(r, q)| *r += q);
+            self.times(&self.eq_rows, &self.x, &mut ry);
+            ry.iter_mut().zip(&self.be).for_each(|(r, b)| *r -= b);
+            self.times(&self.ineq_rows, &self.x, &mut rz);
+            for i in 0..mi {
+                rz[i] += self.s[i] - self.h[i];
+            }
+            let pcost: f64 = self.q.iter().zip(&self.x).map(|(a, b)| a * b).sum();
+            let dcost: f64 = -self.be.iter().zip(&self.y).map(|(a, b)| a * b).sum::<f64>()
+                - self.h.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>();
+            let gap: f64 = self.s.iter().zip(&self.z).map(|(a, b)| a * b).sum();
+            let pres = norm_inf(&ry).max(norm_inf(&rz)) / (1.0 + nb);
+            let dres = norm_inf(&rx) / (1.0 + nq);
+            let gap_ok = gap <= st.tol_gap_abs
+                || (pcost - dcost).abs()
+                    <= st.tol_gap_rel * pcost.abs().min(dcost.abs()).max(1e-12)
+                || gap <= st.tol_gap_rel * pcost.abs().min(dcost.abs());
+            if pres <= st.tol_feas && dres <= st.tol_feas && gap_ok && gap >= 0.0 {
+                return self.answer(IpmStatus::Solved, iter);
+            }
+            let almost = pres <= ALMOST_FEAS
+                && dres <= ALMOST_FEAS
+                && gap >= 0.0
+                && (pcost - dcost).abs() <= ALMOST_GAP_REL * pcost.abs().min(dcost.abs());
+            // What to answer when the next step cannot be taken.
+            let stop = if almost {
+                IpmStatus::AlmostSolved
+            } else {
+                IpmStatus::Stalled
+            };
+            if iter == st.max_iter {
+                let status = if almost {
+                    IpmStatus::AlmostSolved
+                } else {
+                    IpmStatus::MaxIterations
+                };
+                return self.answer(status, iter);
+            }
+            let mu = gap / degree;
+            // Scaling at the current point.
+            for (ci, c) in cones.iter().enumerate() {
+                let r = c.rows();
+                let Some(sc) = Scaling::new(c, &self.s[r.clone()], &self.z[r.clone()]) else {
+                    return self.answer(stop, iter);
+                };
+                w[ci] = sc;
+                sc.apply(c, &self.z[r.clone()], &mut lambda[r], false);
+            }
+            kkt.factor(&cones, &w);
+
+            // Affine (predictor) step: d_s = -lambda o lambda, so W (lambda \ d_s) = -s.
+            for i in 0..n {
+                rhs_x[i] = -rx[i];
+            }
+            for i in 0..me {
+                rhs_y[i] = -ry[i];
+            }
+            for i in 0..mi {
+                rhs_z[i] = -rz[i] + self.s[i];
+            }
+            kkt.solve(
+                self.rows,
+                &cones,
+                &w,
+                (&rhs_x, &rhs_y, &rhs_z),
+                &mut dx,
+                &mut dy,
+                &mut dz,
+                &mut work,
+                AFFINE_REFINE,
+            );
+            // ds = -s - W^2 dz.
+            for (ci, c) in cones.iter().enumerate() {
+                let r = c.rows();
+                w[ci].apply2(c, &dz[r.clone()], &mut dsa[r.clone()], false);
+                for i in r {
+                    dsa[i] = -self.s[i] - dsa[i];
+                }
+            }
+            let alpha_aff = self.step_to_boundary(&self.s, &dsa, &self.z, &dz);
+            let sigma = (1.0 - alpha_aff).powi(3);
+
+            // Combined step: d_s = -lambda o lambda - (W^-1 ds_a) o (W dz_a) + sigma mu e,
+            // with W^-1 ds_a = -lambda - W dz_a.
+            for (ci, c) in cones.iter().enumerate() {
+                let r = c.rows();
+                // t1 = W dz_a; t2 = W^-1 ds_a.
+                w[ci].apply(c, &dz[r.clone()], &mut t1[r.clone()], false);
+                for i in r.clone() {
+                    t2[i] = -lambda[i] - t1[i];
+                }
+                let mut ll = [0.0; cones::MAX_SOC];
+                let mut cc = [0.0; cones::MAX_SOC];
+                jordan(c, &lambda[r.clone()], &lambda[r.clone()], &mut ll[..c.dim]);
+                jordan(c, &t2[r.clone()], &t1[r.clone()], &mut cc[..c.dim]);
+                let mut dsv = [0.0; cones::MAX_SOC];
+                for a in 0..c.dim {
+                    dsv[a] = -ll[a] - cc[a];
+                }
+                dsv[0] += sigma * mu;
+                // ds_scaled = lambda \ d_s, kept in t1 for the primal step.
+                let mut u = [0.0; cones::MAX_SOC];
+                jordan_solve(c, &lambda[r.clone()], &dsv[..c.dim], &mut u[..c.dim]);
+                t1[r.clone()].copy_from_slice(&u[..c.dim]);
+                // rhs_z = -(1 - sigma) r_z - W (lambda \ d_s).
+                let mut wu = [0.0; cones::MAX_SOC];
+                w[ci].apply(c, &u[..c.dim], &mut wu[..c.dim], false);
+                for (a, i) in r.enumerate() {
+                    rhs_z[i] = -(1.0 - sigma) * rz[i] - wu[a];
+                }
+            }
+            for i in 0..n {
+                rhs_x[i] = -(1.0 - sigma) * rx[i];
+            }
+            for i in 0..me {
+                rhs_y[i] = -(1.0 - sigma) * ry[i];
+            }
+            kkt.solve(
+                self.rows,
+                &cones,
+                &w,
+                (&rhs_x, &rhs_y, &rhs_z),
+                &mut dx,
+                &mut dy,
+                &mut dz,
+                &mut work,
+                COMBINED_REFINE,
+            );
+            // ds = W (lambda \ d_s) - W^2 dz.
+            for (ci, c) in cones.iter().enumerate() {
+                let r = c.rows();
+                let mut a1 = [0.0; cones::MAX_SOC];
+                let mut a2 = [0.0; cones::MAX_SOC];
+                w[ci].apply(c, &t1[r.clone()], &mut a1[..c.dim], false);
+                w[ci].apply2(c, &dz[r.clone()], &mut a2[..c.dim], false);
+                for (a, i) in r.enumerate() {
+                    ds[i] = a1[a] - a2[a];
+                }
+            }
+            let alpha = (0.99 * self.step_to_boundary(&self.s, &ds, &self.z, &dz)).min(1.0);
+            let finite = dx
+                .iter()
+                .chain(&dy)
+                .chain(&dz)
+                .chain(&ds)
+                .all(|v| v.is_finite());
+            if alpha.is_nan() || alpha <= 1e-10 || !alpha.is_finite() || !finite {
+                return self.answer(stop, iter);
+            }
+            for i in 0..n {
+                self.x[i] += alpha * dx[i];
+            }
+            for i in 0..me {
+                self.y[i] += alpha * dy[i];
+            }
+            for i in 0..mi {
+                self.s[i] += alpha * ds[i];
+                self.z[i] += alpha * dz[i];
+            }
+        }
+        self.answer(IpmStatus::MaxIterations, st.max_iter)
+    }
+
+    fn answer(&self, status: IpmStatus, iterations: u32) -> IpmSolution {
+        let m = self.eq_rows.len() + self.ineq_rows.len();
+        let mut z = vec![0.0; m];
+        for (&r, &v) in self.eq_rows.iter().zip(&self.y) {
+            z[r] = v;
+        }
+        let mut s = vec![0.0; m];
+        for ((&r, &v), &sv) in self.ineq_rows.iter().zip(&self.z).zip(&self.s) {
+            z[r] = v;
+            s[r] = sv;
+        }
+        IpmSolution {
+            status,
+            x: self.x.clone(),
+            z,
+            s,
+            iterations,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

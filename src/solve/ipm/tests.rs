@@ -1,0 +1,139 @@
+//! Cross-checks against Clarabel on the landing problem's own SOCPs.
+
+use super::*;
+use crate::config::Config;
+use crate::problem::assemble::{Formulation, assemble, assemble_as};
+use crate::problem::{Problem, Theta};
+use crate::solve::fixed::{build_solution, extract, run_clarabel};
+use crate::solve::search::{SearchOutcome, solve_free_tf};
+
+fn nominal() -> (Config, Problem) {
+    let cfg = Config::default();
+    let theta = Theta::nominal()
+        .validate(&cfg.limits)
+        .expect("nominal theta");
+    let p = Problem::new(&cfg, &theta);
+    (cfg, p)
+}
+
+fn objective(socp: &crate::problem::assemble::Socp, x: &[f64]) -> f64 {
+    socp.q.iter().zip(x).map(|(q, x)| q * x).sum()
+}
+
+/// The same optimum as Clarabel: the objective to 1e-7 relative (both stop at gaps of ~1e-8
+/// relative), and the trajectory passes the full-problem checker exactly when Clarabel's does.
+/// The decision vectors are not compared: where the relaxation is degenerate (xi_k above |u_k|
+/// at nodes the objective does not separate) the optimum is not unique.
+fn assert_agrees(p: &Problem, socp: &crate::problem::assemble::Socp, cfg: &Config) -> u32 {
+    let ours = solve_socp(socp, &IpmSettings::default());
+    assert!(
+        matches!(ours.status, IpmStatus::Solved | IpmStatus::AlmostSolved),
+        "{:?} after {} iterations",
+        ours.status,
+        ours.iterations
+    );
+    let Ok(theirs) = run_clarabel(socp, &cfg.solver, 10.0) else {
+        panic!("Clarabel solves it");
+    };
+    let (a, b) = (objective(socp, &ours.x), objective(socp, &theirs.x));
+    assert!(
+        (a - b).abs() <= 1e-7 * b.abs(),
+        "objective {a} vs Clarabel {b}"
+    );
+    let status = crate::solve::SolverStatus::Solved;
+    let mine = build_solution(p, &extract(socp, &ours.x), status);
+    let clarabel = build_solution(p, &extract(socp, &theirs.x), status);
+    assert_eq!(
+        mine.guard.passed, clarabel.guard.passed,
+        "{:?}",
+        mine.guard.failed
+    );
+    assert!((mine.fuel_kg - clarabel.fuel_kg).abs() <= 1e-6 * clarabel.fuel_kg);
+    ours.iterations
+}
+
+#[test]
+fn reduced_condensed_problem_matches_clarabel() {
+    let (cfg, p) = nominal();
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+        panic!("nominal is feasible");
+    };
+    let keep = crate::solve::keep_mask(
+        &crate::problem::Catalogue::new(p.n),
+        &crate::solve::Strategy {
+            fingerprint: String::new(),
+            tight: solution.tight_bits(),
+            tf_s: solution.tf_s,
+            probabilities: None,
+        },
+        1,
+    );
+    for tf in [solution.tf_s, 0.97 * solution.tf_s, 1.05 * solution.tf_s] {
+        let socp = assemble(&p, tf, Some(&keep));
+        assert_eq!(socp.formulation, Formulation::Condensed);
+        assert_agrees(&p, &socp, &cfg);
+        // The sparse formulation is left to Clarabel.
+        let sparse = assemble_as(&p, tf, Some(&keep), Formulation::Sparse);
+        assert_eq!(
+            solve_socp(&sparse, &IpmSettings::default()).status,
+            IpmStatus::Unstructured
+        );
+    }
+}
+
+#[test]
+fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
+    let (cfg, p) = nominal();
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+        panic!("nominal is feasible");
+    };
+    let keep = crate::solve::keep_mask(
+        &crate::problem::Catalogue::new(p.n),
+        &crate::solve::Strategy {
+            fingerprint: String::new(),
+            tight: solution.tight_bits(),
+            tf_s: solution.tf_s,
+            probabilities: None,
+        },
+        1,
+    );
+    let on = crate::config::SolverConfig {
+        structured: true,
+        ..cfg.reduced_solver()
+    };
+    let off = crate::config::SolverConfig {
+        structured: false,
+        ..on.clone()
+    };
+    for tf in [solution.tf_s, 1.02 * solution.tf_s] {
+        let socp = assemble(&p, tf, Some(&keep));
+        assert_eq!(socp.formulation, Formulation::Condensed);
+        // The structured method converges here at the reduced solves' tolerances, so `a` is
+        // its answer, not Clarabel's after a fallback.
+        let st = IpmSettings {
+            tol_feas: on.tol_feas,
+            tol_gap_abs: on.tol_gap_abs,
+            tol_gap_rel: on.tol_gap_rel,
+            ..IpmSettings::default()
+        };
+        assert_eq!(solve_socp(&socp, &st).status, IpmStatus::Solved);
+        let a = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &on, 10.0);
+        let b = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &off, 10.0);
+        let (a, b) = (
+            a.solution().expect("structured"),
+            b.solution().expect("Clarabel"),
+        );
+        assert!(a.guard.passed && b.guard.passed, "{:?}", b.guard.failed);
+        assert!((a.fuel_kg - b.fuel_kg).abs() <= 1e-6 * b.fuel_kg);
+        // The fuel slope comes from the duals: the two solvers' agree to the finite
+        // difference's truncation (1e-6 of tf) and the tolerances.
+        let (sa, sb) = (
+            a.fuel_slope_kg_per_s.unwrap(),
+            b.fuel_slope_kg_per_s.unwrap(),
+        );
+        assert!(
+            (sa - sb).abs() <= 1e-3 * sb.abs().max(0.1),
+            "slope {sa} vs {sb}"
+        );
+    }
+}
