@@ -355,7 +355,10 @@ fn csc_times(a: &clarabel::algebra::CscMatrix<f64>, x: &[f64], rows: usize) -> V
     y
 }
 
-/// Runs Clarabel on an assembled problem and interprets its status. `start` is when the
+/// Solves an assembled problem and interprets its status: with the structured method first
+/// when `sc.structured` (see [`super::ipm`]; Clarabel when it does not converge, within what is
+/// left of `time_limit_s`; the iterations reported are then Clarabel's), else with Clarabel.
+/// `start` is when the
 /// caller began (so setup counts in the reported solve time).
 pub fn solve_socp(
     problem: &Problem,
@@ -389,7 +392,7 @@ fn solve_socp_inner(
         .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
     let (raw, mut solution) = match structured {
         Some(answer) => answer,
-        None => match run_clarabel(socp, sc, time_limit_s) {
+        None => match run_clarabel(socp, sc, time_limit_s - start.elapsed().as_secs_f64()) {
             Ok(raw) => {
                 let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
                 (raw, solution)

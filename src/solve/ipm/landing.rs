@@ -24,7 +24,7 @@ pub fn stages_of(socp: &Socp) -> Option<Vec<usize>> {
     )
 }
 
-/// Runs [`solve`] on an assembled landing problem (see [`stages_of`]).
+/// Runs [`super::solve`] on an assembled landing problem (see [`stages_of`]).
 pub fn solve_socp(socp: &Socp, settings: &IpmSettings) -> IpmSolution {
     solve_socp_from(socp, settings, None)
 }

@@ -1,11 +1,13 @@
 //! A primal-dual interior-point method for the landing problem's SOCPs that uses their stage
-//! structure: one band factorisation of the Newton system per iteration (see [`kkt`]) instead
-//! of a general sparse LDL'.
+//! structure: one band factorisation of the Newton system per iteration (see the `kkt`
+//! module) instead of a general sparse LDL'.
 //!
-//! Why: a reduced T-PDG solve with Clarabel costs about 17 iterations of 0.14 ms on this
-//! machine, most of it in the general machinery (KKT assembly over the expanded cone blocks,
-//! sparse factorisation, equilibration, cone bookkeeping) of a problem whose Newton system is
-//! banded once ordered node by node. Issue 19 asks for the answer in about a millisecond.
+//! Why: a reduced T-PDG solve with Clarabel costs about 15 iterations of about 0.2 ms on this
+//! machine (`examples/structured_ipm.rs`), in the general machinery (KKT assembly over the
+//! expanded cone blocks, sparse factorisation, cone bookkeeping) of a problem whose Newton
+//! system is banded once ordered node by node. Issue 19 asks for the answer in about a
+//! millisecond. Measured, this method is not faster yet (BENCHMARKS.md, "A structured
+//! interior-point method"): both are bound by per-row work, not by the factorisation.
 //!
 //! What it is not: a replacement for Clarabel. It runs the infeasible-start Mehrotra
 //! predictor-corrector method of CVXOPT's `coneqp` (Vandenberghe 2010) with Nesterov-Todd
@@ -89,7 +91,8 @@ pub enum IpmStatus {
 /// The answer of [`solve`].
 #[derive(Debug, Clone)]
 pub struct IpmSolution {
-    /// How it ended; the vectors are meaningful only when [`IpmStatus::Solved`].
+    /// How it ended; the vectors are meaningful only when [`IpmStatus::Solved`] or
+    /// [`IpmStatus::AlmostSolved`].
     pub status: IpmStatus,
     /// Primal solution.
     pub x: Vec<f64>,
@@ -102,7 +105,8 @@ pub struct IpmSolution {
 }
 
 /// The problem in Clarabel's form, `min q'x s.t. A x + s = b, s in K`, with the stage of each
-/// column (columns of one stage are coupled by local rows; see [`kkt`]).
+/// column (columns of one stage are coupled by local rows; see the `kkt` module). Stages
+/// must be below the number of columns (else the problem is [`IpmStatus::Unstructured`]).
 #[derive(Debug, Clone, Copy)]
 pub struct ConeProgram<'a> {
     /// Constraint matrix.
@@ -181,7 +185,12 @@ pub fn solve_from(
             _ => return unstructured(n, m),
         }
     }
-    if row != m || prog.stage.len() != n || prog.q.len() != n || prog.b.len() != m {
+    if row != m
+        || prog.stage.len() != n
+        || prog.stage.iter().any(|&s| s >= n)
+        || prog.q.len() != n
+        || prog.b.len() != m
+    {
         return unstructured(n, m);
     }
     let rows = transpose(prog.a);

@@ -137,3 +137,43 @@ fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
         );
     }
 }
+
+#[test]
+fn a_stage_out_of_range_is_refused_not_allocated() {
+    let (_, p) = nominal();
+    // Every entry but the state constraints: a small border, so only the stage check refuses.
+    let keep: Vec<bool> = crate::problem::Catalogue::new(p.n)
+        .entries()
+        .map(|e| {
+            !matches!(
+                e.family,
+                crate::problem::Family::Glideslope | crate::problem::Family::Velocity
+            )
+        })
+        .collect();
+    let socp = assemble_as(&p, 40.0, Some(&keep), Formulation::Condensed);
+    let mut stage = stages_of(&socp).expect("condensed");
+    let good = ConeProgram {
+        a: &socp.a,
+        b: &socp.b,
+        q: &socp.q,
+        cones: &socp.cones,
+        stage: &stage,
+    };
+    assert_ne!(
+        solve(&good, &IpmSettings::default()).status,
+        IpmStatus::Unstructured
+    );
+    stage[0] = usize::MAX;
+    let prog = ConeProgram {
+        a: &socp.a,
+        b: &socp.b,
+        q: &socp.q,
+        cones: &socp.cones,
+        stage: &stage,
+    };
+    assert_eq!(
+        solve(&prog, &IpmSettings::default()).status,
+        IpmStatus::Unstructured
+    );
+}
