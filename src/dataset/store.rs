@@ -5,12 +5,12 @@
 //! order) and `chunks/chunk-NNNNNN.npz` (the unit of work and of resumption; each is written to
 //! a temporary name and renamed, so a chunk file is either complete or absent).
 //!
-//! Arrays (n = feasible samples): `index` u64 [n] (draw number), `theta` f64 [n, 9] in the
-//! order and units of [`THETA_COLUMNS`], `strategy` u8 [n, 8N-3] (1 = tight, catalogue order),
-//! `tf_s` f64 [n], `fuel_kg` f64 [n], `fuel_bound_kg` f64 [n] (the relaxation's best fuel;
-//! equal to `fuel_kg` unless the relaxation was not lossless at tf*), `solves` u32 [n] and
-//! `solve_time_ms` f64 [n] (of the full search), and `counts` u64 [4]: draws, feasible,
-//! infeasible, failed. Runs of the `flight` distribution add `m0_kg` f64 [n], the initial mass
+//! Arrays (n = feasible samples): `index` u64 `[n]` (draw number), `theta` f64 `[n, 9]` in the
+//! order and units of [`THETA_COLUMNS`], `strategy` u8 `[n, 8N-3]` (1 = tight, catalogue order),
+//! `tf_s` f64 `[n]`, `fuel_kg` f64 `[n]`, `fuel_bound_kg` f64 `[n]` (the relaxation's best fuel;
+//! equal to `fuel_kg` unless the relaxation was not lossless at tf*), `solves` u32 `[n]` and
+//! `solve_time_ms` f64 `[n]` (of the full search), and `counts` u64 `[4]`: draws, feasible,
+//! infeasible, failed. Runs of the `flight` distribution add `m0_kg` f64 `[n]`, the initial mass
 //! of each draw (NaN: the configured wet mass, a first plan); files without it hold first plans
 //! only.
 

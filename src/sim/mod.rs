@@ -8,7 +8,7 @@
 //! command never switches inside a step.
 //!
 //! Guidance: the service returns a trajectory whose control is an acceleration held over each
-//! interval (thrust_n[k] / mass_kg[k]); the simulator commands that acceleration, so its
+//! interval (`thrust_n[k] / mass_kg[k]`); the simulator commands that acceleration, so its
 //! engine thrust is u m(t), clipped to what the engines can give ([rho_min, rho_max]). Every
 //! `replan_every_s` it sends its *current* position, velocity and mass to `POST /solve` and
 //! flies the new plan; it stops re-planning in the last seconds (where there is nothing left to

@@ -7,7 +7,7 @@
 //! every *dropped* inequality, it is feasible for the full problem, hence optimal for it at
 //! that tf. The guard checks exactly that on the primal solution (normalised slacks of the
 //! dropped entries, [`super::tightness`]) and then runs the full-problem checker
-//! ([`super::check`]) on the trajectory, so the answer is also verified against the original
+//! ([`super::check()`]) on the trajectory, so the answer is also verified against the original
 //! non-convex constraints. Both are microseconds; nothing is re-solved to check.
 //!
 //! **Always kept.** The LCvx thrust-norm cones ‖u_k‖ <= xi_k are kept whatever the strategy
