@@ -2,7 +2,9 @@
 //! reduced problems: `cargo run --release --example structured_ipm -- DATA COUNT`. Each stored
 //! draw's own strategy (dilated as the pipeline does) at its tf* and 3 % either side, in the
 //! condensed formulation, solved by both at the reduced solves' settings; prints statuses,
-//! iterations and median times of each, and the largest objective difference.
+//! iterations and median times of each (the structured one's including the trajectory and
+//! checker, as Clarabel's through `solve::fixed::solve_socp` does), and the largest relative
+//! fuel difference.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,8 +13,11 @@ use tpdg::Config;
 use tpdg::dataset::store;
 use tpdg::predict::Strategy;
 use tpdg::problem::assemble::{Formulation, assemble};
+use tpdg::solve::FixedOutcome;
+use tpdg::solve::fixed::{build_solution, extract, solve_socp as solve_socp_clarabel};
 use tpdg::solve::ipm::{IpmSettings, IpmStatus, solve_socp, solve_socp_from};
 use tpdg::solve::pipeline::keep_mask;
+use tpdg::solve::solution::SolverStatus;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -20,6 +25,10 @@ fn main() {
     let count: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
     let cfg = Config::default();
     let sc = cfg.reduced_solver();
+    let clarabel = tpdg::config::SolverConfig {
+        structured: false,
+        ..sc.clone()
+    };
     let settings = IpmSettings {
         tol_feas: sc.tol_feas,
         tol_gap_abs: sc.tol_gap_abs,
@@ -76,19 +85,25 @@ fn main() {
             }
             let t0 = Instant::now();
             let ours = solve_socp(&socp, &settings);
+            let mine =
+                matches!(ours.status, IpmStatus::Solved | IpmStatus::AlmostSolved).then(|| {
+                    build_solution(&p, &extract(&socp, &ours.x), SolverStatus::Solved).fuel_kg
+                });
             let t1 = Instant::now();
-            let theirs = tpdg::solve::fixed::clarabel_objective(&socp, &sc);
+            let theirs = match solve_socp_clarabel(&p, &socp, &clarabel, 10.0, t1) {
+                FixedOutcome::Optimal(sol) => Some((sol.fuel_kg, sol.iterations)),
+                _ => None,
+            };
             let t2 = Instant::now();
             *statuses.entry(format!("{:?}", ours.status)).or_insert(0) += 1;
             t_ipm.push((t1 - t0).as_secs_f64() * 1e3);
             t_cl.push((t2 - t1).as_secs_f64() * 1e3);
             it_ipm.push(ours.iterations as f64);
             match theirs {
-                Some((obj, iters)) => {
+                Some((fuel, iters)) => {
                     it_cl.push(iters as f64);
-                    if matches!(ours.status, IpmStatus::Solved | IpmStatus::AlmostSolved) {
-                        let mine: f64 = socp.q.iter().zip(&ours.x).map(|(q, x)| q * x).sum();
-                        worst = worst.max((mine - obj).abs() / obj.abs());
+                    if let Some(mine) = mine {
+                        worst = worst.max((mine - fuel).abs() / fuel);
                         both += 1;
                     } else {
                         clarabel_only += 1;
@@ -105,7 +120,7 @@ fn main() {
     };
     println!("problems {}: structured statuses {statuses:?}", t_ipm.len());
     println!(
-        "solved by both {both}: largest relative objective difference {worst:.2e}; solved by Clarabel only {clarabel_only}"
+        "solved by both {both}: largest relative fuel difference {worst:.2e}; solved by Clarabel only {clarabel_only}"
     );
     let wfail = warm_it.iter().filter(|v| v.is_nan()).count();
     let (wi, wi99) = med(&mut warm_it);

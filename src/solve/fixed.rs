@@ -392,7 +392,7 @@ fn solve_socp_inner(
         .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
     let (raw, mut solution) = match structured {
         Some(answer) => answer,
-        None => match run_clarabel(socp, sc, time_limit_s - start.elapsed().as_secs_f64()) {
+        None => match run_clarabel(socp, sc, clarabel_limit(sc, time_limit_s, start)) {
             Ok(raw) => {
                 let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
                 (raw, solution)
@@ -431,6 +431,16 @@ pub(crate) struct RawSolution {
     pub iterations: u32,
 }
 
+/// Clarabel's time limit in [`solve_socp`]: what the structured method left of `time_limit_s`
+/// when it ran first, else all of it (the default path exactly as without the method).
+fn clarabel_limit(sc: &SolverConfig, time_limit_s: f64, start: Instant) -> f64 {
+    if sc.structured {
+        time_limit_s - start.elapsed().as_secs_f64()
+    } else {
+        time_limit_s
+    }
+}
+
 /// The structured interior-point method's answer to `socp` ([`super::ipm::solve_with`]) in
 /// the form Clarabel's takes here, or `None` (then Clarabel decides).
 pub(crate) fn run_structured(socp: &Socp, sc: &SolverConfig) -> Option<RawSolution> {
@@ -444,20 +454,6 @@ pub(crate) fn run_structured(socp: &Socp, sc: &SolverConfig) -> Option<RawSoluti
         z: sol.z,
         iterations: sol.iterations,
     })
-}
-
-/// Clarabel's objective and iterations on `socp` at settings `sc` when it solves it (the
-/// comparison point of `examples/structured_ipm.rs`).
-pub fn clarabel_objective(socp: &Socp, sc: &SolverConfig) -> Option<(f64, u32)> {
-    let sc = SolverConfig {
-        structured: false,
-        ..sc.clone()
-    };
-    let raw = run_clarabel(socp, &sc, 10.0).ok()?;
-    Some((
-        socp.q.iter().zip(&raw.x).map(|(q, x)| q * x).sum(),
-        raw.iterations,
-    ))
 }
 
 /// Runs Clarabel on `socp`: its primal-dual answer when (almost) solved, else the verdict

@@ -38,6 +38,33 @@ pub(super) struct Rows {
 }
 
 impl Rows {
+    /// Row-major copy of `a`.
+    pub fn from_csc(a: &clarabel::algebra::CscMatrix<f64>) -> Rows {
+        let mut count = vec![0usize; a.m + 1];
+        for &r in &a.rowval {
+            count[r + 1] += 1;
+        }
+        for r in 0..a.m {
+            count[r + 1] += count[r];
+        }
+        let mut next = count.clone();
+        let nnz = a.rowval.len();
+        let (mut col, mut val) = (vec![0; nnz], vec![0.0; nnz]);
+        for j in 0..a.n {
+            for p in a.colptr[j]..a.colptr[j + 1] {
+                let r = a.rowval[p];
+                col[next[r]] = j;
+                val[next[r]] = a.nzval[p];
+                next[r] += 1;
+            }
+        }
+        Rows {
+            ptr: count,
+            col,
+            val,
+        }
+    }
+
     /// The entries of row `r`.
     #[inline]
     pub fn row(&self, r: usize) -> impl Iterator<Item = (usize, f64)> + '_ {

@@ -193,7 +193,7 @@ pub fn solve_from(
     {
         return unstructured(n, m);
     }
-    let rows = transpose(prog.a);
+    let rows = Rows::from_csc(prog.a);
     let mut kkt = match Kkt::new(
         &rows,
         prog.stage,
@@ -207,33 +207,6 @@ pub fn solve_from(
     let mut ipm = Ipm::new(prog, &rows, eq_rows, ineq_rows, cones);
     let warm = warm.filter(|w| w.x.len() == n && w.z.len() == m && w.s.len() == m);
     ipm.run(&mut kkt, settings, warm)
-}
-
-/// Row-major copy of `a`.
-fn transpose(a: &CscMatrix<f64>) -> Rows {
-    let mut count = vec![0usize; a.m + 1];
-    for &r in &a.rowval {
-        count[r + 1] += 1;
-    }
-    for r in 0..a.m {
-        count[r + 1] += count[r];
-    }
-    let mut next = count.clone();
-    let nnz = a.rowval.len();
-    let (mut col, mut val) = (vec![0; nnz], vec![0.0; nnz]);
-    for j in 0..a.n {
-        for p in a.colptr[j]..a.colptr[j + 1] {
-            let r = a.rowval[p];
-            col[next[r]] = j;
-            val[next[r]] = a.nzval[p];
-            next[r] += 1;
-        }
-    }
-    Rows {
-        ptr: count,
-        col,
-        val,
-    }
 }
 
 /// The iterates and the problem data in the solver's split form.
