@@ -29,12 +29,7 @@ fn main() {
         structured: false,
         ..sc.clone()
     };
-    let settings = IpmSettings {
-        tol_feas: sc.tol_feas,
-        tol_gap_abs: sc.tol_gap_abs,
-        tol_gap_rel: sc.tol_gap_rel,
-        ..IpmSettings::default()
-    };
+    let settings = IpmSettings::for_solver(&sc);
     let (_, s) = store::load(&data).expect("dataset");
     let (mut t_ipm, mut t_cl, mut it_ipm, mut it_cl) = (vec![], vec![], vec![], vec![]);
     let mut statuses = std::collections::BTreeMap::new();

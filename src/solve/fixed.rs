@@ -358,8 +358,7 @@ fn csc_times(a: &clarabel::algebra::CscMatrix<f64>, x: &[f64], rows: usize) -> V
 /// Solves an assembled problem and interprets its status: with the structured method first
 /// when `sc.structured` (see [`super::ipm`]; Clarabel when it does not converge, within what is
 /// left of `time_limit_s`; the iterations reported are then Clarabel's), else with Clarabel.
-/// `start` is when the
-/// caller began (so setup counts in the reported solve time).
+/// `start` is when the caller began (so setup counts in the reported solve time).
 pub fn solve_socp(
     problem: &Problem,
     socp: &Socp,

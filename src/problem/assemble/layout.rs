@@ -66,8 +66,9 @@ pub enum Formulation {
 pub const CONDENSE_MAX_STATE_ENTRIES: usize = 8;
 
 impl Formulation {
-    /// The formulation [`assemble`](super::assemble) uses for `keep`: sparse for the full problem, condensed for
-    /// a reduced problem with at most [`CONDENSE_MAX_STATE_ENTRIES`] state constraints.
+    /// The formulation [`assemble`](super::assemble) uses for `keep`: sparse for the full
+    /// problem, condensed for a reduced problem with at most [`CONDENSE_MAX_STATE_ENTRIES`]
+    /// state constraints.
     pub fn for_keep(n: usize, keep: Option<&[bool]>) -> Self {
         let Some(keep) = keep else {
             return Formulation::Sparse;

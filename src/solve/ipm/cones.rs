@@ -45,6 +45,19 @@ fn jnorm2(x: &[f64]) -> f64 {
 }
 
 impl Scaling {
+    /// W = I (the starting point's least-squares problems), for either kind of cone.
+    pub fn identity() -> Scaling {
+        let mut w = [0.0; MAX_SOC];
+        w[0] = 1.0;
+        Scaling { eta: 1.0, w }
+    }
+
+    /// The sign of `w1` in `W^2` (`inverse`: `J w`) and the factor `eta^2` (or `eta^-2`).
+    fn sign_scale(&self, inverse: bool) -> (f64, f64) {
+        let e2 = self.eta * self.eta;
+        if inverse { (-1.0, 1.0 / e2) } else { (1.0, e2) }
+    }
+
     /// The scaling of a cone at `(s, z)`, both strictly inside it; `None` when they are not.
     pub fn new(cone: &Cone, s: &[f64], z: &[f64]) -> Option<Scaling> {
         if !cone.soc {
@@ -106,13 +119,8 @@ impl Scaling {
             out[0] = if inverse { v[0] / e2 } else { v[0] * e2 };
             return;
         }
+        let (sign, scale) = self.sign_scale(inverse);
         let (w, p) = (&self.w, cone.dim);
-        let sign = if inverse { -1.0 } else { 1.0 };
-        let scale = if inverse {
-            1.0 / (self.eta * self.eta)
-        } else {
-            self.eta * self.eta
-        };
         // (J w)' v = w0 v0 - w1' v1 (inverse) or w' v.
         let mut wv = w[0] * v[0];
         for i in 1..p {
@@ -127,18 +135,12 @@ impl Scaling {
     /// The dense `W^2` (`inverse`: `W^-2`) of the cone, row-major `dim x dim`.
     pub fn square(&self, cone: &Cone, inverse: bool) -> [[f64; MAX_SOC]; MAX_SOC] {
         let mut m = [[0.0; MAX_SOC]; MAX_SOC];
+        let (sign, scale) = self.sign_scale(inverse);
         if !cone.soc {
-            let e2 = self.eta * self.eta;
-            m[0][0] = if inverse { 1.0 / e2 } else { e2 };
+            m[0][0] = scale;
             return m;
         }
         let (w, p) = (&self.w, cone.dim);
-        let sign = if inverse { -1.0 } else { 1.0 };
-        let scale = if inverse {
-            1.0 / (self.eta * self.eta)
-        } else {
-            self.eta * self.eta
-        };
         let jw = |i: usize| if i == 0 { w[0] } else { sign * w[i] };
         for i in 0..p {
             for j in 0..p {

@@ -72,14 +72,54 @@ impl Rows {
     }
 }
 
+/// The problem's fixed data in the solver's split form, shared by the iteration and the
+/// Newton system: the rows, which of them are equalities and which belong to cones.
+#[derive(Debug, Clone)]
+pub(super) struct Split<'a> {
+    /// Constraint rows.
+    pub rows: Rows,
+    /// Global row of each equality.
+    pub eq_rows: Vec<usize>,
+    /// Global row of each cone row (the inequality block, in cone order).
+    pub ineq_rows: Vec<usize>,
+    /// Cones over the inequality block.
+    pub cones: Vec<Cone>,
+    /// Linear cost.
+    pub q: &'a [f64],
+    /// Right-hand side of the equalities.
+    pub be: Vec<f64>,
+    /// Right-hand side of the cone rows.
+    pub h: Vec<f64>,
+}
+
+impl Split<'_> {
+    /// `out = A_which x` for the given global rows.
+    pub fn times(&self, which: &[usize], x: &[f64], out: &mut [f64]) {
+        for (o, &r) in out.iter_mut().zip(which) {
+            *o = self.rows.row(r).map(|(c, v)| v * x[c]).sum();
+        }
+    }
+
+    /// `out += sign (Ae' y + G' z)`.
+    pub fn add_times_t(&self, sign: f64, y: &[f64], z: &[f64], out: &mut [f64]) {
+        for (&r, &yv) in self.eq_rows.iter().zip(y) {
+            for (c, v) in self.rows.row(r) {
+                out[c] += sign * v * yv;
+            }
+        }
+        for (&r, &zv) in self.ineq_rows.iter().zip(z) {
+            for (c, v) in self.rows.row(r) {
+                out[c] += sign * v * zv;
+            }
+        }
+    }
+}
+
 /// Where the solver keeps each block of the system.
 #[derive(Debug, Clone)]
 pub(super) struct Kkt {
     /// Columns.
     n: usize,
-    /// Global row of each equality and each cone row.
-    eq_rows: Vec<usize>,
-    ineq_rows: Vec<usize>,
     /// Band position of each column.
     pos_col: Vec<usize>,
     /// Band position of each local equality, or `usize::MAX` when it is in the border.
@@ -108,29 +148,22 @@ pub(super) struct Kkt {
     g: Vec<f64>,
 }
 
-/// Why a problem's structure is not used.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(super) enum Unstructured {
-    /// The half-bandwidth of the stage ordering exceeds the limit.
-    Band(usize),
-    /// More border rows than the limit.
-    Border(usize),
-}
-
 /// Largest half-bandwidth and border the structured solver accepts (beyond them a general
 /// sparse factorisation is the better tool).
 const MAX_BW: usize = 48;
 const MAX_BORDER: usize = 64;
 
 impl Kkt {
-    /// Classifies rows and cones by the stages their columns belong to and lays out the band.
-    pub fn new(
-        rows: &Rows,
-        stage: &[usize],
-        eq_rows: Vec<usize>,
-        ineq_rows: Vec<usize>,
-        cones: &[Cone],
-    ) -> Result<Kkt, Unstructured> {
+    /// Classifies rows and cones by the stages their columns belong to and lays out the band;
+    /// `None` when the band or the border exceeds [`MAX_BW`] or [`MAX_BORDER`].
+    pub fn new(split: &Split, stage: &[usize]) -> Option<Kkt> {
+        let Split {
+            rows,
+            eq_rows,
+            ineq_rows,
+            cones,
+            ..
+        } = split;
         let n = stage.len();
         let stages = stage.iter().copied().max().map_or(0, |s| s + 1);
         let span = |r: usize| -> Option<(usize, usize)> {
@@ -211,7 +244,7 @@ impl Kkt {
             }
         }
         if bw > MAX_BW {
-            return Err(Unstructured::Band(bw));
+            return None;
         }
         // The border: far-reaching equalities, then far-reaching cones.
         let mut border_rows = Vec::new();
@@ -237,7 +270,7 @@ impl Kkt {
         }
         let d = border_rows.len();
         if d > MAX_BORDER {
-            return Err(Unstructured::Border(d));
+            return None;
         }
         let nb = sign.len();
         let mut band = Band::new(sign, bw);
@@ -278,10 +311,8 @@ impl Kkt {
             .map(|((p, l, ab), v)| (p, l, ab, v))
             .collect();
         let m = vec![[[0.0; MAX_SOC]; MAX_SOC]; local.len()];
-        Ok(Kkt {
+        Some(Kkt {
             n,
-            eq_rows,
-            ineq_rows,
             pos_col,
             pos_eq,
             local,
@@ -351,14 +382,14 @@ impl Kkt {
     #[allow(clippy::too_many_arguments)]
     fn solve_once(
         &mut self,
-        rows: &Rows,
-        cones: &[Cone],
+        split: &Split,
         w: &[Scaling],
         (rx, ry, rz): (&[f64], &[f64], &[f64]),
         dx: &mut [f64],
         dy: &mut [f64],
         dz: &mut [f64],
     ) {
+        let (rows, cones) = (&split.rows, &split.cones);
         let d = self.border_rows.len();
         let fb = &mut self.fb;
         for c in 0..self.n {
@@ -374,7 +405,7 @@ impl Kkt {
             let cone = &cones[ci];
             w[ci].apply2(cone, &rz[cone.rows()], &mut t[..cone.dim], true);
             for (a, i) in cone.rows().enumerate() {
-                for (c, v) in rows.row(self.ineq_rows[i]) {
+                for (c, v) in rows.row(split.ineq_rows[i]) {
                     fb[self.pos_col[c]] += v * t[a];
                 }
             }
@@ -422,7 +453,7 @@ impl Kkt {
         for &ci in &self.local {
             let cone = &cones[ci];
             for (a, i) in cone.rows().enumerate() {
-                let v: f64 = rows.row(self.ineq_rows[i]).map(|(c, v)| v * dx[c]).sum();
+                let v: f64 = rows.row(split.ineq_rows[i]).map(|(c, v)| v * dx[c]).sum();
                 gx[a] = v - rz[i];
             }
             w[ci].apply2(cone, &gx[..cone.dim], &mut dz[cone.rows()], true);
@@ -434,8 +465,7 @@ impl Kkt {
     #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
-        rows: &Rows,
-        cones: &[Cone],
+        split: &Split,
         w: &[Scaling],
         r: (&[f64], &[f64], &[f64]),
         dx: &mut [f64],
@@ -444,7 +474,7 @@ impl Kkt {
         work: &mut Work,
         rounds: usize,
     ) {
-        self.solve_once(rows, cones, w, r, dx, dy, dz);
+        self.solve_once(split, w, r, dx, dy, dz);
         let (rx, ry, rz) = r;
         let scale = 1.0
             + rx.iter()
@@ -455,23 +485,15 @@ impl Kkt {
             // Residual of the true system at (dx, dy, dz).
             let (ex, ey, ez) = (&mut work.ex, &mut work.ey, &mut work.ez);
             ex.copy_from_slice(rx);
-            for (e, &row) in self.eq_rows.iter().enumerate() {
-                let ax: f64 = rows.row(row).map(|(c, v)| v * dx[c]).sum();
-                ey[e] = ry[e] - ax;
-                for (c, v) in rows.row(row) {
-                    ex[c] -= v * dy[e];
-                }
-            }
+            split.add_times_t(-1.0, dy, dz, ex);
+            split.times(&split.eq_rows, dx, ey);
+            ey.iter_mut().zip(ry).for_each(|(e, r)| *e = r - *e);
+            split.times(&split.ineq_rows, dx, ez);
             let mut t = [0.0; MAX_SOC];
-            for (ci, cone) in cones.iter().enumerate() {
+            for (ci, cone) in split.cones.iter().enumerate() {
                 w[ci].apply2(cone, &dz[cone.rows()], &mut t[..cone.dim], false);
                 for (a, i) in cone.rows().enumerate() {
-                    let row = self.ineq_rows[i];
-                    let gx: f64 = rows.row(row).map(|(c, v)| v * dx[c]).sum();
-                    ez[i] = rz[i] - (gx - t[a]);
-                    for (c, v) in rows.row(row) {
-                        ex[c] -= v * dz[i];
-                    }
+                    ez[i] = rz[i] - (ez[i] - t[a]);
                 }
             }
             let err = ex
@@ -483,7 +505,7 @@ impl Kkt {
                 break;
             }
             let (cx, cy, cz) = (&mut work.cx, &mut work.cy, &mut work.cz);
-            self.solve_once(rows, cones, w, (ex, ey, ez), cx, cy, cz);
+            self.solve_once(split, w, (ex, ey, ez), cx, cy, cz);
             dx.iter_mut().zip(cx.iter()).for_each(|(a, b)| *a += b);
             dy.iter_mut().zip(cy.iter()).for_each(|(a, b)| *a += b);
             dz.iter_mut().zip(cz.iter()).for_each(|(a, b)| *a += b);

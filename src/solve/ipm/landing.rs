@@ -55,12 +55,6 @@ pub fn solve_socp_from(
 /// converged (`AlmostSolved` only to its reduced tolerances), `None` when it did not or the
 /// problem has no stage structure it uses (then Clarabel decides).
 pub fn solve_with(socp: &Socp, sc: &SolverConfig) -> Option<IpmSolution> {
-    let settings = IpmSettings {
-        max_iter: sc.max_iter.min(IpmSettings::default().max_iter),
-        tol_feas: sc.tol_feas,
-        tol_gap_abs: sc.tol_gap_abs,
-        tol_gap_rel: sc.tol_gap_rel,
-    };
-    let sol = solve_socp(socp, &settings);
+    let sol = solve_socp(socp, &IpmSettings::for_solver(sc));
     matches!(sol.status, IpmStatus::Solved | IpmStatus::AlmostSolved).then_some(sol)
 }

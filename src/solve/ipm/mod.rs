@@ -31,7 +31,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
 
 use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step, min_eig};
-use self::kkt::{Kkt, Rows, Unstructured, Work};
+use self::kkt::{Kkt, Rows, Split, Work};
 
 /// Stopping rules of [`solve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,6 +55,19 @@ impl Default for IpmSettings {
             tol_feas: 1e-8,
             tol_gap_abs: 1e-8,
             tol_gap_rel: 1e-8,
+        }
+    }
+}
+
+impl IpmSettings {
+    /// The tolerances of Clarabel settings `sc` (the reduced solves'), at most the default's
+    /// iterations.
+    pub fn for_solver(sc: &crate::config::SolverConfig) -> Self {
+        IpmSettings {
+            max_iter: sc.max_iter.min(IpmSettings::default().max_iter),
+            tol_feas: sc.tol_feas,
+            tol_gap_abs: sc.tol_gap_abs,
+            tol_gap_rel: sc.tol_gap_rel,
         }
     }
 }
@@ -193,31 +206,25 @@ pub fn solve_from(
     {
         return unstructured(n, m);
     }
-    let rows = Rows::from_csc(prog.a);
-    let mut kkt = match Kkt::new(
-        &rows,
-        prog.stage,
-        eq_rows.clone(),
-        ineq_rows.clone(),
-        &cones,
-    ) {
-        Ok(kkt) => kkt,
-        Err(Unstructured::Band(_) | Unstructured::Border(_)) => return unstructured(n, m),
+    let split = Split {
+        rows: Rows::from_csc(prog.a),
+        be: eq_rows.iter().map(|&r| prog.b[r]).collect(),
+        h: ineq_rows.iter().map(|&r| prog.b[r]).collect(),
+        eq_rows,
+        ineq_rows,
+        cones,
+        q: prog.q,
     };
-    let mut ipm = Ipm::new(prog, &rows, eq_rows, ineq_rows, cones);
+    let Some(mut kkt) = Kkt::new(&split, prog.stage) else {
+        return unstructured(n, m);
+    };
     let warm = warm.filter(|w| w.x.len() == n && w.z.len() == m && w.s.len() == m);
-    ipm.run(&mut kkt, settings, warm)
+    Ipm::new(&split).run(&mut kkt, settings, warm)
 }
 
-/// The iterates and the problem data in the solver's split form.
+/// The iterates over the problem's split data.
 struct Ipm<'a> {
-    rows: &'a Rows,
-    q: &'a [f64],
-    be: Vec<f64>,
-    h: Vec<f64>,
-    eq_rows: Vec<usize>,
-    ineq_rows: Vec<usize>,
-    cones: Vec<Cone>,
+    p: &'a Split<'a>,
     x: Vec<f64>,
     y: Vec<f64>,
     z: Vec<f64>,
@@ -225,51 +232,14 @@ struct Ipm<'a> {
 }
 
 impl<'a> Ipm<'a> {
-    fn new(
-        prog: &'a ConeProgram,
-        rows: &'a Rows,
-        eq_rows: Vec<usize>,
-        ineq_rows: Vec<usize>,
-        cones: Vec<Cone>,
-    ) -> Ipm<'a> {
-        let n = prog.a.n;
-        let be = eq_rows.iter().map(|&r| prog.b[r]).collect();
-        let h = ineq_rows.iter().map(|&r| prog.b[r]).collect();
-        let (me, mi) = (eq_rows.len(), ineq_rows.len());
+    fn new(p: &'a Split<'a>) -> Ipm<'a> {
+        let (me, mi) = (p.eq_rows.len(), p.ineq_rows.len());
         Ipm {
-            rows,
-            q: prog.q,
-            be,
-            h,
-            eq_rows,
-            ineq_rows,
-            cones,
-            x: vec![0.0; n],
+            p,
+            x: vec![0.0; p.q.len()],
             y: vec![0.0; me],
             z: vec![0.0; mi],
             s: vec![0.0; mi],
-        }
-    }
-
-    /// `out = A_rows x` for the given rows.
-    fn times(&self, which: &[usize], x: &[f64], out: &mut [f64]) {
-        for (o, &r) in out.iter_mut().zip(which) {
-            *o = self.rows.row(r).map(|(c, v)| v * x[c]).sum();
-        }
-    }
-
-    /// `out = Ae' y + G' z`.
-    fn times_t(&self, y: &[f64], z: &[f64], out: &mut [f64]) {
-        out.iter_mut().for_each(|v| *v = 0.0);
-        for (&r, &yv) in self.eq_rows.iter().zip(y) {
-            for (c, v) in self.rows.row(r) {
-                out[c] += v * yv;
-            }
-        }
-        for (&r, &zv) in self.ineq_rows.iter().zip(z) {
-            for (c, v) in self.rows.row(r) {
-                out[c] += v * zv;
-            }
         }
     }
 
@@ -290,7 +260,7 @@ impl<'a> Ipm<'a> {
 
     fn step_to_boundary(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
         let mut a = 1.0f64;
-        for c in &self.cones {
+        for c in &self.p.cones {
             let r = c.rows();
             a = max_step(c, &s[r.clone()], &ds[r.clone()], a);
             a = max_step(c, &z[r.clone()], &dz[r], a);
@@ -298,110 +268,90 @@ impl<'a> Ipm<'a> {
         a
     }
 
-    fn run(&mut self, kkt: &mut Kkt, st: &IpmSettings, warm: Option<&IpmSolution>) -> IpmSolution {
-        let (n, me, mi) = (self.x.len(), self.y.len(), self.z.len());
-        let cones = self.cones.clone();
-        let mut work = Work::new(n, me, mi);
-        let mut w = vec![Scaling::default(); cones.len()];
-        let identity = Scaling::new(
-            &Cone {
-                start: 0,
-                dim: 1,
-                soc: false,
-            },
-            &[1.0],
-            &[1.0],
-        )
-        .expect("unit scaling");
-        // Starting point: the least-squares primal and dual at W = I, shifted inside.
-        for (wi, c) in w.iter_mut().zip(&cones) {
-            *wi = if c.soc {
-                let mut e = Scaling {
-                    eta: 1.0,
-                    ..Scaling::default()
-                };
-                e.w[0] = 1.0;
-                e
-            } else {
-                identity
-            };
+    /// CVXOPT's starting point: the least-squares primal and dual at W = I, shifted inside the
+    /// cones (`w` holds the identity scalings; `d*` are scratch).
+    #[allow(clippy::too_many_arguments)]
+    fn cold_start(
+        &mut self,
+        kkt: &mut Kkt,
+        w: &[Scaling],
+        work: &mut Work,
+        dx: &mut [f64],
+        dy: &mut [f64],
+        dz: &mut [f64],
+    ) {
+        let p = self.p;
+        kkt.factor(&p.cones, w);
+        let zero_n = vec![0.0; p.q.len()];
+        kkt.solve(p, w, (&zero_n, &p.be, &p.h), dx, dy, dz, work, 2);
+        self.x.copy_from_slice(dx);
+        self.s.iter_mut().zip(dz.iter()).for_each(|(s, z)| *s = -z);
+        let mq: Vec<f64> = p.q.iter().map(|v| -v).collect();
+        let (zero_e, zero_i) = (vec![0.0; p.be.len()], vec![0.0; p.h.len()]);
+        kkt.solve(p, w, (&mq, &zero_e, &zero_i), dx, dy, dz, work, 2);
+        self.y.copy_from_slice(dy);
+        self.z.copy_from_slice(dz);
+        Self::shift_inside(&p.cones, &mut self.s);
+        Self::shift_inside(&p.cones, &mut self.z);
+    }
+
+    /// An earlier solution of the same shape, its slacks and duals pushed [`WARM_SHIFT`]
+    /// inside the cones.
+    fn warm_start(&mut self, ws: &IpmSolution) {
+        let p = self.p;
+        self.x.copy_from_slice(&ws.x);
+        for (e, &r) in p.eq_rows.iter().enumerate() {
+            self.y[e] = ws.z[r];
         }
-        kkt.factor(&cones, &w);
-        let zero_n = vec![0.0; n];
-        let (zero_e, zero_i) = (vec![0.0; me], vec![0.0; mi]);
-        let (mut dx, mut dy, mut dz) = (vec![0.0; n], vec![0.0; me], vec![0.0; mi]);
-        let (be, h) = (self.be.clone(), self.h.clone());
-        kkt.solve(
-            self.rows,
-            &cones,
-            &w,
-            (&zero_n, &be, &h),
-            &mut dx,
-            &mut dy,
-            &mut dz,
-            &mut work,
-            2,
-        );
-        self.x.copy_from_slice(&dx);
-        for i in 0..mi {
-            self.s[i] = -dz[i];
+        for (i, &r) in p.ineq_rows.iter().enumerate() {
+            self.z[i] = ws.z[r];
+            self.s[i] = ws.s[r];
         }
-        let mq: Vec<f64> = self.q.iter().map(|v| -v).collect();
-        kkt.solve(
-            self.rows,
-            &cones,
-            &w,
-            (&mq, &zero_e, &zero_i),
-            &mut dx,
-            &mut dy,
-            &mut dz,
-            &mut work,
-            2,
-        );
-        self.y.copy_from_slice(&dy);
-        self.z.copy_from_slice(&dz);
-        Self::shift_inside(&cones, &mut self.s);
-        Self::shift_inside(&cones, &mut self.z);
-        if let Some(ws) = warm {
-            self.x.copy_from_slice(&ws.x);
-            for (e, &r) in self.eq_rows.iter().enumerate() {
-                self.y[e] = ws.z[r];
-            }
-            for (i, &r) in self.ineq_rows.iter().enumerate() {
-                self.z[i] = ws.z[r];
-                self.s[i] = ws.s[r];
-            }
-            for c in &cones {
-                for v in [&mut self.s, &mut self.z] {
-                    let e = min_eig(c, &v[c.rows()]);
-                    if e < WARM_SHIFT {
-                        v[c.start] += WARM_SHIFT - e;
-                    }
+        for c in &p.cones {
+            for v in [&mut self.s, &mut self.z] {
+                let e = min_eig(c, &v[c.rows()]);
+                if e < WARM_SHIFT {
+                    v[c.start] += WARM_SHIFT - e;
                 }
             }
         }
+    }
+
+    fn run(&mut self, kkt: &mut Kkt, st: &IpmSettings, warm: Option<&IpmSolution>) -> IpmSolution {
+        let p = self.p;
+        let (cones, q, be, h) = (&p.cones, p.q, &p.be, &p.h);
+        let (n, me, mi) = (self.x.len(), self.y.len(), self.z.len());
+        let mut work = Work::new(n, me, mi);
+        let mut w: Vec<Scaling> = vec![Scaling::identity(); cones.len()];
+        let (mut dx, mut dy, mut dz) = (vec![0.0; n], vec![0.0; me], vec![0.0; mi]);
+        match warm {
+            Some(ws) => self.warm_start(ws),
+            None => self.cold_start(kkt, &w, &mut work, &mut dx, &mut dy, &mut dz),
+        }
 
         let degree = cones.len() as f64;
-        let (nq, nb) = (norm_inf(self.q), norm_inf(&self.be).max(norm_inf(&self.h)));
+        let (nq, nb) = (norm_inf(q), norm_inf(be).max(norm_inf(h)));
         let (mut rx, mut ry, mut rz) = (vec![0.0; n], vec![0.0; me], vec![0.0; mi]);
         let (mut lambda, mut ds, mut dsa) = (vec![0.0; mi], vec![0.0; mi], vec![0.0; mi]);
         let mut rhs_x = vec![0.0; n];
         let (mut rhs_y, mut rhs_z) = (vec![0.0; me], vec![0.0; mi]);
         let mut t1 = vec![0.0; mi];
         let mut t2 = vec![0.0; mi];
-        for iter in 0..=st.max_iter {
+        let mut iter = 0;
+        loop {
             // Residuals and the stopping test.
-            self.times_t(&self.y, &self.z, &mut rx);
-            rx.iter_mut().zip(self.q).for_each(|(r, q)| *r += q);
-            self.times(&self.eq_rows, &self.x, &mut ry);
-            ry.iter_mut().zip(&self.be).for_each(|(r, b)| *r -= b);
-            self.times(&self.ineq_rows, &self.x, &mut rz);
+            rx.iter_mut().for_each(|r| *r = 0.0);
+            p.add_times_t(1.0, &self.y, &self.z, &mut rx);
+            rx.iter_mut().zip(q).for_each(|(r, q)| *r += q);
+            p.times(&p.eq_rows, &self.x, &mut ry);
+            ry.iter_mut().zip(be).for_each(|(r, b)| *r -= b);
+            p.times(&p.ineq_rows, &self.x, &mut rz);
             for i in 0..mi {
-                rz[i] += self.s[i] - self.h[i];
+                rz[i] += self.s[i] - h[i];
             }
-            let pcost: f64 = self.q.iter().zip(&self.x).map(|(a, b)| a * b).sum();
-            let dcost: f64 = -self.be.iter().zip(&self.y).map(|(a, b)| a * b).sum::<f64>()
-                - self.h.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>();
+            let pcost: f64 = q.iter().zip(&self.x).map(|(a, b)| a * b).sum();
+            let dcost: f64 = -be.iter().zip(&self.y).map(|(a, b)| a * b).sum::<f64>()
+                - h.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>();
             let gap: f64 = self.s.iter().zip(&self.z).map(|(a, b)| a * b).sum();
             let pres = norm_inf(&ry).max(norm_inf(&rz)) / (1.0 + nb);
             let dres = norm_inf(&rx) / (1.0 + nq);
@@ -440,7 +390,7 @@ impl<'a> Ipm<'a> {
                 w[ci] = sc;
                 sc.apply(c, &self.z[r.clone()], &mut lambda[r], false);
             }
-            kkt.factor(&cones, &w);
+            kkt.factor(cones, &w);
 
             // Affine (predictor) step: d_s = -lambda o lambda, so W (lambda \ d_s) = -s.
             for i in 0..n {
@@ -453,8 +403,7 @@ impl<'a> Ipm<'a> {
                 rhs_z[i] = -rz[i] + self.s[i];
             }
             kkt.solve(
-                self.rows,
-                &cones,
+                p,
                 &w,
                 (&rhs_x, &rhs_y, &rhs_z),
                 &mut dx,
@@ -510,8 +459,7 @@ impl<'a> Ipm<'a> {
                 rhs_y[i] = -(1.0 - sigma) * ry[i];
             }
             kkt.solve(
-                self.rows,
-                &cones,
+                p,
                 &w,
                 (&rhs_x, &rhs_y, &rhs_z),
                 &mut dx,
@@ -538,7 +486,7 @@ impl<'a> Ipm<'a> {
                 .chain(&dz)
                 .chain(&ds)
                 .all(|v| v.is_finite());
-            if alpha.is_nan() || alpha <= 1e-10 || !alpha.is_finite() || !finite {
+            if !alpha.is_finite() || alpha <= 1e-10 || !finite {
                 return self.answer(stop, iter);
             }
             for i in 0..n {
@@ -551,18 +499,19 @@ impl<'a> Ipm<'a> {
                 self.s[i] += alpha * ds[i];
                 self.z[i] += alpha * dz[i];
             }
+            iter += 1;
         }
-        self.answer(IpmStatus::MaxIterations, st.max_iter)
     }
 
     fn answer(&self, status: IpmStatus, iterations: u32) -> IpmSolution {
-        let m = self.eq_rows.len() + self.ineq_rows.len();
+        let p = self.p;
+        let m = p.eq_rows.len() + p.ineq_rows.len();
         let mut z = vec![0.0; m];
-        for (&r, &v) in self.eq_rows.iter().zip(&self.y) {
+        for (&r, &v) in p.eq_rows.iter().zip(&self.y) {
             z[r] = v;
         }
         let mut s = vec![0.0; m];
-        for ((&r, &v), &sv) in self.ineq_rows.iter().zip(&self.z).zip(&self.s) {
+        for ((&r, &v), &sv) in p.ineq_rows.iter().zip(&self.z).zip(&self.s) {
             z[r] = v;
             s[r] = sv;
         }

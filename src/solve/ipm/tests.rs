@@ -52,10 +52,10 @@ fn assert_agrees(p: &Problem, socp: &crate::problem::assemble::Socp, cfg: &Confi
     ours.iterations
 }
 
-#[test]
-fn reduced_condensed_problem_matches_clarabel() {
-    let (cfg, p) = nominal();
-    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+/// The nominal problem's full-search optimum and its strategy's keep mask, dilated by one node
+/// as the pipeline does.
+fn optimum_and_keep(p: &Problem) -> (crate::solve::Solution, Vec<bool>) {
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(p, None).outcome else {
         panic!("nominal is feasible");
     };
     let keep = crate::solve::keep_mask(
@@ -68,6 +68,13 @@ fn reduced_condensed_problem_matches_clarabel() {
         },
         1,
     );
+    (*solution, keep)
+}
+
+#[test]
+fn reduced_condensed_problem_matches_clarabel() {
+    let (cfg, p) = nominal();
+    let (solution, keep) = optimum_and_keep(&p);
     for tf in [solution.tf_s, 0.97 * solution.tf_s, 1.05 * solution.tf_s] {
         let socp = assemble(&p, tf, Some(&keep));
         assert_eq!(socp.formulation, Formulation::Condensed);
@@ -84,19 +91,7 @@ fn reduced_condensed_problem_matches_clarabel() {
 #[test]
 fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
     let (cfg, p) = nominal();
-    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-        panic!("nominal is feasible");
-    };
-    let keep = crate::solve::keep_mask(
-        &crate::problem::Catalogue::new(p.n),
-        &crate::solve::Strategy {
-            fingerprint: String::new(),
-            tight: solution.tight_bits(),
-            tf_s: solution.tf_s,
-            probabilities: None,
-        },
-        1,
-    );
+    let (solution, keep) = optimum_and_keep(&p);
     let on = crate::config::SolverConfig {
         structured: true,
         ..cfg.reduced_solver()
@@ -110,12 +105,7 @@ fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
         assert_eq!(socp.formulation, Formulation::Condensed);
         // The structured method converges here at the reduced solves' tolerances, so `a` is
         // its answer, not Clarabel's after a fallback.
-        let st = IpmSettings {
-            tol_feas: on.tol_feas,
-            tol_gap_abs: on.tol_gap_abs,
-            tol_gap_rel: on.tol_gap_rel,
-            ..IpmSettings::default()
-        };
+        let st = IpmSettings::for_solver(&on);
         assert_eq!(solve_socp(&socp, &st).status, IpmStatus::Solved);
         let a = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &on, 10.0);
         let b = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &off, 10.0);
