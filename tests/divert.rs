@@ -9,7 +9,9 @@ mod common;
 use common::TestServer;
 use nalgebra::Vector3;
 use serde_json::{Value, json};
+use tpdg::dataset::{Distribution, Drawer};
 use tpdg::problem::OnInfeasible;
+use tpdg::solve::divert::no_landing_certificate;
 use tpdg::solve::{
     Divert, Optimality, Path, SolveResponse, Status, check, reference_min_miss, solve_full,
 };
@@ -175,6 +177,54 @@ fn no_safe_landing_anywhere_says_so() {
     let r = solve_full(&problem(&slow, OnInfeasible::Divert), None);
     assert_eq!(r.status, Status::Optimal, "{:?}", r.reason);
     assert!(r.divert.is_none());
+}
+
+#[test]
+fn the_stopping_bound_counts_the_mass_the_burn_has_not_yet_spent() {
+    // 900 m up, falling at 95 m/s. At the dry mass full thrust gives 6.18 m/s^2 upward and
+    // stopping would take 730 m; the vehicle starts at its wet mass (4.10 m/s^2) and can shed
+    // at most 6.7 kg/s, so it needs about 1 km: no safe landing, certified without a solve.
+    let falling = Theta {
+        r0: vec![0.0, 0.0, 900.0],
+        v0: vec![0.0, 0.0, -95.0],
+        ..Theta::nominal()
+    };
+    let p = problem(&falling, OnInfeasible::Divert);
+    let (t1, t2) = tpdg::solve::divert::stopping_bound(&p).expect("below the ground");
+    assert!(t2 - t1 > 158.2 / 49.0, "{t1} {t2}");
+    let r = solve_full(&p, None);
+    assert_eq!(
+        (r.status, r.solves, r.divert),
+        (Status::Infeasible, 0, Some(None))
+    );
+    assert!(r.reason.unwrap().contains("cannot stop"));
+    // The solver agrees: no final time on a 1 s grid has a landing.
+    assert_eq!(reference_min_miss(&p, 1.0), None);
+}
+
+#[test]
+fn the_certificate_rules_out_only_draws_without_a_landing() {
+    // Sampled draws of the paper's sampler and of the uniform box: every one the start
+    // certifies has no landing on a 2 s grid of final times (then 0.2 s around its best).
+    // `examples/certificate_check` runs the same check on larger samples.
+    let cfg = Config::default();
+    let mut certified = 0;
+    for (dist, count) in [(Distribution::Paper, 150), (Distribution::Box, 60)] {
+        let drawer = Drawer::new(dist, 90_210, &cfg);
+        for i in 0..count {
+            let Some(p) = drawer.draw(i).problem(&cfg) else {
+                continue;
+            };
+            if no_landing_certificate(&p).is_some() {
+                certified += 1;
+                assert_eq!(reference_min_miss(&p, 2.0), None, "{dist:?} draw {i}");
+            }
+        }
+    }
+    assert!(
+        certified >= 10,
+        "the sample exercises the certificate: {certified}"
+    );
 }
 
 #[test]

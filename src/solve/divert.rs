@@ -19,7 +19,9 @@
 //! Otherwise (2) is minimised over tf by Brent over the window of probes within its radius
 //! d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point is
 //! reachable at a single tf only, so the fuel minimisation needs that slack). Where the start
-//! alone proves there is no safe landing ([`no_landing_certificate`]) nothing is solved.
+//! alone proves there is no safe landing ([`no_landing_certificate`]) nothing is solved: on
+//! the paper's sampler that is most unreachable draws, which otherwise cost 24 infeasible
+//! probes each.
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -150,19 +152,15 @@ pub fn solve_landing(
 ///
 /// Two certificates, each a constraint every landing problem shares whatever its landing point:
 /// - the speed limit at node 0: |v0| above `v_max` (by more than the checker's tolerance);
-/// - falling too fast to stop above the ground. Upward acceleration is at most
-///   a = rho_max / m_dry - |g_z| + c (thrust at most rho_max, mass at least the dry mass; c bounds
-///   the Coriolis and centrifugal terms, 2 |w| 2 v_max + |w|^2 (|r0| + 2 v_max tf_max)), so the
-///   altitude satisfies z(t) <= z0 + v_z0 t + a t^2 / 2 for every t: with v_z0 < 0 that parabola
-///   is below the ground on an interval (t1, t2), and z(tf) = 0 with v_z(tf) = 0 needs tf >= t2.
-///   When t2 - t1 exceeds the longest node spacing tf_max / (N - 1), a node falls inside it and
-///   breaks the glideslope (z_k >= 0 at every node, whatever the apex).
+/// - falling too fast to stop above the ground ([`stopping_bound`]): the altitude no trajectory
+///   can rise above is below the ground on an interval longer than the longest node spacing
+///   tf_max / (N - 1), so a node falls inside it and breaks the glideslope (z_k >= 0 at every
+///   node, whatever the apex).
 ///
 /// Why: most of the sampler's unreachable draws have no safe landing, and without a
 /// certificate the search proves it with `search.max_scan_solves` infeasible probes.
 pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
     let v0 = Vector3::from(problem.theta.v0);
-    let r0 = Vector3::from(problem.theta.r0);
     let tol = &problem.config.checker;
     if v0.norm() - problem.v_max > tol.velocity_mps {
         return Some(format!(
@@ -172,26 +170,61 @@ pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
         ));
     }
     let (_, tf_max) = problem.tf_bounds();
-    let w = problem.omega.norm();
-    let c = 4.0 * w * problem.v_max + w * w * (r0.norm() + 2.0 * problem.v_max * tf_max);
-    let a = problem.rho_max / problem.m_dry + problem.gravity.z + c;
-    let (z0, vz) = (r0.z - problem.target.z, v0.z);
-    let disc = vz * vz - 2.0 * a * z0;
-    if vz >= 0.0 || a <= 0.0 || disc <= 0.0 {
-        return None;
-    }
-    let below = 2.0 * disc.sqrt() / a;
     let spacing = tf_max / (problem.n - 1) as f64;
-    (below > spacing).then(|| {
+    let below = stopping_bound(problem)?;
+    // Below the ground up to tf_max: no final time in range lands at all.
+    (below.1 >= tf_max || below.1 - below.0 > spacing).then(|| {
         format!(
-            "no safe landing: falling at {:.1} m/s from {:.1} m with at most {a:.3} m/s^2 of \
-             upward acceleration, the vehicle cannot stop above the ground (stopping takes \
-             {:.1} m)",
-            -vz,
-            z0,
-            vz * vz / (2.0 * a)
+            "no safe landing: falling at {:.1} m/s from {:.1} m, the vehicle cannot stop above \
+             the ground: even at full upward thrust it is below it from {:.1} to {:.1} s, longer \
+             than a node spacing ({spacing:.2} s)",
+            -v0.z,
+            problem.theta.r0[2] - problem.target.z,
+            below.0,
+            below.1
         )
     })
+}
+
+/// Steps of [`stopping_bound`]'s integration over [0, tf_max].
+const STOPPING_STEPS: usize = 4000;
+
+/// The interval (t1, t2), s, on which every trajectory of every landing problem is below the
+/// ground (None when there is none before tf_max).
+///
+/// The upward acceleration is at most A(t) = rho_max / m(t) - |g_z| + c, where m(t) >=
+/// max(m_dry, m0 - alpha rho_max t) is the lightest the vehicle can be at t (the mass-lower and
+/// dry-mass rows, with z falling), the thrust-upper row gives xi_k <= rho_max exp(-z_k) (its
+/// linearisation is a tangent below the convex exp(-z)), and c bounds the Coriolis and
+/// centrifugal terms, 2 |w| 2 v_max + |w|^2 (|r0| + 2 v_max tf_max). A(t) only grows, and at
+/// node k the bound holds for the whole zero-order-hold interval after it. So the altitude is at
+/// most Z(t), Z'' = A, from the initial altitude and vertical speed; Z is convex, below zero on
+/// one interval, and a landing (z = 0 and v_z = 0 at tf) needs tf past its end. Z is integrated
+/// with A at the end of each step and the speed at its end, both upper bounds, so the interval
+/// returned is inside the true one.
+pub fn stopping_bound(problem: &Problem) -> Option<(f64, f64)> {
+    let r0 = Vector3::from(problem.theta.r0);
+    let (_, tf_max) = problem.tf_bounds();
+    let w = problem.omega.norm();
+    let c = 4.0 * w * problem.v_max + w * w * (r0.norm() + 2.0 * problem.v_max * tf_max);
+    let accel = |t: f64| {
+        let m = (problem.m_wet - problem.alpha * problem.rho_max * t).max(problem.m_dry);
+        problem.rho_max / m + problem.gravity.z + c
+    };
+    let h = tf_max / STOPPING_STEPS as f64;
+    let (mut z, mut vz) = (r0.z - problem.target.z, problem.theta.v0[2]);
+    let mut first_below = None;
+    for i in 1..=STOPPING_STEPS {
+        let t = i as f64 * h;
+        vz += h * accel(t);
+        z += h * vz;
+        match first_below {
+            None if z < 0.0 => first_below = Some(t),
+            Some(t1) if z >= 0.0 => return Some((t1, t - h)),
+            _ => {}
+        }
+    }
+    first_below.map(|t1| (t1, tf_max))
 }
 
 /// True when the start is outside the target's glideslope pyramid (by more than the checker's
