@@ -1,5 +1,5 @@
 //! Where an unreachable answer's time goes, draw by draw: `cargo run --release --example
-//! divert_cost -- SEED COUNT`. For every unreachable draw among the first COUNT of the paper's
+//! divert_cost -- SEED COUNT [sequential]` (`sequential`: `divert.parallel_probes = false`). For every unreachable draw among the first COUNT of the paper's
 //! sampler (SEED): how it ended (`divert`, `null` after solves, `cert`: ruled out from the start
 //! without a solve), the full search's solves and time with the divert, the T-PDG pipeline's
 //! path, solves and reduced-solve time (its attempts before the fallback), and the search's
@@ -13,19 +13,25 @@ use tpdg::solve::{SearchOutcome, solve_free_tf, solve_tpdg};
 use tpdg::{Config, Problem};
 
 fn main() {
-    let a: Vec<u64> = std::env::args()
-        .skip(1)
-        .map(|s| s.parse().expect("usage: divert_cost SEED COUNT"))
+    let usage = "usage: divert_cost SEED COUNT [sequential]";
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let sequential = args.get(2).map(String::as_str) == Some("sequential");
+    let a: Vec<u64> = args
+        .iter()
+        .take(2)
+        .map(|s| s.parse().expect(usage))
         .collect();
     let [seed, count] = a[..] else {
-        panic!("usage: divert_cost SEED COUNT")
+        panic!("{usage}")
     };
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    cfg.divert.parallel_probes = !sequential;
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let predictor = OnnxPredictor::embedded(&cfg).expect("the embedded models");
     println!(
         "draw   end    | full: solves ms | T-PDG: path solves ms reduced_ms | probes: infeasible landing no_landing divert"
     );
+    let (mut full_ms, mut tpdg_ms) = (Vec::new(), Vec::new());
     for i in 0..count {
         let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
         let mut p = Problem::new(&cfg, &theta);
@@ -57,5 +63,18 @@ fn main() {
             n("no_landing"),
             n("divert")
         );
+        full_ms.push(ms);
+        tpdg_ms.push(tms);
     }
+    let q = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let s = tpdg::summary::Summary::of(v);
+        format!("{:.1} / {:.1} / {:.1}", s.p50, s.p90, s.max)
+    };
+    println!(
+        "{} unreachable, ms p50 / p90 / max: full search {}, T-PDG {}",
+        full_ms.len(),
+        q(&mut full_ms),
+        q(&mut tpdg_ms)
+    );
 }

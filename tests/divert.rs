@@ -13,7 +13,8 @@ use tpdg::dataset::{Distribution, Drawer};
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::divert::no_landing_certificate;
 use tpdg::solve::{
-    Divert, Optimality, Path, SolveResponse, Status, check, reference_min_miss, solve_full,
+    Divert, Optimality, Path, SearchOutcome, SolveResponse, Status, check, reference_min_miss,
+    solve_free_tf, solve_full,
 };
 use tpdg::{Config, Problem, Theta};
 
@@ -109,6 +110,32 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 /// A search cut before its landing-error grid is complete has certified nothing: no verdict
 /// and no divert. Cut after it, the answer is the verdict with the closest landing found so
 /// far, marked as not known to be the closest.
+#[test]
+fn parallel_probes_change_the_time_only() {
+    // The grid levels, the lockstep Brent steps and the landing areas' fuel solves, solved at
+    // once or one after another: the same probes in the same order, the same divert.
+    let mut p = problem(&unreachable(), OnInfeasible::Divert);
+    p.config.divert.parallel_probes = true;
+    let par = solve_free_tf(&p, None);
+    p.config.divert.parallel_probes = false;
+    let seq = solve_free_tf(&p, None);
+    let probes = |r: &tpdg::solve::SearchResult| {
+        r.probes
+            .iter()
+            .map(|q| (q.tf_s, q.outcome, q.miss_m, q.fuel_kg))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(probes(&par), probes(&seq));
+    let divert = |r: &tpdg::solve::SearchResult| match &r.outcome {
+        SearchOutcome::Infeasible {
+            divert: Some(Ok(d)),
+            ..
+        } => (d.landing_m, d.fuel_kg, d.tf_s),
+        o => panic!("not a divert: {o:?}"),
+    };
+    assert_eq!(divert(&par), divert(&seq));
+}
+
 #[test]
 fn a_cut_divert_search_is_never_a_certified_minimum() {
     // The start is outside the target's glideslope, so the search goes straight to the

@@ -13,7 +13,10 @@
 //! when the start is outside the target's glideslope), the scan probes (1) instead of the fuel
 //! problem: on the dyadic grid of [tf_min, tf_max] to its fourth level (15 probes, the landing
 //! error is not unimodal in tf; deeper while no tf has a landing), then Brent's minimisation of
-//! the landing error in the bracket of the best grid point to `divert.tf_tol_s`. The landing
+//! the landing error from the grid's best local minima, each in the bracket of its grid
+//! neighbours, to `divert.tf_tol_s`, all in lockstep. With `divert.parallel_probes` each grid
+//! level, each lockstep round and the landing areas' first fuel solves are solved at once (the
+//! probes and the answer do not change, only the time). The landing
 //! error guides the scan toward a feasible window, where the dyadic fuel scan only samples; a
 //! zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
 //! Otherwise (2) is minimised over tf by Brent over the window of probes within its radius

@@ -4,7 +4,10 @@
 //! Methods of the search state, in their own file so that the search module stays readable and
 //! `divert` (the problems and the answer) does not depend on the search.
 
-use super::divert::{Divert, Landed, REACHED_M, solve_landing};
+use rayon::prelude::*;
+
+use super::brent::Brent;
+use super::divert::{Divert, Landed, LandingAt, REACHED_M, solve_landing};
 use super::search::{Objective, SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
@@ -15,20 +18,68 @@ use crate::problem::assemble::Landing;
 /// between two probes (`examples/divert_reference`, draw 404 of seed 20261216).
 const MISS_GRID_LEVELS: u32 = 4;
 
-/// Local minima of that grid Brent starts from, best first: with one start 4 of 50 diverts
-/// landed 1.3 to 11 % further than the dense grid's minimum (a neighbouring basin).
-const MISS_STARTS: usize = 3;
+/// Local minima of that grid Brent starts from, best first, in lockstep: with one start 4 of
+/// 50 diverts landed 1.3 to 11 % further than the dense grid's minimum (a neighbouring
+/// basin). Two and three starts are as accurate (`examples/divert_reference`-style check on
+/// the first 50 diverts of seed 20261216 and 52 of seed 20261217: 49 of 50 and 52 of 52 within
+/// max(1 %, 1 m) with either), and two are one round of parallel solves on two cores where
+/// three are two.
+const MISS_STARTS: usize = 2;
 
 /// Landing areas (runs of probes within the divert's radius, see [`Searcher::divert_finish`])
 /// whose best probe gets a fuel solve before Brent refines the cheapest.
 const LANDING_RUNS: usize = 3;
+
+/// What a landing solve gives (see [`solve_landing`]).
+type Solved = Result<Option<LandingAt>, String>;
 
 impl Searcher<'_> {
     /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
     /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
     pub(super) fn eval_miss(&mut self, tf: f64) -> f64 {
         let limit = self.time_limit();
-        let (miss, outcome) = match solve_landing(self.problem, tf, Landing::Nearest, limit) {
+        let solved = solve_landing(self.problem, tf, Landing::Nearest, limit);
+        self.record_miss(tf, solved)
+    }
+
+    /// The problems (1) or (2) at each of `tfs`, solved at once when `divert.parallel_probes`
+    /// says so (in order either way).
+    fn solve_batch(&self, tfs: &[f64], landing: Landing) -> Vec<Solved> {
+        let limit = self.time_limit();
+        let solve = |&tf: &f64| solve_landing(self.problem, tf, landing, limit);
+        if self.problem.config.divert.parallel_probes && tfs.len() > 1 {
+            tfs.par_iter().map(solve).collect()
+        } else {
+            tfs.iter().map(solve).collect()
+        }
+    }
+
+    /// Solves the miss probes at `tfs` ([`Self::solve_batch`]) and records them in order, as
+    /// [`Self::eval_miss`] one after another would, up to the first that finds the target
+    /// reachable or the solve cap: their landing errors.
+    fn eval_misses(&mut self, tfs: &[f64]) -> Vec<f64> {
+        let solved = self.solve_batch(tfs, Landing::Nearest);
+        let cap = self.problem.config.search.max_solves;
+        let mut out = Vec::with_capacity(tfs.len());
+        for (&tf, s) in tfs.iter().zip(solved) {
+            if self.divert.reachable_at.is_some() || self.probes.len() + self.extra_solves >= cap {
+                break;
+            }
+            out.push(self.record_miss(tf, s));
+        }
+        out
+    }
+
+    /// Solves left before `search.max_solves`.
+    fn solves_left(&self) -> usize {
+        let used = self.probes.len() + self.extra_solves;
+        self.problem.config.search.max_solves.saturating_sub(used)
+    }
+
+    /// Records the miss probe at `tf` from its solve: the landing error, +infinity without a
+    /// landing (see [`Self::eval_miss`]).
+    fn record_miss(&mut self, tf: f64, solved: Solved) -> f64 {
+        let (miss, outcome) = match solved {
             Ok(Some((landing, solution))) => {
                 let miss_m = (landing - self.problem.target).norm();
                 if self
@@ -79,8 +130,13 @@ impl Searcher<'_> {
     /// without a verified trajectory.
     pub(super) fn eval_within(&mut self, tf: f64, radius: f64) -> f64 {
         let limit = self.time_limit();
-        let (fuel, outcome) = match solve_landing(self.problem, tf, Landing::Within(radius), limit)
-        {
+        let solved = solve_landing(self.problem, tf, Landing::Within(radius), limit);
+        self.record_within(tf, solved)
+    }
+
+    /// Records the fuel probe (problem (2)) at `tf` from its solve (see [`Self::eval_within`]).
+    fn record_within(&mut self, tf: f64, solved: Solved) -> f64 {
+        let (fuel, outcome) = match solved {
             Ok(Some((landing, solution))) if solution.guard.passed => {
                 let fuel = solution.fuel_kg;
                 if self
@@ -116,26 +172,36 @@ impl Searcher<'_> {
     }
 
     /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
-    /// grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a landing, within `search.max_scan_solves`
-    /// probes), then Brent on the landing error. True when the target turned out reachable
-    /// (the fuel search continues from [`DivertState::reachable_at`]).
+    /// grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a landing, within
+    /// `search.max_scan_solves` probes; each level's points solved at once), then Brent on the
+    /// landing error from the grid's best local minima in lockstep. True when the target
+    /// turned out reachable (the fuel search continues from [`DivertState::reachable_at`]).
     pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
         let budget = self.problem.config.search.max_scan_solves;
         let w = hi - lo;
         let mut level = 1u32;
-        'grid: while self.probes.len() < budget {
+        while self.probes.len() < budget {
             let (spacing, points) = dyadic_level(lo, w, level);
-            for tf in points {
-                if self.miss_probed_near(tf, 0.1 * spacing) {
-                    continue;
+            let mut points: Vec<f64> = points
+                .filter(|&tf| !self.miss_probed_near(tf, 0.1 * spacing))
+                .collect();
+            if !points.is_empty() && self.out_of_budget() {
+                break;
+            }
+            // As one probe after another would stop: at the scan's budget silently, at the
+            // solve cap with its stop.
+            let room = budget - self.probes.len();
+            let capped = points.len() > room.min(self.solves_left());
+            points.truncate(room.min(self.solves_left()));
+            self.eval_misses(&points);
+            if self.divert.reachable_at.is_some() {
+                return true;
+            }
+            if capped {
+                if self.probes.len() < budget {
+                    self.out_of_budget();
                 }
-                if self.probes.len() >= budget || self.out_of_budget() {
-                    break 'grid;
-                }
-                self.eval_miss(tf);
-                if self.divert.reachable_at.is_some() {
-                    return true;
-                }
+                break;
             }
             if level >= MISS_GRID_LEVELS && self.divert.closest.is_some() {
                 break;
@@ -147,7 +213,8 @@ impl Searcher<'_> {
             return false;
         }
         // Brent from each of the best local minima of the grid (the landing error has several
-        // basins), each in the bracket of its grid neighbours.
+        // basins), each in the bracket of its grid neighbours, all in lockstep: each round
+        // solves every unfinished minimisation's next point at once.
         let grid = self.misses_by_tf();
         let mut starts: Vec<(f64, f64)> = (0..grid.len())
             .filter(|&i| {
@@ -160,20 +227,38 @@ impl Searcher<'_> {
             .collect();
         starts.sort_by(|a, b| a.1.total_cmp(&b.1));
         let tol = self.problem.config.divert.tf_tol_s;
-        for &(x0, f0) in starts.iter().take(MISS_STARTS) {
-            if self.stop == Some(SearchStop::Converged) {
-                self.stop = None;
+        let mut runs: Vec<Option<Brent>> = starts
+            .iter()
+            .take(MISS_STARTS)
+            .map(|&(x0, f0)| Some(Brent::new(self.miss_bracket(x0, x0, lo, hi), (x0, f0), tol)))
+            .collect();
+        loop {
+            let mut batch = Vec::new();
+            for (i, run) in runs.iter_mut().enumerate() {
+                let Some(m) = run else { continue };
+                match m.propose(self.flat_tol(Objective::Miss, m.best().1)) {
+                    Some(u) => batch.push((i, u)),
+                    None => *run = None,
+                }
+            }
+            if batch.is_empty() {
+                self.stop = Some(SearchStop::Converged);
+                return false;
             }
             if self.out_of_budget() {
-                break;
+                return false;
             }
-            let bracket = self.miss_bracket(x0, x0, lo, hi);
-            self.brent(Objective::Miss, bracket, (x0, f0), tol);
+            let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).collect();
+            let misses = self.eval_misses(&tfs);
             if self.divert.reachable_at.is_some() {
                 return true;
             }
+            for (&(i, u), fu) in batch.iter().zip(misses) {
+                if let Some(m) = &mut runs[i] {
+                    m.observe(u, fu);
+                }
+            }
         }
-        false
     }
 
     /// The miss probes just outside [x0, x1] (the interval's ends when none): by continuity of
@@ -233,21 +318,28 @@ impl Searcher<'_> {
             })
             .collect();
         runs.sort_by(|a, b| a.1[0].1.total_cmp(&b.1[0].1));
+        // Each run's best probe, solved at once, then (that trajectory not verified) its next.
         let mut cheapest: Option<(f64, f64, (f64, f64))> = None;
-        for &(bracket, ref r) in runs.iter().take(LANDING_RUNS) {
-            // Its best probe, or (that trajectory not verified) the next one.
-            for &(start, _) in r.iter().take(2) {
-                if self.out_of_budget() {
-                    break;
-                }
-                let f0 = self.eval_within(start, radius);
-                if f0.is_finite() {
-                    if cheapest.is_none_or(|c| f0 < c.0) {
-                        cheapest = Some((f0, start, bracket));
-                    }
-                    break;
+        let runs: Vec<_> = runs.into_iter().take(LANDING_RUNS).collect();
+        let mut pending: Vec<usize> = (0..runs.len()).collect();
+        for rank in 0..2 {
+            pending.retain(|&j| rank < runs[j].1.len());
+            pending.truncate(self.solves_left());
+            if pending.is_empty() || self.out_of_budget() {
+                break;
+            }
+            let tfs: Vec<f64> = pending.iter().map(|&j| runs[j].1[rank].0).collect();
+            let solved = self.solve_batch(&tfs, Landing::Within(radius));
+            let mut failed = Vec::new();
+            for ((&j, &start), s) in pending.iter().zip(&tfs).zip(solved) {
+                let f0 = self.record_within(start, s);
+                if !f0.is_finite() {
+                    failed.push(j);
+                } else if cheapest.is_none_or(|c| f0 < c.0) {
+                    cheapest = Some((f0, start, runs[j].0));
                 }
             }
+            pending = failed;
         }
         if let Some((f0, start, bracket)) = cheapest
             && !self.out_of_budget()

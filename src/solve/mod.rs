@@ -5,6 +5,7 @@
 //! ([`divert`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
 //! ([`strategy`]), plus the JSON response they share ([`response`]).
 
+mod brent;
 pub mod check;
 pub mod divert;
 mod divert_search;

@@ -44,6 +44,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::brent::Brent;
 use super::divert::{Divert, DivertState, no_landing_certificate, starts_outside_glideslope};
 use super::fixed::{FixedOutcome, solve_fixed_tf, solve_fixed_tf_lossless};
 use super::solution::Solution;
@@ -309,93 +310,42 @@ impl Searcher<'_> {
     }
 
     /// Phase 2: Brent's bounded minimisation of `objective` on (a, b) from the feasible
-    /// point x0 (value f0). Stops early when a miss probe finds the target reachable.
+    /// point x0 (value f0), to `tol` on tf. Stops early when a miss probe finds the target
+    /// reachable.
     pub(super) fn brent(
         &mut self,
         objective: Objective,
-        (mut a, mut b): (f64, f64),
-        (x0, f0): (f64, f64),
+        bracket: (f64, f64),
+        start: (f64, f64),
         tol: f64,
     ) {
-        const CGOLD: f64 = 0.381_966_011_250_105_1;
-        let (mut x, mut w, mut v) = (x0, x0, x0);
-        let (mut fx, mut fw, mut fv) = (f0, f0, f0);
-        let (mut d, mut e) = (0.0f64, 0.0f64);
-        let tol1 = 0.5 * tol;
+        let mut m = Brent::new(bracket, start, tol);
         loop {
-            let xm = 0.5 * (a + b);
-            let tol2 = 2.0 * tol1;
-            // The landing error is often flat over a range of tf (the glideslope or the
-            // propellant binds the landing point, not the time): three points within
-            // MISS_FLAT_REL of the landing error (at least a hundredth of the divert's slack)
-            // end that search; three within FUEL_FLAT_REL of fuel end the divert's fuel
-            // minimisation (the ordinary fuel search keeps its tolerance).
-            let ftol = match objective {
-                Objective::Miss => {
-                    (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
-                }
-                Objective::FuelWithin(_) => FUEL_FLAT_REL * fx,
-                Objective::Fuel => -1.0,
-            };
-            let flat = (fx - fw).abs() <= ftol && (fx - fv).abs() <= ftol && x != w && w != v;
-            if (x - xm).abs() <= tol2 - 0.5 * (b - a) || flat {
+            let Some(u) = m.propose(self.flat_tol(objective, m.best().1)) else {
                 self.stop = Some(SearchStop::Converged);
                 return;
-            }
+            };
             let reached = objective == Objective::Miss && self.divert.reachable_at.is_some();
             if self.out_of_budget() || reached {
                 return;
             }
-            let mut golden = true;
-            if e.abs() > tol1 && fx.is_finite() && fw.is_finite() && fv.is_finite() {
-                let r = (x - w) * (fx - fv);
-                let mut q = (x - v) * (fx - fw);
-                let mut p = (x - v) * q - (x - w) * r;
-                q = 2.0 * (q - r);
-                if q > 0.0 {
-                    p = -p;
-                }
-                q = q.abs();
-                let etemp = e;
-                if p.abs() < (0.5 * q * etemp).abs() && p > q * (a - x) && p < q * (b - x) {
-                    e = d;
-                    d = p / q;
-                    let u = x + d;
-                    if u - a < tol2 || b - u < tol2 {
-                        d = tol1.copysign(xm - x);
-                    }
-                    golden = false;
-                }
-            }
-            if golden {
-                e = if x >= xm { a - x } else { b - x };
-                d = CGOLD * e;
-            }
-            let u = if d.abs() >= tol1 {
-                x + d
-            } else {
-                x + tol1.copysign(d)
-            };
             let fu = self.eval_as(objective, u);
-            if fu <= fx {
-                if u >= x {
-                    a = x;
-                } else {
-                    b = x;
-                }
-                (v, fv, w, fw, x, fx) = (w, fw, x, fx, u, fu);
-            } else {
-                if u < x {
-                    a = u;
-                } else {
-                    b = u;
-                }
-                if fu <= fw || w == x {
-                    (v, fv, w, fw) = (w, fw, u, fu);
-                } else if fu <= fv || v == x || v == w {
-                    (v, fv) = (u, fu);
-                }
+            m.observe(u, fu);
+        }
+    }
+
+    /// When Brent's three best points agree within this (at best value `fx`), its
+    /// minimisation ends. The landing error is often flat over a range of tf (the glideslope
+    /// or the propellant binds the landing point, not the time): [`MISS_FLAT_REL`] of it (at
+    /// least a hundredth of the divert's slack) ends that search, [`FUEL_FLAT_REL`] of fuel
+    /// the divert's fuel minimisation; the ordinary fuel search keeps its tolerance on tf.
+    pub(super) fn flat_tol(&self, objective: Objective, fx: f64) -> f64 {
+        match objective {
+            Objective::Miss => {
+                (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
             }
+            Objective::FuelWithin(_) => FUEL_FLAT_REL * fx,
+            Objective::Fuel => -1.0,
         }
     }
 }
