@@ -150,20 +150,27 @@ fn a_cut_divert_search_is_never_a_certified_minimum() {
         r.reason
     );
     assert!(r.divert.is_none() && r.solution.is_none());
-    // One solve short of the whole search (cut in the fuel minimisation, after the grid): the
-    // verdict stands, and the divert is the least-fuel verified landing found so far.
+    // Cut in the fuel minimisation, after the grid and the landing-error minimisation (one
+    // fuel solve to the landing area allowed): the verdict stands, and the divert is the
+    // least-fuel verified landing found so far.
     p.config.search.max_solves = Config::default().search.max_solves;
-    let whole = solve_full(&p, None).solves;
+    let whole = solve_free_tf(&p, None);
+    let before_fuel = whole
+        .probes
+        .iter()
+        .position(|q| q.outcome == "divert")
+        .expect("a fuel minimisation");
     assert!(
-        whole > 17,
-        "grid, landing-error and fuel minimisation: {whole} solves"
+        before_fuel >= 15 && whole.solves > before_fuel + 1,
+        "grid and landing-error minimisation: {before_fuel} solves of {}",
+        whole.solves
     );
-    p.config.search.max_solves = whole - 1;
+    p.config.search.max_solves = before_fuel + 1;
     let r = solve_full(&p, None);
     let d = divert_of(&r);
     assert_verified_divert(&p, d);
     assert_eq!(r.optimality, Some(Optimality::MaxSolves));
-    assert_eq!(r.solves, whole - 1);
+    assert_eq!(r.solves, before_fuel + 1);
     let reason = r.reason.as_ref().unwrap();
     assert!(reason.contains("not known to be the closest"), "{reason}");
 }

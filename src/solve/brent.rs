@@ -55,6 +55,12 @@ impl Brent {
         (self.x, self.fx)
     }
 
+    /// Whether `u` lies strictly inside the current bracket (an extra observation there keeps
+    /// the bracket valid).
+    pub fn inside(&self, u: f64) -> bool {
+        self.a < u && u < self.b
+    }
+
     /// The next point to evaluate, or None when converged: the bracket is within the
     /// tolerance of the best point, or the three best values agree within `ftol` (a negative
     /// `ftol` never stops it early). Each proposal is to be followed by [`Self::observe`].

@@ -344,12 +344,7 @@ impl Searcher<'_> {
         if let Some((f0, start, bracket)) = cheapest
             && !self.out_of_budget()
         {
-            self.brent(
-                Objective::FuelWithin(radius),
-                bracket,
-                (start, f0),
-                q.tf_tol_s,
-            );
+            self.brent_fuel_within(radius, bracket, (start, f0), q.tf_tol_s);
         }
         // The least-fuel verified trajectory, else the closest landing's own trajectory.
         let pick = self
@@ -372,6 +367,39 @@ impl Searcher<'_> {
                 closest.solution.guard.failed.join(", ")
             )),
         })
+    }
+
+    /// Brent on the fuel to a landing point within `radius` (problem (2)), two points a round:
+    /// its proposal and, solved at once with it, the point it would propose next were that one
+    /// worse than its best; both are observed (the second when it is still inside the bracket).
+    /// Brent takes about six sequential steps here, on a window often only a few seconds wide
+    /// whose least fuel sits at its edge, where parabolic steps seldom apply.
+    fn brent_fuel_within(&mut self, radius: f64, bracket: (f64, f64), start: (f64, f64), tol: f64) {
+        let objective = Objective::FuelWithin(radius);
+        let mut m = Brent::new(bracket, start, tol);
+        loop {
+            let ftol = self.flat_tol(objective, m.best().1);
+            let Some(u) = m.propose(ftol) else {
+                self.stop = Some(SearchStop::Converged);
+                return;
+            };
+            if self.out_of_budget() {
+                return;
+            }
+            let mut worse = m.clone();
+            worse.observe(u, f64::INFINITY);
+            let next = worse
+                .propose(ftol)
+                .filter(|&v| v != u && self.solves_left() >= 2);
+            let tfs: Vec<f64> = std::iter::once(u).chain(next).collect();
+            let solved = self.solve_batch(&tfs, Landing::Within(radius));
+            for (&tf, s) in tfs.iter().zip(solved) {
+                let f = self.record_within(tf, s);
+                if tf == u || m.inside(tf) {
+                    m.observe(tf, f);
+                }
+            }
+        }
     }
 
     /// The answer of a finished divert search: the verdict with the divert (or why there is no
