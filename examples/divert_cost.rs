@@ -1,9 +1,11 @@
 //! Where an unreachable answer's time goes, draw by draw: `cargo run --release --example
-//! divert_cost -- SEED COUNT [sequential]` (`sequential`: `divert.parallel_probes = false`). For every unreachable draw among the first COUNT of the paper's
-//! sampler (SEED): how it ended (`divert`, `null` after solves, `cert`: ruled out from the start
-//! without a solve), the full search's solves and time with the divert, the T-PDG pipeline's
-//! path, solves and reduced-solve time (its attempts before the fallback), and the search's
-//! probes by outcome. Wall times on one core, one draw at a time.
+//! divert_cost -- SEED COUNT [sequential]`. For every unreachable draw among the first COUNT of
+//! the paper's sampler (SEED): how it ended (`divert`, `null` after solves, `cert`: ruled out
+//! from the start without a solve), the full search's solves and time with the divert, the
+//! T-PDG pipeline's path, solves and reduced-solve time (its attempts before the fallback), and
+//! the search's probes by outcome; then p50 / p90 / max of both times. Wall times, one draw at
+//! a time, the divert's independent probes on all cores (`sequential`: on one,
+//! `divert.parallel_probes = false`).
 
 use std::time::Instant;
 

@@ -107,9 +107,6 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
     );
 }
 
-/// A search cut before its landing-error grid is complete has certified nothing: no verdict
-/// and no divert. Cut after it, the answer is the verdict with the closest landing found so
-/// far, marked as not known to be the closest.
 #[test]
 fn parallel_probes_change_the_time_only() {
     // The grid levels, the lockstep Brent steps and the landing areas' fuel solves, solved at
@@ -136,6 +133,9 @@ fn parallel_probes_change_the_time_only() {
     assert_eq!(divert(&par), divert(&seq));
 }
 
+/// A search cut before its landing-error grid is complete has certified nothing: no verdict
+/// and no divert. Cut after it, the answer is the verdict with the closest landing found so
+/// far, marked as not known to be the closest.
 #[test]
 fn a_cut_divert_search_is_never_a_certified_minimum() {
     // The start is outside the target's glideslope, so the search goes straight to the
@@ -215,9 +215,9 @@ fn no_safe_landing_anywhere_says_so() {
 
 #[test]
 fn the_stopping_bound_counts_the_mass_the_burn_has_not_yet_spent() {
-    // 900 m up, falling at 95 m/s. At the dry mass full thrust gives 6.18 m/s^2 upward and
-    // stopping would take 730 m; the vehicle starts at its wet mass (4.10 m/s^2) and can shed
-    // at most 6.7 kg/s, so it needs about 1 km: no safe landing, certified without a solve.
+    // 900 m up, falling at 95 m/s. At the dry mass full thrust gives 6.03 m/s^2 upward and
+    // stopping would take 750 m; the vehicle starts at its wet mass (3.98 m/s^2) and can shed
+    // at most 6.6 kg/s, so it needs about 1 km: no safe landing, certified without a solve.
     let falling = Theta {
         r0: vec![0.0, 0.0, 900.0],
         v0: vec![0.0, 0.0, -95.0],

@@ -172,8 +172,9 @@ pub struct DivertConfig {
     pub miss_tol_rel: f64,
     /// Solve the divert search's independent probes at once on rayon's thread pool (each
     /// level of the landing-error grid, the lockstep steps of its Brent starts, the landing
-    /// areas' first fuel solves): a lower latency for an unreachable answer where cores are
-    /// idle, no more throughput. The probes and the answer are the same either way.
+    /// areas' first fuel solves, the fuel minimisation's two points a round): a lower latency
+    /// for an unreachable answer where cores are idle, no more throughput. The probes and the
+    /// answer are the same either way.
     pub parallel_probes: bool,
 }
 

@@ -15,11 +15,14 @@
 //! error is not unimodal in tf; deeper while no tf has a landing), then Brent's minimisation of
 //! the landing error from the grid's best local minima, each in the bracket of its grid
 //! neighbours, to `divert.tf_tol_s`, all in lockstep. With `divert.parallel_probes` each grid
-//! level, each lockstep round and the landing areas' first fuel solves are solved at once (the
-//! probes and the answer do not change, only the time). The landing
-//! error guides the scan toward a feasible window, where the dyadic fuel scan only samples; a
-//! zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
-//! Otherwise (2) is minimised over tf by Brent over the window of probes within its radius
+//! level, each lockstep round, the landing areas' first fuel solves and each two-point round of
+//! the fuel minimisation are solved at once (the probes and the answer do not change, only the
+//! time).
+//!
+//! The landing error guides the scan toward a feasible window, where the dyadic fuel scan only
+//! samples; a zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
+//! Otherwise (2) is minimised over tf by Brent (two points a round: its proposal and the one it
+//! would make next were that one infeasible) over the window of probes within its radius
 //! d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point is
 //! reachable at a single tf only, so the fuel minimisation needs that slack). Where the start
 //! alone proves there is no safe landing ([`no_landing_certificate`]) nothing is solved: on
@@ -158,7 +161,8 @@ pub fn solve_landing(
 /// - falling too fast to stop above the ground ([`stopping_bound`]): the altitude no trajectory
 ///   can rise above is below the ground on an interval longer than the longest node spacing
 ///   tf_max / (N - 1), so a node falls inside it and breaks the glideslope (z_k >= 0 at every
-///   node, whatever the apex).
+///   node, whatever the apex), or below it from some time to tf_max (no final time in range
+///   lands).
 ///
 /// Why: most of the sampler's unreachable draws have no safe landing, and without a
 /// certificate the search proves it with `search.max_scan_solves` infeasible probes.
@@ -176,11 +180,16 @@ pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
     let spacing = tf_max / (problem.n - 1) as f64;
     let below = stopping_bound(problem)?;
     // Below the ground up to tf_max: no final time in range lands at all.
-    (below.1 >= tf_max || below.1 - below.0 > spacing).then(|| {
+    let to_the_end = below.1 >= tf_max;
+    (to_the_end || below.1 - below.0 > spacing).then(|| {
+        let why = if to_the_end {
+            "to the longest final time".to_string()
+        } else {
+            format!("longer than a node spacing ({spacing:.2} s)")
+        };
         format!(
             "no safe landing: falling at {:.1} m/s from {:.1} m, the vehicle cannot stop above \
-             the ground: even at full upward thrust it is below it from {:.1} to {:.1} s, longer \
-             than a node spacing ({spacing:.2} s)",
+             the ground: even at full upward thrust it is below it from {:.1} to {:.1} s, {why}",
             -v0.z,
             problem.theta.r0[2] - problem.target.z,
             below.0,
@@ -192,19 +201,23 @@ pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
 /// Steps of [`stopping_bound`]'s integration over [0, tf_max].
 const STOPPING_STEPS: usize = 4000;
 
-/// The interval (t1, t2), s, on which every trajectory of every landing problem is below the
-/// ground (None when there is none before tf_max).
+/// An interval [t1, t2], s, on which every trajectory of every landing problem is below the
+/// ground (None when there is none before tf_max; t2 = tf_max when it lasts to the end).
 ///
 /// The upward acceleration is at most A(t) = rho_max / m(t) - |g_z| + c, where m(t) >=
 /// max(m_dry, m0 - alpha rho_max t) is the lightest the vehicle can be at t (the mass-lower and
 /// dry-mass rows, with z falling), the thrust-upper row gives xi_k <= rho_max exp(-z_k) (its
 /// linearisation is a tangent below the convex exp(-z)), and c bounds the Coriolis and
 /// centrifugal terms, 2 |w| 2 v_max + |w|^2 (|r0| + 2 v_max tf_max). A(t) only grows, and at
-/// node k the bound holds for the whole zero-order-hold interval after it. So the altitude is at
-/// most Z(t), Z'' = A, from the initial altitude and vertical speed; Z is convex, below zero on
-/// one interval, and a landing (z = 0 and v_z = 0 at tf) needs tf past its end. Z is integrated
-/// with A at the end of each step and the speed at its end, both upper bounds, so the interval
-/// returned is inside the true one.
+/// node k the bound holds for the whole zero-order-hold interval after it. So the altitude and
+/// vertical speed are at most Z(t), V(t), Z'' = A, from the initial ones; each step of the
+/// integration uses A at its end (an upper bound over the step) exactly, and a step counts as
+/// below only when the bound's largest value over it is.
+///
+/// Why a landing at tf (z = 0, v_z = 0) is then past t2: with A(tf) >= 0, A stays >= 0 after
+/// tf and V(tf) >= 0, so Z cannot fall below Z(tf) >= 0 afterwards (tf is not before t1) and
+/// Z(tf) >= 0 (tf is not inside); with A(tf) < 0 the vehicle accelerates downward throughout
+/// [0, tf], and from above the ground it cannot arrive at rest.
 pub fn stopping_bound(problem: &Problem) -> Option<(f64, f64)> {
     let r0 = Vector3::from(problem.theta.r0);
     let (_, tf_max) = problem.tf_bounds();
@@ -217,15 +230,23 @@ pub fn stopping_bound(problem: &Problem) -> Option<(f64, f64)> {
     let h = tf_max / STOPPING_STEPS as f64;
     let (mut z, mut vz) = (r0.z - problem.target.z, problem.theta.v0[2]);
     let mut first_below = None;
-    for i in 1..=STOPPING_STEPS {
+    for i in 0..STOPPING_STEPS {
         let t = i as f64 * h;
-        vz += h * accel(t);
-        z += h * vz;
+        let a = accel(t + h);
+        // The bound over the step, z + vz s + a s^2 / 2 for s in [0, h], and its largest value.
+        let end = z + h * vz + 0.5 * h * h * a;
+        let peak = if a < 0.0 && vz > 0.0 && -vz / a < h {
+            z - vz * vz / (2.0 * a)
+        } else {
+            z.max(end)
+        };
         match first_below {
-            None if z < 0.0 => first_below = Some(t),
-            Some(t1) if z >= 0.0 => return Some((t1, t - h)),
+            None if peak < 0.0 => first_below = Some(t),
+            Some(t1) if peak >= 0.0 => return Some((t1, t)),
             _ => {}
         }
+        z = end;
+        vz += h * a;
     }
     first_below.map(|t1| (t1, tf_max))
 }

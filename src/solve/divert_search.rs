@@ -43,10 +43,13 @@ impl Searcher<'_> {
     }
 
     /// The problems (1) or (2) at each of `tfs`, solved at once when `divert.parallel_probes`
-    /// says so (in order either way).
-    fn solve_batch(&self, tfs: &[f64], landing: Landing) -> Vec<Solved> {
-        let limit = self.time_limit();
-        let solve = |&tf: &f64| solve_landing(self.problem, tf, landing, limit);
+    /// says so (in order either way; each with the time the deadline leaves when it starts,
+    /// None where it would start past the deadline).
+    fn solve_batch(&self, tfs: &[f64], landing: Landing) -> Vec<Option<Solved>> {
+        let solve = |&tf: &f64| {
+            (!self.past_deadline())
+                .then(|| solve_landing(self.problem, tf, landing, self.time_limit()))
+        };
         if self.problem.config.divert.parallel_probes && tfs.len() > 1 {
             tfs.par_iter().map(solve).collect()
         } else {
@@ -55,16 +58,23 @@ impl Searcher<'_> {
     }
 
     /// Solves the miss probes at `tfs` ([`Self::solve_batch`]) and records them in order, as
-    /// [`Self::eval_miss`] one after another would, up to the first that finds the target
-    /// reachable or the solve cap: their landing errors.
-    fn eval_misses(&mut self, tfs: &[f64]) -> Vec<f64> {
+    /// [`Self::eval_miss`] one after another would, until one finds the target reachable,
+    /// the probes reach `stop_at`, or one was not solved (the deadline, then recorded as the
+    /// search's stop): their landing errors, fewer than `tfs` when it stopped early.
+    fn eval_misses(&mut self, tfs: &[f64], stop_at: usize) -> Vec<f64> {
         let solved = self.solve_batch(tfs, Landing::Nearest);
-        let cap = self.problem.config.search.max_solves;
+        let stop_at = stop_at.min(self.problem.config.search.max_solves);
         let mut out = Vec::with_capacity(tfs.len());
         for (&tf, s) in tfs.iter().zip(solved) {
-            if self.divert.reachable_at.is_some() || self.probes.len() + self.extra_solves >= cap {
+            if self.divert.reachable_at.is_some()
+                || self.probes.len() + self.extra_solves >= stop_at
+            {
                 break;
             }
+            let Some(s) = s else {
+                self.out_of_budget();
+                break;
+            };
             out.push(self.record_miss(tf, s));
         }
         out
@@ -189,15 +199,14 @@ impl Searcher<'_> {
                 break;
             }
             // As one probe after another would stop: at the scan's budget silently, at the
-            // solve cap with its stop.
-            let room = budget - self.probes.len();
-            let capped = points.len() > room.min(self.solves_left());
-            points.truncate(room.min(self.solves_left()));
-            self.eval_misses(&points);
+            // solve cap or the deadline with its stop.
+            let wanted = points.len();
+            points.truncate(self.solves_left());
+            let recorded = self.eval_misses(&points, budget).len();
             if self.divert.reachable_at.is_some() {
                 return true;
             }
-            if capped {
+            if recorded < wanted {
                 if self.probes.len() < budget {
                     self.out_of_budget();
                 }
@@ -249,7 +258,7 @@ impl Searcher<'_> {
                 return false;
             }
             let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).collect();
-            let misses = self.eval_misses(&tfs);
+            let misses = self.eval_misses(&tfs, usize::MAX);
             if self.divert.reachable_at.is_some() {
                 return true;
             }
@@ -324,14 +333,18 @@ impl Searcher<'_> {
         let mut pending: Vec<usize> = (0..runs.len()).collect();
         for rank in 0..2 {
             pending.retain(|&j| rank < runs[j].1.len());
-            pending.truncate(self.solves_left());
             if pending.is_empty() || self.out_of_budget() {
                 break;
             }
+            pending.truncate(self.solves_left());
             let tfs: Vec<f64> = pending.iter().map(|&j| runs[j].1[rank].0).collect();
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             let mut failed = Vec::new();
             for ((&j, &start), s) in pending.iter().zip(&tfs).zip(solved) {
+                let Some(s) = s else {
+                    self.out_of_budget();
+                    break;
+                };
                 let f0 = self.record_within(start, s);
                 if !f0.is_finite() {
                     failed.push(j);
@@ -371,7 +384,8 @@ impl Searcher<'_> {
 
     /// Brent on the fuel to a landing point within `radius` (problem (2)), two points a round:
     /// its proposal and, solved at once with it, the point it would propose next were that one
-    /// worse than its best; both are observed (the second when it is still inside the bracket).
+    /// infeasible (a golden step, mostly); both are observed (the second when it is still inside
+    /// the bracket, as an extra point: Brent's step history follows its own proposals only).
     /// Brent takes about six sequential steps here, on a window often only a few seconds wide
     /// whose least fuel sits at its edge, where parabolic steps seldom apply.
     fn brent_fuel_within(&mut self, radius: f64, bracket: (f64, f64), start: (f64, f64), tol: f64) {
@@ -388,12 +402,14 @@ impl Searcher<'_> {
             }
             let mut worse = m.clone();
             worse.observe(u, f64::INFINITY);
-            let next = worse
-                .propose(ftol)
-                .filter(|&v| v != u && self.solves_left() >= 2);
+            let next = worse.propose(ftol).filter(|_| self.solves_left() >= 2);
             let tfs: Vec<f64> = std::iter::once(u).chain(next).collect();
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             for (&tf, s) in tfs.iter().zip(solved) {
+                let Some(s) = s else {
+                    self.out_of_budget();
+                    return;
+                };
                 let f = self.record_within(tf, s);
                 if tf == u || m.inside(tf) {
                     m.observe(tf, f);

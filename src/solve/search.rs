@@ -179,6 +179,11 @@ impl Searcher<'_> {
         limit
     }
 
+    /// Whether the caller's deadline has passed.
+    pub(super) fn past_deadline(&self) -> bool {
+        self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
     /// The objective at `tf`, +infinity where there is no value.
     fn eval_as(&mut self, objective: Objective, tf: f64) -> f64 {
         match objective {
