@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::brent::Brent;
 use super::divert::{Divert, Landed, LandingAt, REACHED_M, solve_landing};
-use super::search::{Objective, SearchOutcome, SearchStop, Searcher, dyadic_level};
+use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
 /// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
@@ -30,18 +30,19 @@ const MISS_STARTS: usize = 2;
 /// whose best probe gets a fuel solve before Brent refines the cheapest.
 const LANDING_RUNS: usize = 3;
 
+/// Brent on the landing error stops once its three best points agree within this fraction:
+/// the divert's own slack is 0.25 %, and across the paper's sampler the landing error of a
+/// basin often varies by well under 1 % over tens of seconds of tf (draw 13 of seed 20261216:
+/// 768.9 to 775.7 m), where a tighter criterion spent 8 solves per basin on centimetres.
+const MISS_FLAT_REL: f64 = 1e-3;
+
+/// The same for the fuel minimisation to the divert's landing area: 0.05 % of fuel.
+const FUEL_FLAT_REL: f64 = 5e-4;
+
 /// What a landing solve gives (see [`solve_landing`]).
 type Solved = Result<Option<LandingAt>, String>;
 
 impl Searcher<'_> {
-    /// Landing error at `tf` (problem (1)), +infinity without a landing. A zero sends the
-    /// search to the fuel problem at `tf` and, when that is feasible, marks it reachable.
-    pub(super) fn eval_miss(&mut self, tf: f64) -> f64 {
-        let limit = self.time_limit();
-        let solved = solve_landing(self.problem, tf, Landing::Nearest, limit);
-        self.record_miss(tf, solved)
-    }
-
     /// The problems (1) or (2) at each of `tfs`, solved at once when `divert.parallel_probes`
     /// says so (in order either way; each with the time the deadline leaves when it starts,
     /// None where it would start past the deadline).
@@ -58,7 +59,7 @@ impl Searcher<'_> {
     }
 
     /// Solves the miss probes at `tfs` ([`Self::solve_batch`]) and records them in order, as
-    /// [`Self::eval_miss`] one after another would, until one finds the target reachable,
+    /// one probe after another would be, until one finds the target reachable,
     /// the probes reach `stop_at`, or one was not solved (the deadline, then recorded as the
     /// search's stop): their landing errors, fewer than `tfs` when it stopped early.
     fn eval_misses(&mut self, tfs: &[f64], stop_at: usize) -> Vec<f64> {
@@ -80,14 +81,21 @@ impl Searcher<'_> {
         out
     }
 
+    /// Brent on the landing error ends once its three best points agree within this (at best
+    /// value `fx`): [`MISS_FLAT_REL`] of it, at least a hundredth of the divert's slack.
+    fn miss_flat_tol(&self, fx: f64) -> f64 {
+        (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
+    }
+
     /// Solves left before `search.max_solves`.
     fn solves_left(&self) -> usize {
         let used = self.probes.len() + self.extra_solves;
         self.problem.config.search.max_solves.saturating_sub(used)
     }
 
-    /// Records the miss probe at `tf` from its solve: the landing error, +infinity without a
-    /// landing (see [`Self::eval_miss`]).
+    /// Records the miss probe at `tf` (problem (1)) from its solve: the landing error,
+    /// +infinity without a landing. A zero sends the search to the fuel problem at `tf` and,
+    /// when that is feasible, marks it reachable.
     fn record_miss(&mut self, tf: f64, solved: Solved) -> f64 {
         let (miss, outcome) = match solved {
             Ok(Some((landing, solution))) => {
@@ -136,15 +144,8 @@ impl Searcher<'_> {
         }
     }
 
-    /// Fuel at `tf` to a landing point within `radius` of the target (problem (2)), +infinity
-    /// without a verified trajectory.
-    pub(super) fn eval_within(&mut self, tf: f64, radius: f64) -> f64 {
-        let limit = self.time_limit();
-        let solved = solve_landing(self.problem, tf, Landing::Within(radius), limit);
-        self.record_within(tf, solved)
-    }
-
-    /// Records the fuel probe (problem (2)) at `tf` from its solve (see [`Self::eval_within`]).
+    /// Records the fuel probe (problem (2), a landing point within the divert's radius) at `tf`
+    /// from its solve: the fuel, +infinity without a verified trajectory.
     fn record_within(&mut self, tf: f64, solved: Solved) -> f64 {
         let (fuel, outcome) = match solved {
             Ok(Some((landing, solution))) if solution.guard.passed => {
@@ -245,7 +246,7 @@ impl Searcher<'_> {
             let mut batch = Vec::new();
             for (i, run) in runs.iter_mut().enumerate() {
                 let Some(m) = run else { continue };
-                match m.propose(self.flat_tol(Objective::Miss, m.best().1)) {
+                match m.propose(self.miss_flat_tol(m.best().1)) {
                     Some(u) => batch.push((i, u)),
                     None => *run = None,
                 }
@@ -389,10 +390,9 @@ impl Searcher<'_> {
     /// Brent takes about six sequential steps here, on a window often only a few seconds wide
     /// whose least fuel sits at its edge, where parabolic steps seldom apply.
     fn brent_fuel_within(&mut self, radius: f64, bracket: (f64, f64), start: (f64, f64), tol: f64) {
-        let objective = Objective::FuelWithin(radius);
         let mut m = Brent::new(bracket, start, tol);
         loop {
-            let ftol = self.flat_tol(objective, m.best().1);
+            let ftol = FUEL_FLAT_REL * m.best().1;
             let Some(u) = m.propose(ftol) else {
                 self.stop = Some(SearchStop::Converged);
                 return;

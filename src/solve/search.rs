@@ -54,15 +54,6 @@ use crate::problem::{OnInfeasible, Problem};
 /// the optimum itself cannot be made lossless.
 const LOSSLESS_BRACKET_REL: f64 = 0.05;
 
-/// Brent on the landing error stops once its three best points agree within this fraction:
-/// the divert's own slack is 0.25 %, and across the paper's sampler the landing error of a
-/// basin often varies by well under 1 % over tens of seconds of tf (draw 13 of seed 20261216:
-/// 768.9 to 775.7 m), where a tighter criterion spent 8 solves per basin on centimetres.
-const MISS_FLAT_REL: f64 = 1e-3;
-
-/// The same for the fuel minimisation to the divert's landing area: 0.05 % of fuel.
-const FUEL_FLAT_REL: f64 = 5e-4;
-
 /// One probed final time.
 #[derive(Debug, Clone, Serialize)]
 pub struct Probe {
@@ -140,17 +131,6 @@ pub struct SearchResult {
     pub probes: Vec<Probe>,
 }
 
-/// What Brent's minimisation minimises over tf.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) enum Objective {
-    /// Fuel to the target (phases 2 and 3).
-    Fuel,
-    /// The landing error: distance of the closest safe landing to the target.
-    Miss,
-    /// Fuel to a landing point within this distance of the target, m.
-    FuelWithin(f64),
-}
-
 pub(super) struct Searcher<'a> {
     pub(super) problem: &'a Problem,
     deadline: Option<Instant>,
@@ -184,20 +164,11 @@ impl Searcher<'_> {
         self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
-    /// The objective at `tf`, +infinity where there is no value.
-    fn eval_as(&mut self, objective: Objective, tf: f64) -> f64 {
-        match objective {
-            Objective::Fuel => self.eval(tf),
-            Objective::Miss => self.eval_miss(tf),
-            Objective::FuelWithin(radius) => self.eval_within(tf, radius),
-        }
-    }
-
     pub(super) fn out_of_budget(&mut self) -> bool {
         if self.probes.len() + self.extra_solves >= self.problem.config.search.max_solves {
             self.stop = Some(SearchStop::MaxSolves);
         }
-        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+        if self.past_deadline() {
             self.stop = Some(SearchStop::Deadline);
         }
         self.stop.is_some()
@@ -314,43 +285,20 @@ impl Searcher<'_> {
         false
     }
 
-    /// Phase 2: Brent's bounded minimisation of `objective` on (a, b) from the feasible
-    /// point x0 (value f0), to `tol` on tf. Stops early when a miss probe finds the target
-    /// reachable.
-    pub(super) fn brent(
-        &mut self,
-        objective: Objective,
-        bracket: (f64, f64),
-        start: (f64, f64),
-        tol: f64,
-    ) {
+    /// Phase 2: Brent's bounded minimisation of fuel on (a, b) from the feasible point x0
+    /// (value f0), to `tol` on tf (the divert phases run their own, see `divert_search`).
+    fn brent(&mut self, bracket: (f64, f64), start: (f64, f64), tol: f64) {
         let mut m = Brent::new(bracket, start, tol);
         loop {
-            let Some(u) = m.propose(self.flat_tol(objective, m.best().1)) else {
+            let Some(u) = m.propose(-1.0) else {
                 self.stop = Some(SearchStop::Converged);
                 return;
             };
-            let reached = objective == Objective::Miss && self.divert.reachable_at.is_some();
-            if self.out_of_budget() || reached {
+            if self.out_of_budget() {
                 return;
             }
-            let fu = self.eval_as(objective, u);
+            let fu = self.eval(u);
             m.observe(u, fu);
-        }
-    }
-
-    /// When Brent's three best points agree within this (at best value `fx`), its
-    /// minimisation ends. The landing error is often flat over a range of tf (the glideslope
-    /// or the propellant binds the landing point, not the time): [`MISS_FLAT_REL`] of it (at
-    /// least a hundredth of the divert's slack) ends that search, [`FUEL_FLAT_REL`] of fuel
-    /// the divert's fuel minimisation; the ordinary fuel search keeps its tolerance on tf.
-    pub(super) fn flat_tol(&self, objective: Objective, fx: f64) -> f64 {
-        match objective {
-            Objective::Miss => {
-                (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
-            }
-            Objective::FuelWithin(_) => FUEL_FLAT_REL * fx,
-            Objective::Fuel => -1.0,
         }
     }
 }
@@ -493,12 +441,7 @@ fn search(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
         .map(|p| p.tf_s)
         .filter(|&t| t > best_tf)
         .fold(hi, f64::min);
-    s.brent(
-        Objective::Fuel,
-        (a, b),
-        (best_tf, best_f),
-        problem.config.search.tf_tol_s,
-    );
+    s.brent((a, b), (best_tf, best_f), problem.config.search.tf_tol_s);
     // Why the minimiser stopped: phase 3 below resets the flag, and an answer whose bracket was
     // cut short must still say so.
     let minimiser_stop = s.stop;
@@ -518,12 +461,7 @@ fn search(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
             let x0 = x_relax + 0.25 * w.min(b3 - x_relax);
             let f0 = s.eval(x0);
             if f0.is_finite() {
-                s.brent(
-                    Objective::Fuel,
-                    (a3, b3),
-                    (x0, f0),
-                    problem.config.search.tf_tol_s,
-                );
+                s.brent((a3, b3), (x0, f0), problem.config.search.tf_tol_s);
             }
         }
     }
