@@ -13,8 +13,8 @@ use tpdg::dataset::{Distribution, Drawer};
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::divert::no_landing_certificate;
 use tpdg::solve::{
-    Divert, Optimality, Path, SearchOutcome, SolveResponse, Status, check, reference_min_miss,
-    solve_free_tf, solve_full,
+    Divert, Optimality, Path, ScanStart, SearchOutcome, SolveResponse, Status, check,
+    reference_min_miss, solve_free_tf, solve_free_tf_from, solve_full,
 };
 use tpdg::{Config, Problem, Theta};
 
@@ -131,6 +131,58 @@ fn parallel_probes_change_the_time_only() {
         o => panic!("not a divert: {o:?}"),
     };
     assert_eq!(divert(&par), divert(&seq));
+}
+
+/// The start the T-PDG pipeline's fallback uses once its reduced problems were certified
+/// infeasible at every final time it tried: the landing-error grid at once. On an unreachable
+/// draw whose search begins with the two golden-section fuel probes (draw 78 of the paper's
+/// sampler, seed 20261216), it makes the same probes less those two and the same divert; a
+/// reachable target still gets the fuel optimum, found from the first landing probe that
+/// reaches it (a different bracket, so tf* agrees to the search's tolerance, and the fuel,
+/// flat there, to 1e-6 of itself).
+#[test]
+fn a_landing_grid_start_skips_only_the_fuel_probes() {
+    let cfg = Config::default();
+    let theta = tpdg::dataset::ThetaSampler::paper(20261216)
+        .draw(78)
+        .validate(&cfg.limits)
+        .expect("valid draw");
+    let mut p = Problem::new(&cfg, &theta);
+    p.on_infeasible = OnInfeasible::Divert;
+    let fuel = solve_free_tf(&p, None);
+    let grid = solve_free_tf_from(&p, None, ScanStart::LandingGrid);
+    let probes = |r: &tpdg::solve::SearchResult| {
+        r.probes
+            .iter()
+            .map(|q| (q.tf_s, q.outcome, q.miss_m, q.fuel_kg))
+            .collect::<Vec<_>>()
+    };
+    let (all, skipped) = (probes(&fuel), probes(&grid));
+    assert!(all[..2].iter().all(|q| q.1 == "infeasible"), "{all:?}");
+    assert_eq!(all[2..], skipped[..]);
+    let divert = |r: &tpdg::solve::SearchResult| match &r.outcome {
+        SearchOutcome::Infeasible {
+            divert: Some(Ok(d)),
+            ..
+        } => (d.landing_m, d.fuel_kg, d.tf_s),
+        o => panic!("not a divert: {o:?}"),
+    };
+    assert_eq!(divert(&fuel), divert(&grid));
+    assert_eq!(grid.solves + 2, fuel.solves);
+
+    let p = problem(&Theta::nominal(), OnInfeasible::Divert);
+    let optimum = |r: tpdg::solve::SearchResult| match r.outcome {
+        SearchOutcome::Optimal { solution, .. } => (solution.tf_s, solution.fuel_kg),
+        o => panic!("not optimal: {o:?}"),
+    };
+    let (tf_a, fuel_a) = optimum(solve_free_tf(&p, None));
+    let (tf_b, fuel_b) = optimum(solve_free_tf_from(&p, None, ScanStart::LandingGrid));
+    let tol = 2.0 * cfg.search.tf_tol_s;
+    assert!((tf_a - tf_b).abs() <= tol, "tf* {tf_a} against {tf_b}");
+    assert!(
+        (fuel_a - fuel_b).abs() <= 1e-6 * fuel_a,
+        "{fuel_a} against {fuel_b} kg"
+    );
 }
 
 /// A search cut before its landing-error grid is complete has certified nothing: no verdict

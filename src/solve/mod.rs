@@ -28,7 +28,9 @@ pub use fixed::{
 };
 pub use pipeline::{keep_configured_families, keep_mask, solve_tpdg};
 pub use response::{Optimality, Path, PipelineReport, SolveResponse, Status, Timings, solve_full};
-pub use search::{SearchOutcome, SearchResult, SearchStop, solve_free_tf};
+pub use search::{
+    ScanStart, SearchOutcome, SearchResult, SearchStop, solve_free_tf, solve_free_tf_from,
+};
 pub use solution::{Solution, SolverStatus, StrategyReport};
 pub use strategy::{FixedPredictor, NoPredictor, PredictError, Strategy, StrategyPredictor};
 pub use trajectory::Trajectory;

@@ -32,7 +32,7 @@ use super::fixed::{
     FixedOutcome, make_reduced_lossless, solve_fixed_tf_kept, solve_fixed_tf_reduced,
 };
 use super::response::{Optimality, Path, PipelineReport, SolveResponse, Timings};
-use super::search::solve_free_tf;
+use super::search::{ScanStart, solve_free_tf_from};
 use super::solution::Solution;
 use super::strategy::{PredictError, Strategy, StrategyPredictor};
 use crate::problem::assemble::problem_size;
@@ -120,6 +120,8 @@ struct Run<'a> {
     deadline: Option<Instant>,
     timings: Timings,
     solves: usize,
+    /// Final times tried whose reduced problem was certified infeasible.
+    infeasible_tfs: usize,
 }
 
 impl Run<'_> {
@@ -172,7 +174,11 @@ impl Run<'_> {
                 }
                 self.lossless(&sol, keep, first)
             }
-            FixedOutcome::Infeasible { .. } | FixedOutcome::Failed { .. } => {
+            FixedOutcome::Infeasible { .. } => {
+                self.charge(first, elapsed);
+                Reduced::Infeasible
+            }
+            FixedOutcome::Failed { .. } => {
                 self.charge(first, elapsed);
                 Reduced::NoSolution
             }
@@ -237,6 +243,11 @@ impl Run<'_> {
                         return Some(sol);
                     }
                     // Certified infeasible (so is the full problem at this tf) or no verdict.
+                    Reduced::Infeasible => {
+                        self.infeasible_tfs += 1;
+                        failed.push(tf);
+                        continue 'tf;
+                    }
                     Reduced::NoSolution => {
                         failed.push(tf);
                         continue 'tf;
@@ -272,7 +283,9 @@ enum Reduced {
     MadeLossless(Box<Solution>),
     /// Dropped entries it violates (none named: the checker failed otherwise).
     Violated(Vec<usize>),
-    /// Certified infeasible, or no verdict.
+    /// Certified infeasible: a relaxation of the full problem at this tf, so that is too.
+    Infeasible,
+    /// No verdict (the solver failed).
     NoSolution,
 }
 
@@ -298,6 +311,7 @@ fn pipeline(
         deadline,
         timings: Timings::default(),
         solves: 0,
+        infeasible_tfs: 0,
     };
     let full_size = problem_size(problem.n, None);
     let mut report = PipelineReport {
@@ -313,7 +327,15 @@ fn pipeline(
         && (starts_outside_glideslope(problem) || no_landing_certificate(problem).is_some())
     {
         let note = "the start rules the target out; divert search used".to_string();
-        return fallback(run, report, start, Path::Fallback, Some(note), None);
+        return fallback(
+            run,
+            report,
+            start,
+            Path::Fallback,
+            Some(note),
+            None,
+            ScanStart::Fuel,
+        );
     }
 
     let tp = Instant::now();
@@ -337,10 +359,18 @@ fn pipeline(
 
     let strategy = match predicted {
         Ok(Some(s)) => s,
-        Ok(None) => return fallback(run, report, start, Path::Full, None, None),
+        Ok(None) => return fallback(run, report, start, Path::Full, None, None, ScanStart::Fuel),
         Err(e) => {
             let note = format!("prediction unusable ({e}); full search used");
-            return fallback(run, report, start, Path::Fallback, Some(note), None);
+            return fallback(
+                run,
+                report,
+                start,
+                Path::Fallback,
+                Some(note),
+                None,
+                ScanStart::Fuel,
+            );
         }
     };
 
@@ -418,6 +448,13 @@ fn pipeline(
         }
         None => {
             let note = "reduced solves did not pass the guard; full search used".to_string();
+            // Every final time tried certified infeasible (the reduced problems are relaxations):
+            // the target is most likely out of reach, so a divert search skips the fuel probes.
+            let scan = if report.tf_attempts > 0 && run.infeasible_tfs == report.tf_attempts {
+                ScanStart::LandingGrid
+            } else {
+                ScanStart::Fuel
+            };
             fallback(
                 run,
                 report,
@@ -425,6 +462,7 @@ fn pipeline(
                 Path::Fallback,
                 Some(note),
                 Some(&strategy),
+                scan,
             )
         }
     }
@@ -438,9 +476,10 @@ fn fallback(
     path: Path,
     note: Option<String>,
     strategy: Option<&Strategy>,
+    scan: ScanStart,
 ) -> SolveResponse {
     let t = Instant::now();
-    let res = solve_free_tf(run.problem, run.deadline);
+    let res = solve_free_tf_from(run.problem, run.deadline, scan);
     run.timings.fallback = ms(t);
     let mut r = SolveResponse::from_search(res, path);
     r.solves += run.solves;

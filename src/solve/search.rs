@@ -246,13 +246,14 @@ impl Searcher<'_> {
 
     /// Phase 1: find a feasible tf. Returns false when none was found. With
     /// `on_infeasible = divert` the grid after the golden-section points probes the landing
-    /// error instead ([`Searcher::divert_scan`]).
-    fn scan(&mut self, lo: f64, hi: f64) -> bool {
+    /// error instead ([`Searcher::divert_scan`]), and no golden-section point is probed for a
+    /// start outside its glideslope or a [`ScanStart::LandingGrid`] caller.
+    fn scan(&mut self, lo: f64, hi: f64, start: ScanStart) -> bool {
         const INV_PHI: f64 = 0.618_033_988_749_894_8;
         let budget = self.problem.config.search.max_scan_solves;
         let w = hi - lo;
         let divert = self.problem.on_infeasible == OnInfeasible::Divert;
-        if divert && starts_outside_glideslope(self.problem) {
+        if divert && (start == ScanStart::LandingGrid || starts_outside_glideslope(self.problem)) {
             return self.divert_scan(lo, hi);
         }
         for tf in [hi - INV_PHI * w, lo + INV_PHI * w] {
@@ -316,11 +317,37 @@ pub(super) fn dyadic_level(lo: f64, w: f64, level: u32) -> (f64, impl Iterator<I
 /// Searches the fuel-optimal final time of `problem` over [tf_min, tf_max], stopping early
 /// at `deadline` if one is given.
 pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
-    super::reuse::scoped(|| search(problem, deadline))
+    solve_free_tf_from(problem, deadline, ScanStart::Fuel)
 }
 
-/// [`solve_free_tf`] inside its solver-reuse scope.
-fn search(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
+/// How the search's scan for a first feasible final time begins (see [`solve_free_tf_from`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScanStart {
+    /// Two golden-section fuel probes, then (with `on_infeasible = divert`) the landing-error
+    /// grid: what [`solve_free_tf`] does.
+    Fuel,
+    /// Straight to the landing-error grid when `on_infeasible = divert` (as [`Fuel`] otherwise):
+    /// for a caller that already holds evidence the target is out of reach (the T-PDG
+    /// pipeline's reduced problems, relaxations of the full one, certified infeasible at every
+    /// final time it tried), so the fuel probes would most likely fail too. A landing probe
+    /// that reaches the target hands over to the fuel search as it does after them, so the
+    /// answer is the same kind either way.
+    ///
+    /// [`Fuel`]: ScanStart::Fuel
+    LandingGrid,
+}
+
+/// [`solve_free_tf`] with the scan's start chosen by the caller.
+pub fn solve_free_tf_from(
+    problem: &Problem,
+    deadline: Option<Instant>,
+    start: ScanStart,
+) -> SearchResult {
+    super::reuse::scoped(|| search(problem, deadline, start))
+}
+
+/// [`solve_free_tf_from`] inside its solver-reuse scope.
+fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> SearchResult {
     let (lo, hi) = problem.tf_bounds();
     let mut s = Searcher {
         problem,
@@ -363,7 +390,7 @@ fn search(problem: &Problem, deadline: Option<Instant>) -> SearchResult {
             probes: Vec::new(),
         };
     }
-    let found = s.scan(lo, hi);
+    let found = s.scan(lo, hi, start);
     let verdict = if !found && divert {
         s.divert_finish(lo, hi)
     } else {
