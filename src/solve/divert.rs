@@ -102,6 +102,9 @@ pub(super) struct DivertState {
     pub(super) reachable_at: Option<f64>,
     /// Final time and landing error (+infinity: none) of every miss probe.
     pub(super) misses: Vec<(f64, f64)>,
+    /// Final times whose miss probe certified that no safe landing exists there (not those
+    /// that failed numerically).
+    pub(super) no_landing_at: Vec<f64>,
     /// The smallest landing error so far.
     pub(super) closest: Option<Landed>,
     /// The least-fuel verified trajectory of the fuel minimisation (problem (2)).

@@ -12,7 +12,8 @@ use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
 /// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
-/// best point: 15 probes. The landing error is not unimodal in tf (discrete glideslope and
+/// best point: 15 probes, fewer once probes have found the ends of the final times with a
+/// landing ([`Searcher::landing_window`]: 11 of 15 on draw 78 of seed 20261216). The landing error is not unimodal in tf (discrete glideslope and
 /// thrust limits switch between nodes as tf moves): with 3 levels (7 probes) 1 of 50 diverts of
 /// the paper's sampler landed 1.3 % further than a dense grid's minimum, a separate basin
 /// between two probes (`examples/divert_reference`, draw 404 of seed 20261216).
@@ -117,6 +118,7 @@ impl Searcher<'_> {
             }
             Ok(None) => {
                 self.divert.no_landing += 1;
+                self.divert.no_landing_at.push(tf);
                 (None, "no_landing")
             }
             Err(_) => {
@@ -182,6 +184,28 @@ impl Searcher<'_> {
         self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
     }
 
+    /// The final times outside which the grid expects no landing: the certified no-landing
+    /// probes nearest below the first landing found and above the last (the interval's ends
+    /// where none), or the whole line before any landing. Final times with a safe landing
+    /// form one interval on every paper and box draw checked on a 1 s grid
+    /// (`examples/landing_window`, paper and box, 150 draws each): too short and the vehicle cannot stop, too long and its
+    /// propellant runs out at minimum throttle.
+    fn landing_window(&self) -> (f64, f64) {
+        let landed = self.divert.misses.iter().filter(|m| m.1.is_finite());
+        let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
+        let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
+        if first > last {
+            return (f64::NEG_INFINITY, f64::INFINITY);
+        }
+        let none = self.divert.no_landing_at.iter().copied();
+        let below = none
+            .clone()
+            .filter(|&t| t < first)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let above = none.filter(|&t| t > last).fold(f64::INFINITY, f64::min);
+        (below, above)
+    }
+
     /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
     /// grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a landing, within
     /// `search.max_scan_solves` probes; each level's points solved at once), then Brent on the
@@ -193,7 +217,9 @@ impl Searcher<'_> {
         let mut level = 1u32;
         while self.probes.len() < budget {
             let (spacing, points) = dyadic_level(lo, w, level);
+            let (below, above) = self.landing_window();
             let mut points: Vec<f64> = points
+                .filter(|&tf| tf > below && tf < above)
                 .filter(|&tf| !self.miss_probed_near(tf, 0.1 * spacing))
                 .collect();
             if !points.is_empty() && self.out_of_budget() {
@@ -258,13 +284,29 @@ impl Searcher<'_> {
             if self.out_of_budget() {
                 return false;
             }
+            // One minimisation left: with its proposal, the point it would propose next were
+            // that one worse (as the fuel minimisation's rounds, see `brent_fuel_within`),
+            // observed when it is still inside the bracket.
+            let single = batch.len() == 1;
+            if let [(i, u)] = batch[..]
+                && self.solves_left() >= 2
+                && let Some(m) = &runs[i]
+            {
+                let mut worse = m.clone();
+                worse.observe(u, f64::INFINITY);
+                if let Some(v) = worse.propose(self.miss_flat_tol(m.best().1)) {
+                    batch.push((i, v));
+                }
+            }
             let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).collect();
             let misses = self.eval_misses(&tfs, usize::MAX);
             if self.divert.reachable_at.is_some() {
                 return true;
             }
-            for (&(i, u), fu) in batch.iter().zip(misses) {
-                if let Some(m) = &mut runs[i] {
+            for (k, (&(i, u), fu)) in batch.iter().zip(misses).enumerate() {
+                if let Some(m) = &mut runs[i]
+                    && (k == 0 || !single || m.inside(u))
+                {
                     m.observe(u, fu);
                 }
             }
