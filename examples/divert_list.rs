@@ -1,0 +1,46 @@
+//! Every divert among the first COUNT draws of the paper's sampler, one line each, for
+//! comparing two builds of the divert search: `cargo run --release --example divert_list --
+//! SEED COUNT`. Prints the draw, the search's minimum landing error (m), the divert's own
+//! landing error (m, inside the landing area's slack), its fuel (kg) and the full search's
+//! solves. Draws are solved in parallel, so no times are printed.
+
+use rayon::prelude::*;
+use tpdg::problem::OnInfeasible;
+use tpdg::solve::{SearchOutcome, solve_free_tf};
+use tpdg::{Config, Problem};
+
+fn main() {
+    let usage = "usage: divert_list SEED COUNT";
+    let a: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect(usage))
+        .collect();
+    let [seed, count] = a[..] else {
+        panic!("{usage}")
+    };
+    let cfg = Config::default();
+    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    let rows: Vec<String> = (0..count)
+        .into_par_iter()
+        .filter_map(|i| {
+            let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
+            let mut p = Problem::new(&cfg, &theta);
+            p.on_infeasible = OnInfeasible::Divert;
+            let r = solve_free_tf(&p, None);
+            match &r.outcome {
+                SearchOutcome::Infeasible {
+                    divert: Some(Ok(d)),
+                    ..
+                } => Some(format!(
+                    "{i} {:.3} {:.3} {:.3} {}",
+                    d.min_miss_m, d.miss_m, d.fuel_kg, r.solves
+                )),
+                _ => None,
+            }
+        })
+        .collect();
+    println!("draw min_miss_m miss_m fuel_kg solves");
+    for r in rows {
+        println!("{r}");
+    }
+}
