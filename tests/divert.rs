@@ -136,7 +136,8 @@ fn parallel_probes_change_the_time_only() {
 /// The start the T-PDG pipeline's fallback uses once its reduced problems were certified
 /// infeasible at every final time it tried: the landing-error grid at once. On an unreachable
 /// draw whose search begins with the two golden-section fuel probes (draw 78 of the paper's
-/// sampler, seed 20261216), it makes the same probes less those two and the same divert; a
+/// sampler, seed 20261216; its grid is not cut by `search.max_scan_solves`, which counts the
+/// fuel probes), it makes the same probes less those two and the same divert; a
 /// reachable target still gets the fuel optimum, found from the first landing probe that
 /// reaches it (a different bracket, so tf* agrees to the search's tolerance, and the fuel,
 /// flat there, to 1e-6 of itself).

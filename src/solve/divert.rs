@@ -10,11 +10,15 @@
 //! the feasibility verdict at that tf: a landing error of zero means the target is reachable
 //! there, a positive one certifies it is not, and an infeasible (1) means no safe landing at
 //! all at that tf. So after the full search's two golden-section fuel probes fail (or at once,
-//! when the start is outside the target's glideslope), the scan probes (1) instead of the fuel
-//! problem: on the dyadic grid of [tf_min, tf_max] to its fourth level (15 probes, the landing
-//! error is not unimodal in tf; deeper while no tf has a landing), then Brent's minimisation of
+//! when the start is outside the target's glideslope, or for a caller that asks with
+//! `ScanStart::LandingGrid`: the T-PDG fallback after its reduced problems were certified
+//! infeasible), the scan probes (1) instead of the fuel problem: on the dyadic grid of
+//! [tf_min, tf_max] to its fourth level (15 probes, the landing error is not unimodal in tf;
+//! deeper while no tf has a landing; none beyond a no-landing probe outside every landing
+//! found, as the final times with a landing form one interval), then Brent's minimisation of
 //! the landing error from the grid's best local minima, each in the bracket of its grid
-//! neighbours, to `divert.tf_tol_s`, all in lockstep. With `divert.parallel_probes` each grid
+//! neighbours, to `divert.tf_tol_s`, all in lockstep (the last one left two points a round).
+//! With `divert.parallel_probes` each grid
 //! level, each lockstep round, the landing areas' first fuel solves and each two-point round of
 //! the fuel minimisation are solved at once (the probes and the answer do not change, only the
 //! time).

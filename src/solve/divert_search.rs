@@ -13,10 +13,11 @@ use crate::problem::assemble::Landing;
 
 /// Dyadic levels of [tf_min, tf_max] the landing error is probed on before Brent refines the
 /// best point: 15 probes, fewer once probes have found the ends of the final times with a
-/// landing ([`Searcher::landing_window`]: 11 of 15 on draw 78 of seed 20261216). The landing error is not unimodal in tf (discrete glideslope and
-/// thrust limits switch between nodes as tf moves): with 3 levels (7 probes) 1 of 50 diverts of
-/// the paper's sampler landed 1.3 % further than a dense grid's minimum, a separate basin
-/// between two probes (`examples/divert_reference`, draw 404 of seed 20261216).
+/// landing ([`landing_window`]: 11 of 15 on draw 78 of seed 20261216). The landing error is
+/// not unimodal in tf (discrete glideslope and thrust limits switch between nodes as tf
+/// moves): with 3 levels (7 probes) 1 of 50 diverts of the paper's sampler landed 1.3 % further
+/// than a dense grid's minimum, a separate basin between two probes
+/// (`examples/divert_reference`, draw 404 of seed 20261216).
 const MISS_GRID_LEVELS: u32 = 4;
 
 /// Local minima of that grid Brent starts from, best first, in lockstep: with one start 4 of
@@ -39,6 +40,32 @@ const MISS_FLAT_REL: f64 = 1e-3;
 
 /// The same for the fuel minimisation to the divert's landing area: 0.05 % of fuel.
 const FUEL_FLAT_REL: f64 = 5e-4;
+
+/// The final times outside which no landing is expected, from the miss probes `misses` (tf and
+/// landing error, +infinity without a landing or after a numerical failure) and the final times
+/// `no_landing` whose probe certified there is none: the certified no-landing probes nearest
+/// below the first landing and above the last (-/+infinity where there is none, and both
+/// before any landing; a failed probe bounds nothing).
+///
+/// Why: the final times with a safe landing form one interval, too short and the vehicle
+/// cannot stop, too long and its propellant runs out at minimum throttle. That held on every
+/// draw checked on a 1 s grid (`examples/landing_window`: 389 paper, box and flight draws with a
+/// landing), so probes beyond these bounds would all find none.
+fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
+    let landed = misses.iter().filter(|m| m.1.is_finite());
+    let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
+    let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
+    if first > last {
+        return (f64::NEG_INFINITY, f64::INFINITY);
+    }
+    let none = no_landing.iter().copied();
+    let below = none
+        .clone()
+        .filter(|&t| t < first)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let above = none.filter(|&t| t > last).fold(f64::INFINITY, f64::min);
+    (below, above)
+}
 
 /// What a landing solve gives (see [`solve_landing`]).
 type Solved = Result<Option<LandingAt>, String>;
@@ -184,33 +211,19 @@ impl Searcher<'_> {
         self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
     }
 
-    /// The final times outside which the grid expects no landing: the certified no-landing
-    /// probes nearest below the first landing found and above the last (the interval's ends
-    /// where none), or the whole line before any landing. Final times with a safe landing
-    /// form one interval on every paper and box draw checked on a 1 s grid
-    /// (`examples/landing_window`, paper and box, 150 draws each): too short and the vehicle cannot stop, too long and its
-    /// propellant runs out at minimum throttle.
+    /// The final times outside which the grid expects no landing ([`landing_window`] of the
+    /// miss probes so far).
     fn landing_window(&self) -> (f64, f64) {
-        let landed = self.divert.misses.iter().filter(|m| m.1.is_finite());
-        let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
-        let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
-        if first > last {
-            return (f64::NEG_INFINITY, f64::INFINITY);
-        }
-        let none = self.divert.no_landing_at.iter().copied();
-        let below = none
-            .clone()
-            .filter(|&t| t < first)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let above = none.filter(|&t| t > last).fold(f64::INFINITY, f64::min);
-        (below, above)
+        landing_window(&self.divert.misses, &self.divert.no_landing_at)
     }
 
-    /// The scan after the two golden-section fuel probes failed: miss probes on the dyadic
-    /// grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a landing, within
-    /// `search.max_scan_solves` probes; each level's points solved at once), then Brent on the
-    /// landing error from the grid's best local minima in lockstep. True when the target
-    /// turned out reachable (the fuel search continues from [`DivertState::reachable_at`]).
+    /// The scan after the two golden-section fuel probes failed (or instead of them): miss
+    /// probes on the dyadic grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a
+    /// landing, none outside [`Self::landing_window`], within `search.max_scan_solves` probes,
+    /// the fuel probes counted; each level's points solved at once), then Brent on the landing
+    /// error from the grid's best local minima in lockstep, the last one left two points a
+    /// round. True when the target turned out reachable (the fuel search continues from
+    /// [`DivertState::reachable_at`]).
     pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
         let budget = self.problem.config.search.max_scan_solves;
         let w = hi - lo;
@@ -493,5 +506,35 @@ impl Searcher<'_> {
             stop: divert.is_ok().then_some(stop),
             divert: Some(divert),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::landing_window;
+
+    const INF: f64 = f64::INFINITY;
+
+    #[test]
+    fn the_landing_window_is_bounded_by_certified_no_landing_probes_only() {
+        // Before any landing: no bound, whatever was certified.
+        assert_eq!(landing_window(&[(30.0, INF)], &[30.0]), (-INF, INF));
+        // Landings at 50 and 80; certified none at 20, 40 and 120; one at 65 between the
+        // landings is ignored; a failed probe (infinite, not certified) at 100 bounds nothing.
+        let misses = [
+            (20.0, INF),
+            (40.0, INF),
+            (50.0, 600.0),
+            (65.0, INF),
+            (80.0, 610.0),
+            (100.0, INF),
+            (120.0, INF),
+        ];
+        assert_eq!(
+            landing_window(&misses, &[20.0, 40.0, 65.0, 120.0]),
+            (40.0, 120.0)
+        );
+        // Nothing certified on one side: that side stays open.
+        assert_eq!(landing_window(&misses, &[20.0, 40.0]), (40.0, INF));
     }
 }

@@ -242,12 +242,13 @@ impl Run<'_> {
                         report.repair_rounds += 1;
                         return Some(sol);
                     }
-                    // Certified infeasible (so is the full problem at this tf) or no verdict.
+                    // Certified infeasible: so is the full problem at this tf.
                     Reduced::Infeasible => {
                         self.infeasible_tfs += 1;
                         failed.push(tf);
                         continue 'tf;
                     }
+                    // No verdict at this tf.
                     Reduced::NoSolution => {
                         failed.push(tf);
                         continue 'tf;

@@ -330,8 +330,11 @@ pub enum ScanStart {
     /// for a caller that already holds evidence the target is out of reach (the T-PDG
     /// pipeline's reduced problems, relaxations of the full one, certified infeasible at every
     /// final time it tried), so the fuel probes would most likely fail too. A landing probe
-    /// that reaches the target hands over to the fuel search as it does after them, so the
-    /// answer is the same kind either way.
+    /// that reaches the target hands over to the fuel search as it does after them. The scan's
+    /// probe budget (`search.max_scan_solves`) counts the fuel probes, so this start has two
+    /// more landing probes; and a narrow feasible window a fuel probe would have hit but the
+    /// landing-error grid and Brent miss would make the answer a divert, not the optimum (no
+    /// such draw is known).
     ///
     /// [`Fuel`]: ScanStart::Fuel
     LandingGrid,
