@@ -5,23 +5,16 @@
 //! 1 s, over [tf_min, tf_max], then 10x finer around its best): any landing found is a
 //! counterexample, printed, and the exit status is 1. Prints how many draws were certified.
 
+mod common;
+
 use tpdg::Config;
-use tpdg::dataset::{Distribution, Drawer};
+use tpdg::dataset::Drawer;
 use tpdg::solve::divert::no_landing_certificate;
 use tpdg::solve::reference_min_miss;
 
 fn main() {
-    let a: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: certificate_check paper|box|flight SEED COUNT [STEP_S]";
-    let dist = match a.first().map(String::as_str) {
-        Some("paper") => Distribution::Paper,
-        Some("box") => Distribution::Box,
-        Some("flight") => Distribution::Flight,
-        _ => panic!("{usage}"),
-    };
-    let seed: u64 = a.get(1).and_then(|s| s.parse().ok()).expect(usage);
-    let count: u64 = a.get(2).and_then(|s| s.parse().ok()).expect(usage);
-    let step: f64 = a.get(3).map_or(1.0, |s| s.parse().expect(usage));
+    let (dist, seed, count, step) =
+        common::grid_check_args("usage: certificate_check paper|box|flight SEED COUNT [STEP_S]");
     let cfg = Config::default();
     let drawer = Drawer::new(dist, seed, &cfg);
     let (mut valid, mut certified, mut wrong) = (0, 0, 0);

@@ -1,30 +1,23 @@
 //! Whether the final times with a safe landing form one interval, the assumption the divert
 //! search's grid uses to skip final times beyond its no-landing probes
-//! (`Searcher::landing_window` in `solve/divert_search.rs`): `cargo run --release --example
+//! (`landing_window` in `solve/divert_search.rs`): `cargo run --release --example
 //! landing_window -- paper|box|flight SEED COUNT [STEP_S]`. For every draw the certificate
 //! does not rule out, the minimum-landing-error problem is solved on a grid of final times
 //! (spacing STEP_S, default 1 s, over [tf_min, tf_max]); a draw whose landings have a
 //! no-landing final time between them is printed with its pattern (`.` no landing, `L` a
 //! landing off the target, `0` the target reached, `?` a failed solve), and the exit status is 1.
 
+mod common;
+
 use rayon::prelude::*;
 use tpdg::Config;
-use tpdg::dataset::{Distribution, Drawer};
+use tpdg::dataset::Drawer;
 use tpdg::problem::assemble::Landing;
 use tpdg::solve::divert::{no_landing_certificate, solve_landing};
 
 fn main() {
-    let a: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: landing_window paper|box|flight SEED COUNT [STEP_S]";
-    let dist = match a.first().map(String::as_str) {
-        Some("paper") => Distribution::Paper,
-        Some("box") => Distribution::Box,
-        Some("flight") => Distribution::Flight,
-        _ => panic!("{usage}"),
-    };
-    let seed: u64 = a.get(1).and_then(|s| s.parse().ok()).expect(usage);
-    let count: u64 = a.get(2).and_then(|s| s.parse().ok()).expect(usage);
-    let step: f64 = a.get(3).map_or(1.0, |s| s.parse().expect(usage));
+    let (dist, seed, count, step) =
+        common::grid_check_args("usage: landing_window paper|box|flight SEED COUNT [STEP_S]");
     let cfg = Config::default();
     let drawer = Drawer::new(dist, seed, &cfg);
     let rows: Vec<(u64, String)> = (0..count)

@@ -13,7 +13,7 @@ use tpdg::dataset::{Distribution, Drawer};
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::divert::no_landing_certificate;
 use tpdg::solve::{
-    Divert, Optimality, Path, ScanStart, SearchOutcome, SolveResponse, Status, check,
+    Divert, Optimality, Path, ScanStart, SearchOutcome, SearchResult, SolveResponse, Status, check,
     reference_min_miss, solve_free_tf, solve_free_tf_from, solve_full,
 };
 use tpdg::{Config, Problem, Theta};
@@ -107,6 +107,25 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
     );
 }
 
+/// A search's probes, in order: final time, outcome, landing error and fuel.
+fn probe_list(r: &SearchResult) -> Vec<(f64, &'static str, Option<f64>, Option<f64>)> {
+    r.probes
+        .iter()
+        .map(|q| (q.tf_s, q.outcome, q.miss_m, q.fuel_kg))
+        .collect()
+}
+
+/// A divert search's answer: landing point, fuel and final time (panics on anything else).
+fn divert_key(r: &SearchResult) -> ([f64; 3], f64, f64) {
+    match &r.outcome {
+        SearchOutcome::Infeasible {
+            divert: Some(Ok(d)),
+            ..
+        } => (d.landing_m, d.fuel_kg, d.tf_s),
+        o => panic!("not a divert: {o:?}"),
+    }
+}
+
 #[test]
 fn parallel_probes_change_the_time_only() {
     // The grid levels, the lockstep Brent steps and the landing areas' fuel solves, solved at
@@ -116,21 +135,8 @@ fn parallel_probes_change_the_time_only() {
     let par = solve_free_tf(&p, None);
     p.config.divert.parallel_probes = false;
     let seq = solve_free_tf(&p, None);
-    let probes = |r: &tpdg::solve::SearchResult| {
-        r.probes
-            .iter()
-            .map(|q| (q.tf_s, q.outcome, q.miss_m, q.fuel_kg))
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(probes(&par), probes(&seq));
-    let divert = |r: &tpdg::solve::SearchResult| match &r.outcome {
-        SearchOutcome::Infeasible {
-            divert: Some(Ok(d)),
-            ..
-        } => (d.landing_m, d.fuel_kg, d.tf_s),
-        o => panic!("not a divert: {o:?}"),
-    };
-    assert_eq!(divert(&par), divert(&seq));
+    assert_eq!(probe_list(&par), probe_list(&seq));
+    assert_eq!(divert_key(&par), divert_key(&seq));
 }
 
 /// The start the T-PDG pipeline's fallback uses once its reduced problems were certified
@@ -152,27 +158,14 @@ fn a_landing_grid_start_skips_only_the_fuel_probes() {
     p.on_infeasible = OnInfeasible::Divert;
     let fuel = solve_free_tf(&p, None);
     let grid = solve_free_tf_from(&p, None, ScanStart::LandingGrid);
-    let probes = |r: &tpdg::solve::SearchResult| {
-        r.probes
-            .iter()
-            .map(|q| (q.tf_s, q.outcome, q.miss_m, q.fuel_kg))
-            .collect::<Vec<_>>()
-    };
-    let (all, skipped) = (probes(&fuel), probes(&grid));
+    let (all, skipped) = (probe_list(&fuel), probe_list(&grid));
     assert!(all[..2].iter().all(|q| q.1 == "infeasible"), "{all:?}");
     assert_eq!(all[2..], skipped[..]);
-    let divert = |r: &tpdg::solve::SearchResult| match &r.outcome {
-        SearchOutcome::Infeasible {
-            divert: Some(Ok(d)),
-            ..
-        } => (d.landing_m, d.fuel_kg, d.tf_s),
-        o => panic!("not a divert: {o:?}"),
-    };
-    assert_eq!(divert(&fuel), divert(&grid));
+    assert_eq!(divert_key(&fuel), divert_key(&grid));
     assert_eq!(grid.solves + 2, fuel.solves);
 
     let p = problem(&Theta::nominal(), OnInfeasible::Divert);
-    let optimum = |r: tpdg::solve::SearchResult| match r.outcome {
+    let optimum = |r: SearchResult| match r.outcome {
         SearchOutcome::Optimal { solution, .. } => (solution.tf_s, solution.fuel_kg),
         o => panic!("not optimal: {o:?}"),
     };

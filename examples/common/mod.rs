@@ -1,11 +1,13 @@
-//! Shared by the diagnostic examples (`first_try`, `tf_gap`): the feasible draws of a
-//! distribution, each with its full-search optimum and the shipped models' prediction, so each
-//! example says only what it does with them.
+//! Shared by the diagnostic examples: the feasible draws of a distribution, each with its
+//! full-search optimum and the shipped models' prediction (`first_try`, `tf_gap`), and the
+//! `paper|box|flight SEED COUNT [STEP_S]` arguments of the landing-grid checks
+//! (`certificate_check`, `landing_window`), so each example says only what it does with them.
 
 // Each example reads the fields it needs, not all of them.
 #![allow(dead_code)]
 
-use tpdg::dataset::{Draw, Drawer};
+use clap::ValueEnum;
+use tpdg::dataset::{Distribution, Draw, Drawer};
 use tpdg::predict::OnnxPredictor;
 use tpdg::solve::{SearchOutcome, Solution, Strategy, StrategyPredictor, solve_free_tf};
 use tpdg::{Config, Problem};
@@ -47,4 +49,19 @@ pub fn feasible_cases<'a>(
             predicted,
         })
     })
+}
+
+/// The arguments `paper|box|flight SEED COUNT [STEP_S]` (STEP_S defaults to 1 s): the
+/// distribution, its seed, how many draws, and the spacing of a grid of final times. Panics
+/// with `usage` on anything else.
+pub fn grid_check_args(usage: &str) -> (Distribution, u64, u64, f64) {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    let dist = a
+        .first()
+        .and_then(|s| Distribution::from_str(s, false).ok())
+        .expect(usage);
+    let seed: u64 = a.get(1).and_then(|s| s.parse().ok()).expect(usage);
+    let count: u64 = a.get(2).and_then(|s| s.parse().ok()).expect(usage);
+    let step: f64 = a.get(3).map_or(1.0, |s| s.parse().expect(usage));
+    (dist, seed, count, step)
 }

@@ -110,6 +110,16 @@ impl Brent {
         })
     }
 
+    /// The point it would propose after `u` (its last proposal) were `u` worse than every point
+    /// so far (a golden step, mostly), or None when it would then stop: the divert phases solve
+    /// it together with `u`, one round of two parallel solves, and observe it only while it is
+    /// still [`Self::inside`] the bracket (the step history follows the proposals alone).
+    pub fn proposal_if_worse(&self, u: f64, ftol: f64) -> Option<f64> {
+        let mut worse = self.clone();
+        worse.observe(u, f64::INFINITY);
+        worse.propose(ftol)
+    }
+
     /// The value `fu` at the point `u` the last [`Self::propose`] gave.
     pub fn observe(&mut self, u: f64, fu: f64) {
         let x = self.x;

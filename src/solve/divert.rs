@@ -113,8 +113,8 @@ pub(super) struct DivertState {
     pub(super) closest: Option<Landed>,
     /// The least-fuel verified trajectory of the fuel minimisation (problem (2)).
     pub(super) cheapest: Option<Landed>,
-    /// Miss probes that found no safe landing, and that failed numerically.
-    pub(super) no_landing: usize,
+    /// Miss probes that failed numerically (those that found no safe landing are
+    /// [`Self::no_landing_at`]).
     pub(super) failed: usize,
     /// The landing-error grid ran to its end (not cut by the deadline or `search.max_solves`):
     /// only then does a positive landing error everywhere certify the target unreachable.

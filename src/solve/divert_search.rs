@@ -144,7 +144,6 @@ impl Searcher<'_> {
                 (Some(miss_m), "landing")
             }
             Ok(None) => {
-                self.divert.no_landing += 1;
                 self.divert.no_landing_at.push(tf);
                 (None, "no_landing")
             }
@@ -304,12 +303,9 @@ impl Searcher<'_> {
             if let [(i, u)] = batch[..]
                 && self.solves_left() >= 2
                 && let Some(m) = &runs[i]
+                && let Some(v) = m.proposal_if_worse(u, self.miss_flat_tol(m.best().1))
             {
-                let mut worse = m.clone();
-                worse.observe(u, f64::INFINITY);
-                if let Some(v) = worse.propose(self.miss_flat_tol(m.best().1)) {
-                    batch.push((i, v));
-                }
+                batch.push((i, v));
             }
             let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).collect();
             let misses = self.eval_misses(&tfs, usize::MAX);
@@ -356,7 +352,7 @@ impl Searcher<'_> {
                 "no safe landing: the minimum-landing-error problem is infeasible at every one of \
                  {} probed final times in [{lo:.3}, {hi:.3}] s (the vehicle cannot stop on the \
                  ground within its thrust, speed, glideslope and propellant limits)",
-                self.divert.no_landing
+                self.divert.no_landing_at.len()
             )));
         };
         let q = &self.problem.config.divert;
@@ -455,9 +451,9 @@ impl Searcher<'_> {
             if self.out_of_budget() {
                 return;
             }
-            let mut worse = m.clone();
-            worse.observe(u, f64::INFINITY);
-            let next = worse.propose(ftol).filter(|_| self.solves_left() >= 2);
+            let next = m
+                .proposal_if_worse(u, ftol)
+                .filter(|_| self.solves_left() >= 2);
             let tfs: Vec<f64> = std::iter::once(u).chain(next).collect();
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             for (&tf, s) in tfs.iter().zip(solved) {

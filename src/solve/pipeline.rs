@@ -328,15 +328,7 @@ fn pipeline(
         && (starts_outside_glideslope(problem) || no_landing_certificate(problem).is_some())
     {
         let note = "the start rules the target out; divert search used".to_string();
-        return fallback(
-            run,
-            report,
-            start,
-            Path::Fallback,
-            Some(note),
-            None,
-            ScanStart::Fuel,
-        );
+        return fallback(run, report, start, Path::Fallback, Some(note), None);
     }
 
     let tp = Instant::now();
@@ -360,18 +352,10 @@ fn pipeline(
 
     let strategy = match predicted {
         Ok(Some(s)) => s,
-        Ok(None) => return fallback(run, report, start, Path::Full, None, None, ScanStart::Fuel),
+        Ok(None) => return fallback(run, report, start, Path::Full, None, None),
         Err(e) => {
             let note = format!("prediction unusable ({e}); full search used");
-            return fallback(
-                run,
-                report,
-                start,
-                Path::Fallback,
-                Some(note),
-                None,
-                ScanStart::Fuel,
-            );
+            return fallback(run, report, start, Path::Fallback, Some(note), None);
         }
     };
 
@@ -449,13 +433,6 @@ fn pipeline(
         }
         None => {
             let note = "reduced solves did not pass the guard; full search used".to_string();
-            // Every final time tried certified infeasible (the reduced problems are relaxations):
-            // the target is most likely out of reach, so a divert search skips the fuel probes.
-            let scan = if report.tf_attempts > 0 && run.infeasible_tfs == report.tf_attempts {
-                ScanStart::LandingGrid
-            } else {
-                ScanStart::Fuel
-            };
             fallback(
                 run,
                 report,
@@ -463,7 +440,6 @@ fn pipeline(
                 Path::Fallback,
                 Some(note),
                 Some(&strategy),
-                scan,
             )
         }
     }
@@ -477,8 +453,14 @@ fn fallback(
     path: Path,
     note: Option<String>,
     strategy: Option<&Strategy>,
-    scan: ScanStart,
 ) -> SolveResponse {
+    // Every final time tried certified infeasible (the reduced problems are relaxations): the
+    // target is most likely out of reach, so a divert search skips the fuel probes.
+    let scan = if report.tf_attempts > 0 && run.infeasible_tfs == report.tf_attempts {
+        ScanStart::LandingGrid
+    } else {
+        ScanStart::Fuel
+    };
     let t = Instant::now();
     let res = solve_free_tf_from(run.problem, run.deadline, scan);
     run.timings.fallback = ms(t);
