@@ -1,6 +1,7 @@
 //! Per-draw T-PDG answers against the full search:
 //! `cargo run --release --example tf_gap -- SEED COUNT` (flight draws, or `TF_GAP_DIST=paper|box`;
-//! `TF_GAP_CONFIG=FILE` layers a config over the defaults, `TF_GAP_ONLY=I,J,..` runs only those
+//! `TF_GAP_CONFIG=FILE` layers a config over the defaults (its `[models] dir` loads those
+//! models instead of the shipped ones), `TF_GAP_ONLY=I,J,..` runs only those
 //! draws).
 //!
 //! One line per feasible draw: path, tf*, the previous plan's time to go and the model's tf
@@ -27,7 +28,9 @@ fn main() {
             .map(|x| x.parse().expect("draw number"))
             .collect()
     });
-    let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
+    // `[models] dir` in TF_GAP_CONFIG compares another model set with the shipped one.
+    let source = tpdg::predict::ModelSource::from_dir_setting(&cfg.models.dir);
+    let onnx = OnnxPredictor::from_source(&source, &cfg).expect("models");
     let distribution = std::env::var("TF_GAP_DIST").map_or(Distribution::Flight, |d| {
         clap::ValueEnum::from_str(&d, true).expect("TF_GAP_DIST: paper, box or flight")
     });

@@ -41,6 +41,8 @@ class TrainSmoke(unittest.TestCase):
             # The fixture's first plans all start at the configured wet mass.
             self.assertEqual(m["inputs"]["range"]["min"][9], m["inputs"]["range"]["max"][9])
             self.assertTrue(0 < m["constraints"]["threshold"] < 1)
+            self.assertEqual(m["tf"]["target"], "seconds")
+            self.assertGreaterEqual(m["test_metrics"]["tf_rel_error_p90"], m["test_metrics"]["tf_rel_error_p50"])
             split = m["dataset"]["split"]
             self.assertEqual(split["train"] + split["validation"] + split["test"], m["dataset"]["samples"])
             r = subprocess.run([tpdg_bin(), "model", "check", "--models", out], capture_output=True, text=True)
@@ -48,6 +50,22 @@ class TrainSmoke(unittest.TestCase):
             report = json.loads(r.stdout)
             self.assertLessEqual(report["max_abs_diff_prob"], 1e-4)
             self.assertLessEqual(report["max_abs_diff_tf_s"], 1e-4)
+
+    def test_a_log_target_tf_model_exports_positive_seconds_the_rust_loader_reproduces(self):
+        # --tf-target log: the graph ends in exp(), so every prediction is a positive time in
+        # seconds, and tract must reproduce PyTorch's on the fixture inputs like the default's.
+        with tempfile.TemporaryDirectory() as out:
+            cmd = [sys.executable, str(ROOT / "scripts/train.py"), "--data",
+                   str(ROOT / "tests/data/fixture-dataset"), "--out", out, "--smoke", "--threads", "1",
+                   "--tf-target", "log"]
+            subprocess.run(cmd, check=True, capture_output=True)
+            m = json.loads((Path(out) / "manifest.json").read_text())
+            self.assertEqual(m["tf"]["target"], "log")
+            fixture = json.loads((Path(out) / "fixture.json").read_text())
+            self.assertTrue(all(t > 0 for t in fixture["tf_s"]), fixture["tf_s"])
+            r = subprocess.run([tpdg_bin(), "model", "check", "--models", out], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr + r.stdout)
+            self.assertLessEqual(json.loads(r.stdout)["max_abs_diff_tf_s"], 1e-4)
 
     def test_several_datasets_are_split_each_and_listed(self):
         with tempfile.TemporaryDirectory() as out:

@@ -163,16 +163,19 @@ class Probabilities(nn.Module):
 
 
 class Seconds(nn.Module):
-    """Exported final-time model: de-standardised tf in seconds."""
+    """Exported final-time model: de-standardised tf in seconds (exp of the de-standardised
+    output when the model was trained on log tf*)."""
 
-    def __init__(self, core, tf_mean, tf_std):
+    def __init__(self, core, tf_mean, tf_std, log_target):
         super().__init__()
         self.core = core
+        self.log_target = log_target
         self.register_buffer("tf_mean", torch.tensor(tf_mean, dtype=torch.float32))
         self.register_buffer("tf_std", torch.tensor(tf_std, dtype=torch.float32))
 
     def forward(self, theta):
-        return self.core(theta) * self.tf_std + self.tf_mean
+        y = self.core(theta) * self.tf_std + self.tf_mean
+        return torch.exp(y) if self.log_target else y
 
 
 # ----------------------------------------------------------------------------- data
@@ -189,6 +192,20 @@ def load_dataset(path: Path, wet_mass_kg: float):
     bits = d["strategy"].astype(np.float32)
     tf = d["tf_s"].astype(np.float32)
     return manifest, hashlib.sha256(manifest_bytes).hexdigest()[:16], x, bits, tf, d["index"]
+
+
+def tf_relative_metrics(pred, true, short_s=10.0):
+    """Relative tf* errors, |pred / true - 1|: median, p90, p99 over all test samples and over
+    those with tf* under short_s (re-plans near touchdown, where an absolute error of a second
+    is a large fraction of the time to go)."""
+    rel = np.abs(pred / true - 1.0)
+    short = rel[true < short_s]
+    out = {f"tf_rel_error_{k}": float(np.quantile(rel, q)) for k, q in (("p50", 0.5), ("p90", 0.9), ("p99", 0.99))}
+    out["tf_short_s"] = short_s
+    out["tf_short_samples"] = int(len(short))
+    out.update({f"tf_short_rel_error_{k}": (float(np.quantile(short, q)) if len(short) else None)
+                for k, q in (("p50", 0.5), ("p90", 0.9), ("p99", 0.99))})
+    return out
 
 
 def split(n, seed, val_frac=0.1, test_frac=0.1):
@@ -324,6 +341,11 @@ def main():
     ap.add_argument("--tf-heads", type=int, default=4)
     ap.add_argument("--tf-layers", type=int, default=3)
     ap.add_argument("--tf-ffn", type=int, default=128)
+    ap.add_argument("--tf-target", choices=["seconds", "log"], default="seconds",
+                    help="what the tf model regresses, standardised: tf* in seconds (the default, the shipped "
+                         "models: the absolute error, long final times dominate) or log tf* (the relative error: "
+                         "a re-plan 5 s from touchdown counts as much as a 60 s first plan; measured, not shipped, "
+                         "BENCHMARKS.md)")
     ap.add_argument("--mlp-width", type=int, default=256)
     ap.add_argument("--mlp-depth", type=int, default=3)
     ap.add_argument("--epochs", type=int, default=150)
@@ -376,11 +398,13 @@ def main():
         feats = features(torch.from_numpy(theta[tr])).numpy().astype(np.float64)
     mean = feats.mean(axis=0)
     std = np.maximum(feats.std(axis=0), 1e-6)
-    tf_mean, tf_std = float(tf[tr].mean()), float(max(tf[tr].std(), 1e-6))
+    log_target = args.tf_target == "log"
+    tf_target = np.log(tf) if log_target else tf
+    tf_mean, tf_std = float(tf_target[tr].mean()), float(max(tf_target[tr].std(), 1e-6))
 
     X = torch.from_numpy(theta)
     Y = torch.from_numpy(bits)
-    T = torch.from_numpy((tf - tf_mean) / tf_std).unsqueeze(1)
+    T = torch.from_numpy((tf_target - tf_mean) / tf_std).unsqueeze(1)
 
     jobs = [("constraints", mean, std, m, args, X[tr], Y[tr], X[va], Y[va], args.epochs),
             ("tf", mean, std, 1, args, X[tr], T[tr], X[va], T[va], tf_epochs)]
@@ -403,7 +427,7 @@ def main():
     cm.eval()
     tm.eval()
 
-    prob_model, tf_model = Probabilities(cm).eval(), Seconds(tm, tf_mean, tf_std).eval()
+    prob_model, tf_model = Probabilities(cm).eval(), Seconds(tm, tf_mean, tf_std, log_target).eval()
     with torch.no_grad():
         p_va = prob_model(X[va]).numpy()
         p_te = prob_model(X[te]).numpy()
@@ -419,6 +443,7 @@ def main():
         "tf_mse_s2": float((err ** 2).mean()),
         "tf_mae_s": float(np.abs(err).mean()),
         "tf_max_abs_error_s": float(np.abs(err).max()),
+        **tf_relative_metrics(tf_te, tf[te]),
     }
     with torch.no_grad():
         by = {}
@@ -474,7 +499,8 @@ def main():
         "constraints": {"file": "constraints.onnx", "output": "per-entry probability of being tight, catalogue order",
                         "threshold": thr, "architecture": arch("c"),
                         "parameters": sum(p.numel() for p in cm.parameters()), "train_seconds": round(c_time, 1)},
-        "tf": {"file": "tf.onnx", "output": "optimal final time tf*, s", "architecture": arch("t"),
+        "tf": {"file": "tf.onnx", "output": "optimal final time tf*, s", "target": args.tf_target,
+               "architecture": arch("t"),
                "parameters": sum(p.numel() for p in tm.parameters()), "train_seconds": round(t_time, 1)},
         "dataset": {"path": " ".join(str(p["path"]) for p in parts),
                     "manifest_sha256_16": parts[0]["hash"], "samples": int(n),
