@@ -112,12 +112,25 @@ impl Brent {
 
     /// The point it would propose after `u` (its last proposal) were `u` worse than every point
     /// so far (a golden step, mostly), or None when it would then stop: the divert phases solve
-    /// it together with `u`, one round of two parallel solves, and observe it only while it is
-    /// still [`Self::inside`] the bracket (the step history follows the proposals alone).
+    /// it together with `u`, one round of two parallel solves, and hand both to
+    /// [`Self::observe_with`].
     pub fn proposal_if_worse(&self, u: f64, ftol: f64) -> Option<f64> {
         let mut worse = self.clone();
         worse.observe(u, f64::INFINITY);
         worse.propose(ftol)
+    }
+
+    /// [`Self::observe`] of `fu` at the proposal `u`, then of `extra` (the point
+    /// [`Self::proposal_if_worse`] gave and its value) only while it is still [`Self::inside`]
+    /// the bracket: an extra observation there keeps the bracket valid, and the step history
+    /// follows the proposals alone.
+    pub fn observe_with(&mut self, (u, fu): (f64, f64), extra: Option<(f64, f64)>) {
+        self.observe(u, fu);
+        if let Some((v, fv)) = extra
+            && self.inside(v)
+        {
+            self.observe(v, fv);
+        }
     }
 
     /// The value `fu` at the point `u` the last [`Self::propose`] gave.

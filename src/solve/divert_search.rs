@@ -210,15 +210,9 @@ impl Searcher<'_> {
         self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
     }
 
-    /// The final times outside which the grid expects no landing ([`landing_window`] of the
-    /// miss probes so far).
-    fn landing_window(&self) -> (f64, f64) {
-        landing_window(&self.divert.misses, &self.divert.no_landing_at)
-    }
-
     /// The scan after the two golden-section fuel probes failed (or instead of them): miss
     /// probes on the dyadic grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a
-    /// landing, none outside [`Self::landing_window`], within `search.max_scan_solves` probes,
+    /// landing, none outside the [`landing_window`] of the probes so far, within `search.max_scan_solves` probes,
     /// the fuel probes counted; each level's points solved at once), then Brent on the landing
     /// error from the grid's best local minima in lockstep, the last one left two points a
     /// round. True when the target turned out reachable (the fuel search continues from
@@ -229,7 +223,7 @@ impl Searcher<'_> {
         let mut level = 1u32;
         while self.probes.len() < budget {
             let (spacing, points) = dyadic_level(lo, w, level);
-            let (below, above) = self.landing_window();
+            let (below, above) = landing_window(&self.divert.misses, &self.divert.no_landing_at);
             let mut points: Vec<f64> = points
                 .filter(|&tf| tf > below && tf < above)
                 .filter(|&tf| !self.miss_probed_near(tf, 0.1 * spacing))
@@ -297,26 +291,22 @@ impl Searcher<'_> {
                 return false;
             }
             // One minimisation left: with its proposal, the point it would propose next were
-            // that one worse (as the fuel minimisation's rounds, see `brent_fuel_within`),
-            // observed when it is still inside the bracket.
-            let single = batch.len() == 1;
-            if let [(i, u)] = batch[..]
-                && self.solves_left() >= 2
-                && let Some(m) = &runs[i]
-                && let Some(v) = m.proposal_if_worse(u, self.miss_flat_tol(m.best().1))
-            {
-                batch.push((i, v));
-            }
-            let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).collect();
+            // that one worse (as the fuel minimisation's rounds, see `brent_fuel_within`).
+            let extra = match batch[..] {
+                [(i, u)] if self.solves_left() >= 2 => runs[i]
+                    .as_ref()
+                    .and_then(|m| m.proposal_if_worse(u, self.miss_flat_tol(m.best().1))),
+                _ => None,
+            };
+            let tfs: Vec<f64> = batch.iter().map(|&(_, u)| u).chain(extra).collect();
             let misses = self.eval_misses(&tfs, usize::MAX);
             if self.divert.reachable_at.is_some() {
                 return true;
             }
-            for (k, (&(i, u), fu)) in batch.iter().zip(misses).enumerate() {
-                if let Some(m) = &mut runs[i]
-                    && (k == 0 || !single || m.inside(u))
-                {
-                    m.observe(u, fu);
+            let extra = extra.zip(misses.get(batch.len()).copied());
+            for (&(i, u), &fu) in batch.iter().zip(&misses) {
+                if let Some(m) = &mut runs[i] {
+                    m.observe_with((u, fu), extra);
                 }
             }
         }
@@ -456,16 +446,15 @@ impl Searcher<'_> {
                 .filter(|_| self.solves_left() >= 2);
             let tfs: Vec<f64> = std::iter::once(u).chain(next).collect();
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
+            let mut fuels = Vec::with_capacity(tfs.len());
             for (&tf, s) in tfs.iter().zip(solved) {
                 let Some(s) = s else {
                     self.out_of_budget();
                     return;
                 };
-                let f = self.record_within(tf, s);
-                if tf == u || m.inside(tf) {
-                    m.observe(tf, f);
-                }
+                fuels.push(self.record_within(tf, s));
             }
+            m.observe_with((u, fuels[0]), next.zip(fuels.get(1).copied()));
         }
     }
 

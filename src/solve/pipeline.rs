@@ -242,14 +242,9 @@ impl Run<'_> {
                         report.repair_rounds += 1;
                         return Some(sol);
                     }
-                    // Certified infeasible: so is the full problem at this tf.
-                    Reduced::Infeasible => {
-                        self.infeasible_tfs += 1;
-                        failed.push(tf);
-                        continue 'tf;
-                    }
-                    // No verdict at this tf.
-                    Reduced::NoSolution => {
+                    // Certified infeasible (so is the full problem at this tf), or no verdict.
+                    r @ (Reduced::Infeasible | Reduced::NoSolution) => {
+                        self.infeasible_tfs += usize::from(matches!(r, Reduced::Infeasible));
                         failed.push(tf);
                         continue 'tf;
                     }
