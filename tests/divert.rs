@@ -10,8 +10,12 @@ use common::TestServer;
 use nalgebra::Vector3;
 use serde_json::{Value, json};
 use tpdg::dataset::{Distribution, Drawer};
+use tpdg::problem::Family;
 use tpdg::problem::OnInfeasible;
-use tpdg::solve::divert::no_landing_certificate;
+use tpdg::problem::assemble::Landing;
+use tpdg::solve::divert::{
+    landing_keep, no_landing_certificate, solve_landing, solve_landing_kept,
+};
 use tpdg::solve::{
     Divert, Optimality, Path, ScanStart, SearchOutcome, SearchResult, SolveResponse, Status, check,
     reference_min_miss, solve_free_tf, solve_free_tf_from, solve_full,
@@ -137,6 +141,61 @@ fn parallel_probes_change_the_time_only() {
     let seq = solve_free_tf(&p, None);
     assert_eq!(probe_list(&par), probe_list(&seq));
     assert_eq!(divert_key(&par), divert_key(&seq));
+}
+
+/// A landing problem solved as the relaxation that keeps a nearby final time's tight state
+/// constraints and every control constraint gives the full problem's answer: the same closest
+/// landing (to 1e-3 m, the solver's accuracy being ~1e-5 m) and the same least fuel within a
+/// radius (to 1e-6 of it; 1.7e-8 measured), in one solve when its own answer verifies. Without
+/// the glideslope, which is what keeps this start from the target, the relaxation lands too
+/// close, a dropped entry breaks, and the full problem is solved (two solves, its answer). The
+/// whole search with the relaxations off finds the same divert.
+#[test]
+fn relaxed_landing_solves_give_the_full_problems_answers() {
+    let p = problem(&unreachable(), OnInfeasible::Divert);
+    let r = solve_free_tf(&p, None);
+    let (landing_m, _, tf) = divert_key(&r);
+    let miss = Vector3::from(landing_m).norm();
+    let (l_near, near) = solve_landing(&p, tf, Landing::Nearest, 10.0)
+        .unwrap()
+        .expect("a landing at the divert's tf");
+    let keep = landing_keep(&p, &near, p.config.tpdg.dilate_nodes);
+    let mut at_once = 0;
+    for dt in [-2.0, -0.5, 0.5, 2.0] {
+        for landing in [Landing::Nearest, Landing::Within(miss + 5.0)] {
+            let (lf, full) = solve_landing(&p, tf + dt, landing, 10.0).unwrap().unwrap();
+            let (relaxed, solves) = solve_landing_kept(&p, tf + dt, landing, 10.0, &keep);
+            let (lr, relaxed) = relaxed.unwrap().unwrap();
+            assert!(relaxed.guard.passed);
+            match landing {
+                Landing::Nearest => assert!((lf - lr).norm() < 1e-3, "{lf} {lr}"),
+                _ => assert!(
+                    (full.fuel_kg - relaxed.fuel_kg).abs() < 1e-6 * full.fuel_kg,
+                    "{} {}",
+                    full.fuel_kg,
+                    relaxed.fuel_kg
+                ),
+            }
+            at_once += usize::from(solves == 1);
+        }
+    }
+    assert!(at_once >= 4, "{at_once} of 8 verified at once");
+    let cat = p.catalogue();
+    let bare: Vec<bool> = keep
+        .iter()
+        .zip(cat.entries())
+        .map(|(&k, e)| k && !matches!(e.family, Family::Glideslope | Family::Velocity))
+        .collect();
+    let (relaxed, solves) = solve_landing_kept(&p, tf, Landing::Nearest, 10.0, &bare);
+    let (lr, _) = relaxed.unwrap().unwrap();
+    assert_eq!(solves, 2);
+    assert!((l_near - lr).norm() < 1e-3, "{l_near} {lr}");
+    let mut off = p.clone();
+    off.config.divert.reduced_landing_solves = false;
+    let (l_off, fuel_off, _) = divert_key(&solve_free_tf(&off, None));
+    let (_, fuel, _) = divert_key(&r);
+    assert!((Vector3::from(l_off).norm() - miss).abs() < 0.01 * miss.max(100.0));
+    assert!((fuel_off - fuel).abs() < 0.01 * fuel, "{fuel_off} {fuel}");
 }
 
 /// The start the T-PDG pipeline's fallback uses once its reduced problems were certified

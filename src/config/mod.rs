@@ -176,6 +176,15 @@ pub struct DivertConfig {
     /// for an unreachable answer where cores are idle, no more throughput. The probes and the
     /// answer are the same either way.
     pub parallel_probes: bool,
+    /// Solve a landing problem within 3 s of one already solved as the relaxation that keeps
+    /// that one's tight state constraints and every control constraint (condensed, about half
+    /// the time), the full problem only when the relaxation's answer does not verify
+    /// ([`crate::solve::divert::solve_landing_kept`]). The answers are the full problem's.
+    pub reduced_landing_solves: bool,
+    /// Weight of the fuel term in the closest-landing problem's objective (the landing error's
+    /// weight is 1, both normalised): a tie-break among equally close trajectories, so that the
+    /// relaxations of `reduced_landing_solves` keep to its optimum. 0 = the landing error alone.
+    pub miss_fuel_weight: f64,
 }
 
 /// Which trained strategy models to load.
@@ -395,6 +404,13 @@ impl Config {
             return Err(ConfigError::Invalid {
                 key: "divert.miss_tol_rel",
                 rule: "must be in [0, 0.1)".into(),
+            });
+        }
+        if !(d.miss_fuel_weight.is_finite() && (0.0..0.01).contains(&d.miss_fuel_weight)) {
+            return Err(ConfigError::Invalid {
+                key: "divert.miss_fuel_weight",
+                rule: "must be in [0, 0.01) (a tie-break, not a trade of landing error for fuel)"
+                    .into(),
             });
         }
         if q.max_solves < q.max_scan_solves {

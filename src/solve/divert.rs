@@ -39,8 +39,9 @@ use serde::{Deserialize, Serialize};
 use super::check::CheckReport;
 use super::fixed::{build_solution, extract, run_clarabel};
 use super::solution::{Solution, Trajectory};
-use crate::problem::Problem;
-use crate::problem::assemble::{Landing, assemble_landing, landing_columns};
+use super::strategy::{Strategy, keep_mask};
+use crate::problem::assemble::{Landing, assemble_landing, assemble_landing_kept};
+use crate::problem::{Family, Problem};
 
 /// A landing error at or below this, m, counts as reaching the target (the checker accepts
 /// 1e-3 m on the terminal position; the solver's own accuracy is ~1e-5 m).
@@ -116,6 +117,9 @@ pub(super) struct DivertState {
     /// Miss probes that failed numerically (those that found no safe landing are
     /// [`Self::no_landing_at`]).
     pub(super) failed: usize,
+    /// The state-constraint keep masks ([`landing_keep`]) of the landing solves so far, with
+    /// their final times: the fuel minimisation's relaxations take the nearest one's.
+    pub(super) masks: Vec<(f64, Vec<bool>)>,
     /// The landing-error grid ran to its end (not cut by the deadline or `search.max_solves`):
     /// only then does a positive landing error everywhere certify the target unreachable.
     pub(super) grid_done: bool,
@@ -139,13 +143,89 @@ pub fn solve_landing(
     }
     let start = std::time::Instant::now();
     let socp = assemble_landing(problem, tf, landing);
-    let raw = match run_clarabel(&socp, &problem.config.solver, limit) {
+    solve_landing_socp(problem, &socp, landing, limit, start)
+}
+
+/// Which entries a landing solve at a final time near `near`'s keeps, for
+/// [`solve_landing_kept`]: every control constraint (thrust, pointing, mass), and of the state
+/// constraints (glideslope, speed) `near`'s tight entries, each widened to `dilate` neighbouring
+/// nodes ([`keep_mask`], the T-PDG pipeline's rule), so that few dense rows make it condensed.
+///
+/// Why the controls whole: `near` is often a closest-landing solve, whose optimum is a whole
+/// face (any thrust profile that lands there): the interior-point method returns its centre,
+/// where many control constraints are slack that bind once fuel is minimised.
+/// `examples/landing_reduced` (seed 20261222, 150 draws, 72 least-fuel problems near a
+/// divert's tf, each masked by a least-fuel solve at the divert's tf): 65 verified at once with
+/// the controls whole, 47 with `near`'s tight set alone.
+pub fn landing_keep(problem: &Problem, near: &Solution, dilate: usize) -> Vec<bool> {
+    let strategy = Strategy::of_solution(problem, near);
+    let cat = problem.catalogue();
+    let mut keep = keep_mask(&cat, &strategy, dilate);
+    for (i, e) in cat.entries().enumerate() {
+        if !matches!(e.family, Family::Glideslope | Family::Velocity) {
+            keep[i] = true;
+        }
+    }
+    keep
+}
+
+/// [`solve_landing`] on the relaxation that keeps only the entries `keep` flags (typically a
+/// nearby final time's tight set, [`landing_keep`]), in the condensed formulation when few
+/// state constraints are kept: about half the time of the full problem.
+///
+/// Sound either way, as the pipeline's reduced solves are: a relaxation without a landing
+/// certifies that the full problem has none at `tf`; a relaxed optimum whose dropped entries
+/// hold (normalised slacks above `-tpdg.guard_slack_tol`) and whose trajectory passes the
+/// full-problem checker is feasible for the full problem, so it is its optimum. Anything else
+/// (a dropped entry violated, the checker failing, no verdict) solves the full problem: the
+/// second element counts the solves (1 or 2).
+pub fn solve_landing_kept(
+    problem: &Problem,
+    tf: f64,
+    landing: Landing,
+    limit: f64,
+    keep: &[bool],
+) -> (Result<Option<LandingAt>, String>, usize) {
+    let (_, tf_max) = problem.tf_bounds();
+    if !(tf.is_finite() && tf > 0.0 && tf <= tf_max) {
+        return (Ok(None), 0);
+    }
+    let start = std::time::Instant::now();
+    let socp = assemble_landing_kept(problem, tf, landing, keep);
+    let tol = problem.config.tpdg.guard_slack_tol;
+    match solve_landing_socp(problem, &socp, landing, limit, start) {
+        Ok(None) => return (Ok(None), 1),
+        Ok(Some((point, sol)))
+            if sol.guard.passed
+                && sol
+                    .slacks
+                    .iter()
+                    .zip(keep)
+                    .all(|(&slack, &kept)| kept || slack >= -tol) =>
+        {
+            return (Ok(Some((point, sol))), 1);
+        }
+        _ => {}
+    }
+    let left = limit - start.elapsed().as_secs_f64();
+    (solve_landing(problem, tf, landing, left.max(1e-3)), 2)
+}
+
+/// Solves an assembled landing problem: [`solve_landing`] after the assembly.
+fn solve_landing_socp(
+    problem: &Problem,
+    socp: &crate::problem::Socp,
+    landing: Landing,
+    limit: f64,
+    start: std::time::Instant,
+) -> Result<Option<LandingAt>, String> {
+    let raw = match run_clarabel(socp, &problem.config.solver, limit) {
         Ok(raw) => raw,
         Err(super::fixed::FixedOutcome::Infeasible { .. }) => return Ok(None),
         Err(super::fixed::FixedOutcome::Failed { reason }) => return Err(reason),
         Err(super::fixed::FixedOutcome::Optimal(_)) => unreachable!("run_clarabel never"),
     };
-    let cols = landing_columns(&socp.layout, landing);
+    let cols = socp.landing_cols(landing);
     let r_s = socp.layout.r_s;
     let point = Vector3::new(
         raw.x[cols.start] * r_s,
@@ -154,7 +234,7 @@ pub fn solve_landing(
     );
     let mut at = problem.clone();
     at.target = point;
-    let mut sol = build_solution(&at, &extract(&socp, &raw.x), raw.status);
+    let mut sol = build_solution(&at, &extract(socp, &raw.x), raw.status);
     sol.iterations = raw.iterations;
     sol.solve_time_ms = start.elapsed().as_secs_f64() * 1e3;
     Ok(Some((point, Box::new(sol))))
@@ -272,11 +352,14 @@ pub fn starts_outside_glideslope(problem: &Problem) -> bool {
 /// The smallest landing error over a dense grid of final times (spacing `step_s` over
 /// [tf_min, tf_max], then a grid 10x finer around the best point), with its tf: the reference
 /// the divert search is measured against (`tpdg eval --divert-reference`, the tests). None when
-/// no grid point has a landing.
+/// no grid point has a landing. The landing error alone is minimised (no fuel tie-break,
+/// `divert.miss_fuel_weight` = 0), so the reference is the true minimum.
 pub fn reference_min_miss(problem: &Problem, step_s: f64) -> Option<(f64, f64)> {
     let (lo, hi) = problem.tf_bounds();
     let limit = problem.config.solver.time_limit_s;
-    let miss_at = |tf: f64| match solve_landing(problem, tf, Landing::Nearest, limit) {
+    let mut pure = problem.clone();
+    pure.config.divert.miss_fuel_weight = 0.0;
+    let miss_at = |tf: f64| match solve_landing(&pure, tf, Landing::Nearest, limit) {
         Ok(Some((l, _))) => Some((tf, (l - problem.target).norm())),
         _ => None,
     };

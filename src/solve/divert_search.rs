@@ -7,7 +7,9 @@
 use rayon::prelude::*;
 
 use super::brent::Brent;
-use super::divert::{Divert, Landed, LandingAt, REACHED_M, solve_landing};
+use super::divert::{
+    Divert, Landed, LandingAt, REACHED_M, landing_keep, solve_landing, solve_landing_kept,
+};
 use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
@@ -67,17 +69,39 @@ fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
     (below, above)
 }
 
+/// Landing problems at most this far in tf from one already solved are solved as relaxations
+/// with its keep mask (`divert.reduced_landing_solves`), s: the distances
+/// `examples/landing_reduced` measured (0.3 to 3 s, 64 and 72 of 84 verified at once).
+const REDUCED_NEAR_S: f64 = 3.0;
+
 /// What a landing solve gives (see [`solve_landing`]).
 type Solved = Result<Option<LandingAt>, String>;
 
 impl Searcher<'_> {
     /// The problems (1) or (2) at each of `tfs`, solved at once when `divert.parallel_probes`
     /// says so (in order either way; each with the time the deadline leaves when it starts,
-    /// None where it would start past the deadline).
-    fn solve_batch(&self, tfs: &[f64], landing: Landing) -> Vec<Option<Solved>> {
+    /// None where it would start past the deadline), each with the solves it took. With
+    /// `divert.reduced_landing_solves`, one within [`REDUCED_NEAR_S`] of a landing already
+    /// solved is solved as the relaxation with the nearest one's keep mask
+    /// ([`solve_landing_kept`]: one solve more when it does not verify).
+    fn solve_batch(&self, tfs: &[f64], landing: Landing) -> Vec<Option<(Solved, usize)>> {
+        let reduced = self.problem.config.divert.reduced_landing_solves;
+        let nearest_mask = |tf: f64| {
+            self.divert
+                .masks
+                .iter()
+                .filter(|m| reduced && (m.0 - tf).abs() <= REDUCED_NEAR_S)
+                .min_by(|a, b| (a.0 - tf).abs().total_cmp(&(b.0 - tf).abs()))
+                .map(|m| m.1.as_slice())
+        };
         let solve = |&tf: &f64| {
-            (!self.past_deadline())
-                .then(|| solve_landing(self.problem, tf, landing, self.time_limit()))
+            (!self.past_deadline()).then(|| {
+                let limit = self.time_limit();
+                match nearest_mask(tf) {
+                    Some(keep) => solve_landing_kept(self.problem, tf, landing, limit, keep),
+                    None => (solve_landing(self.problem, tf, landing, limit), 1),
+                }
+            })
         };
         if self.problem.config.divert.parallel_probes && tfs.len() > 1 {
             tfs.par_iter().map(solve).collect()
@@ -100,10 +124,11 @@ impl Searcher<'_> {
             {
                 break;
             }
-            let Some(s) = s else {
+            let Some((s, solves)) = s else {
                 self.out_of_budget();
                 break;
             };
+            self.extra_solves += solves.saturating_sub(1);
             out.push(self.record_miss(tf, s));
         }
         out
@@ -127,6 +152,7 @@ impl Searcher<'_> {
     fn record_miss(&mut self, tf: f64, solved: Solved) -> f64 {
         let (miss, outcome) = match solved {
             Ok(Some((landing, solution))) => {
+                self.record_mask(tf, &solution);
                 let miss_m = (landing - self.problem.target).norm();
                 if self
                     .divert
@@ -172,11 +198,22 @@ impl Searcher<'_> {
         }
     }
 
+    /// Keeps the keep mask of a landing solved at `tf` for the relaxations of problem (2)
+    /// (when they are on).
+    fn record_mask(&mut self, tf: f64, solution: &super::solution::Solution) {
+        if self.problem.config.divert.reduced_landing_solves {
+            let dilate = self.problem.config.tpdg.dilate_nodes;
+            let mask = landing_keep(self.problem, solution, dilate);
+            self.divert.masks.push((tf, mask));
+        }
+    }
+
     /// Records the fuel probe (problem (2), a landing point within the divert's radius) at `tf`
     /// from its solve: the fuel, +infinity without a verified trajectory.
     fn record_within(&mut self, tf: f64, solved: Solved) -> f64 {
         let (fuel, outcome) = match solved {
             Ok(Some((landing, solution))) if solution.guard.passed => {
+                self.record_mask(tf, &solution);
                 let fuel = solution.fuel_kg;
                 if self
                     .divert
@@ -383,10 +420,11 @@ impl Searcher<'_> {
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             let mut failed = Vec::new();
             for ((&j, &start), s) in pending.iter().zip(&tfs).zip(solved) {
-                let Some(s) = s else {
+                let Some((s, solves)) = s else {
                     self.out_of_budget();
                     break;
                 };
+                self.extra_solves += solves.saturating_sub(1);
                 let f0 = self.record_within(start, s);
                 if !f0.is_finite() {
                     failed.push(j);
@@ -448,10 +486,11 @@ impl Searcher<'_> {
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             let mut fuels = Vec::with_capacity(tfs.len());
             for (&tf, s) in tfs.iter().zip(solved) {
-                let Some(s) = s else {
+                let Some((s, solves)) = s else {
                     self.out_of_budget();
                     return;
                 };
+                self.extra_solves += solves.saturating_sub(1);
                 fuels.push(self.record_within(tf, s));
             }
             m.observe_with((u, fuels[0]), next.zip(fuels.get(1).copied()));

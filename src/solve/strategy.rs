@@ -11,7 +11,47 @@
 use serde::{Deserialize, Serialize};
 
 use super::solution::Solution;
-use crate::problem::Problem;
+use crate::problem::{Catalogue, Family, Problem};
+
+/// The keep mask of a strategy: its tight bits, each widened to `dilate` neighbouring nodes of
+/// the same family, plus the always-kept thrust-norm cones.
+///
+/// Widening is for final-time error: at a tf slightly off tf*, switching times (as fractions
+/// of tf) land on a neighbouring node, so the constraints tight there are the neighbours of
+/// the predicted ones. Keeping them costs a few rows; missing them costs a repair round.
+///
+/// **Never kept: the state constraints at the last node.** The terminal conditions
+/// r_{N-1} = 0, v_{N-1} = 0 are equalities of every reduced problem, so there the glideslope
+/// facets hold with equality and the speed bound trivially: always "tight", never binding.
+/// Keeping them (and dilating them to node N-2) cost four dense rows each in a condensed
+/// problem, a quarter of the reduced solve; the guard still checks them (slack exactly 0).
+pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<bool> {
+    let last = cat.nodes() - 1;
+    let implied = [
+        cat.index(Family::Glideslope, last),
+        cat.index(Family::Velocity, last),
+    ];
+    let mut tight = strategy.tight.clone();
+    for i in implied {
+        tight[i] = false;
+    }
+    let mut keep = tight.clone();
+    if dilate > 0 {
+        for family in Family::ORDER {
+            let (off, count) = (cat.offset(family), family.count(cat.nodes()));
+            let bits = &tight[off..off + count];
+            for (k, _) in bits.iter().enumerate().filter(|(_, b)| **b) {
+                for j in k.saturating_sub(dilate)..(k + dilate + 1).min(count) {
+                    keep[off + j] = true;
+                }
+            }
+        }
+    }
+    for k in 0..Family::ThrustNorm.count(cat.nodes()) {
+        keep[cat.index(Family::ThrustNorm, k)] = true;
+    }
+    keep
+}
 
 /// A predicted strategy: tight constraints and final time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

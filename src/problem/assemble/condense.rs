@@ -21,7 +21,8 @@ pub struct StateRecursion {
 }
 
 /// Column of a non-state variable of the full layout in the condensed decision vector:
-/// dz_0..dz_{N-1}, then (u_k, xi_k) per interval.
+/// dz_0..dz_{N-1}, then (u_k, xi_k) per interval, then the columns after the layout (a free
+/// landing point's) in their order.
 pub(super) fn condensed_col(n: usize, full: usize) -> usize {
     if full < 7 * n {
         debug_assert_eq!(full % 7, 6, "states have no condensed column");
@@ -46,7 +47,9 @@ pub(super) struct Condenser {
 }
 
 impl Condenser {
-    pub(super) fn new(n: usize, rec: &StateRecursion) -> Self {
+    /// The condenser of `n` nodes with the recursion `rec`, and `extra` columns after the
+    /// condensed layout's (a free landing point's, in the full layout's order).
+    pub(super) fn new(n: usize, rec: &StateRecursion, extra: usize) -> Self {
         let mut phi = Vec::with_capacity(n - 1);
         let mut m = rec.b;
         for _ in 0..n - 1 {
@@ -59,7 +62,7 @@ impl Condenser {
             c.push(s);
             s = rec.a * s + rec.p;
         }
-        let ncols = n + 4 * (n - 1);
+        let ncols = n + 4 * (n - 1) + extra;
         Condenser {
             n,
             phi,

@@ -107,6 +107,13 @@ impl Socp {
         std::borrow::Cow::Owned(full)
     }
 
+    /// Where a free landing point's columns ([`landing_columns`]) sit in Clarabel's `x`: after
+    /// every other column, in either formulation.
+    pub fn landing_cols(&self, landing: Landing) -> std::ops::Range<usize> {
+        let extra = landing_columns(&self.layout, landing).len();
+        self.columns() - extra..self.columns()
+    }
+
     /// Number of constraint rows.
     pub fn rows(&self) -> usize {
         self.b.len()
@@ -224,7 +231,8 @@ pub enum Landing {
     /// r(tf) = `problem.target` (every fuel-optimal solve).
     Target,
     /// r(tf) = L free on the plane z = target.z, the glideslope's apex at L, minimising
-    /// |L - target| instead of fuel (minimum landing error, Blackmore et al. 2010).
+    /// |L - target| instead of fuel (minimum landing error, Blackmore et al. 2010), plus
+    /// `divert.miss_fuel_weight` times the fuel term as a tie-break.
     Nearest,
     /// r(tf) = L free on that plane within this distance of the target, m, minimising fuel (the
     /// divert's trajectory to the closest safe landing).
@@ -248,6 +256,15 @@ pub fn assemble_landing(problem: &Problem, tf: f64, landing: Landing) -> Socp {
     assemble_inner(problem, tf, None, Formulation::Sparse, &[], landing)
 }
 
+/// [`assemble_landing`] keeping only the catalogue entries flagged in `keep`, in the
+/// formulation [`Formulation::for_keep`] picks (condensed when few state constraints are kept):
+/// a relaxation of the landing problem, as [`assemble`]'s reduced problems are of the fuel one.
+/// Its extra columns are [`Socp::landing_cols`].
+pub fn assemble_landing_kept(problem: &Problem, tf: f64, landing: Landing, keep: &[bool]) -> Socp {
+    let formulation = Formulation::for_keep(problem.n, Some(keep));
+    assemble_inner(problem, tf, Some(keep), formulation, &[], landing)
+}
+
 fn assemble_inner(
     problem: &Problem,
     tf: f64,
@@ -257,10 +274,6 @@ fn assemble_inner(
     landing: Landing,
 ) -> Socp {
     let free = landing != Landing::Target;
-    assert!(
-        !free || formulation == Formulation::Sparse,
-        "a free landing point needs the sparse formulation"
-    );
     let n = problem.n;
     let cat = Catalogue::new(n);
     let kept: Vec<bool> = match keep {
@@ -310,7 +323,8 @@ fn assemble_inner(
         }
         rec
     });
-    let mut condenser = states.as_ref().map(|rec| Condenser::new(n, rec));
+    let extra = landing_columns(&lay, landing).len();
+    let mut condenser = states.as_ref().map(|rec| Condenser::new(n, rec, extra));
     let mut sink = Sink {
         condenser: condenser.as_mut(),
     };
@@ -349,7 +363,7 @@ fn assemble_inner(
             eq.push(&[(lay.v(0, i), 1.0)], v0[i] / v_s);
         }
         if free && i < 2 {
-            eq.push(&[(lay.r(n - 1, i), 1.0), (lx + i, -1.0)], 0.0);
+            sink.push(&mut eq, &[(lay.r(n - 1, i), 1.0), (lx + i, -1.0)], 0.0);
         } else {
             sink.push(&mut eq, &[(lay.r(n - 1, i), 1.0)], target[i]);
         }
@@ -446,15 +460,15 @@ fn assemble_inner(
     match landing {
         Landing::Target => {}
         Landing::Nearest => {
-            soc.push(&[(miss, -1.0)], 0.0);
-            soc.push(&[(lx, -1.0)], -target.x);
-            soc.push(&[(ly, -1.0)], -target.y);
+            sink.push(&mut soc, &[(miss, -1.0)], 0.0);
+            sink.push(&mut soc, &[(lx, -1.0)], -target.x);
+            sink.push(&mut soc, &[(ly, -1.0)], -target.y);
             soc_dims.push(3);
         }
         Landing::Within(radius) => {
-            soc.push(&[], radius / r_s);
-            soc.push(&[(lx, -1.0)], -target.x);
-            soc.push(&[(ly, -1.0)], -target.y);
+            sink.push(&mut soc, &[], radius / r_s);
+            sink.push(&mut soc, &[(lx, -1.0)], -target.x);
+            sink.push(&mut soc, &[(ly, -1.0)], -target.y);
             soc_dims.push(3);
         }
     }
@@ -475,7 +489,7 @@ fn assemble_inner(
     b.extend(soc.b);
 
     let nv = if condensed {
-        n + 4 * (n - 1)
+        n + 4 * (n - 1) + extra
     } else {
         landing_columns(&lay, landing).end
     };
@@ -489,15 +503,25 @@ fn assemble_inner(
     // Objective: dt * sum xi, normalised to the mean xi in units of a_s.
     let mut q = vec![0.0; nv];
     if landing == Landing::Nearest {
-        q[miss] = 1.0;
+        q[if condensed {
+            condensed_col(n, miss)
+        } else {
+            miss
+        }] = 1.0;
     }
-    for k in (0..n - 1).filter(|_| landing != Landing::Nearest) {
+    // The closest landing's tie-break: among trajectories equally close, the least fuel.
+    let fuel_weight = if landing == Landing::Nearest {
+        problem.config.divert.miss_fuel_weight
+    } else {
+        1.0
+    };
+    for k in (0..n - 1).filter(|_| fuel_weight > 0.0) {
         let col = if condensed {
             condensed_col(n, lay.xi(k))
         } else {
             lay.xi(k)
         };
-        q[col] = 1.0 / (n - 1) as f64;
+        q[col] = fuel_weight / (n - 1) as f64;
     }
 
     Socp {

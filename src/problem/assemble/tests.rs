@@ -26,20 +26,38 @@ fn counted_sizes_match_assembly() {
 
 /// The condensed rows are the sparse rows with the dynamics substituted: any decision
 /// vector that satisfies the dynamics gives the same residual b - A x in both forms, row
-/// for row, apart from the eliminated equality rows.
+/// for row, apart from the eliminated equality rows; and the same objective. For the fuel
+/// problem and for both landing problems with a free landing point (its columns last in both).
 #[test]
 fn condensed_rows_equal_sparse_rows_on_dynamic_trajectories() {
+    for landing in [Landing::Target, Landing::Nearest, Landing::Within(300.0)] {
+        condensed_rows_equal_sparse_rows(landing);
+    }
+}
+
+fn condensed_rows_equal_sparse_rows(landing: Landing) {
     let cfg = Config::default();
     let p = Problem::new(&cfg, &Theta::nominal().validate(&cfg.limits).unwrap());
     let keep: Vec<bool> = (0..p.catalogue().len()).map(|i| i % 2 == 0).collect();
-    let sparse = assemble_as(&p, 48.0, Some(&keep), Formulation::Sparse);
-    let cond = assemble_as(&p, 48.0, Some(&keep), Formulation::Condensed);
+    let sparse = assemble_inner(&p, 48.0, Some(&keep), Formulation::Sparse, &[], landing);
+    let cond = assemble_inner(&p, 48.0, Some(&keep), Formulation::Condensed, &[], landing);
     assert_eq!(cond.formulation, Formulation::Condensed);
-    // An arbitrary condensed decision vector, and its full-layout image.
+    let extra = landing_columns(&sparse.layout, landing).len();
+    assert_eq!(cond.landing_cols(landing).len(), extra);
+    assert_eq!(
+        sparse.landing_cols(landing),
+        landing_columns(&sparse.layout, landing)
+    );
+    // An arbitrary condensed decision vector, and its full-layout image (the landing point's
+    // columns copied after it).
     let xc: Vec<f64> = (0..cond.columns())
         .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.05)
         .collect();
-    let xf = cond.full_x(&xc);
+    let mut xf = cond.full_x(&xc).into_owned();
+    xf.extend_from_slice(&xc[cond.landing_cols(landing)]);
+    assert_eq!(xf.len(), sparse.columns());
+    let objective = |s: &Socp, x: &[f64]| s.q.iter().zip(x).map(|(q, x)| q * x).sum::<f64>();
+    assert!((objective(&sparse, &xf) - objective(&cond, &xc)).abs() < 1e-12);
     let resid = |s: &Socp, x: &[f64]| {
         let mut r = s.b.clone();
         for (col, &xc) in x.iter().enumerate().take(s.a.n) {

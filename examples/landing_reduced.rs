@@ -1,0 +1,116 @@
+//! Reduced landing solves against full ones: `cargo run --release --example landing_reduced --
+//! SEED COUNT`. For every divert among the first COUNT draws of the paper's sampler, the
+//! landing problems (1) (closest landing) and (2) (least fuel within the divert's radius) are
+//! solved at final times 0 to 3 s from the divert's both in full and as the relaxation with the
+//! keep mask ([`landing_keep`]) of the closest-landing solve at the divert's tf
+//! ([`solve_landing_kept`]). Per
+//! problem kind: how often the relaxation was verified at once, the largest difference of its
+//! landing error or fuel from the full solve's, and the median times of both.
+
+use std::time::Instant;
+
+use tpdg::problem::OnInfeasible;
+use tpdg::problem::assemble::Landing;
+use tpdg::solve::divert::{landing_keep, solve_landing, solve_landing_kept};
+use tpdg::solve::{SearchOutcome, solve_free_tf};
+use tpdg::{Config, Problem};
+
+/// One problem kind's tally.
+#[derive(Clone, Default)]
+struct Stats {
+    problems: usize,
+    at_once: usize,
+    solves: usize,
+    worst_rel: f64,
+    full_ms: Vec<f64>,
+    reduced_ms: Vec<f64>,
+}
+
+fn main() {
+    let a: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("usage: landing_reduced SEED COUNT"))
+        .collect();
+    let (seed, count) = (
+        a.first().copied().unwrap_or(20261222),
+        a.get(1).copied().unwrap_or(60),
+    );
+    let cfg = Config::default();
+    let dilate = cfg.tpdg.dilate_nodes;
+    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    let mut stats = vec![Stats::default(); 2];
+    for i in 0..count {
+        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
+        let mut p = Problem::new(&cfg, &theta);
+        p.on_infeasible = OnInfeasible::Divert;
+        let r = solve_free_tf(&p, None);
+        let SearchOutcome::Infeasible {
+            divert: Some(Ok(d)),
+            ..
+        } = &r.outcome
+        else {
+            continue;
+        };
+        let radius = d.min_miss_m * (1.0 + cfg.divert.miss_tol_rel) + cfg.divert.miss_tol_m;
+        for (kind, landing) in [Landing::Nearest, Landing::Within(radius)]
+            .into_iter()
+            .enumerate()
+        {
+            // The mask of the closest-landing solve at the divert's tf (the search's first
+            // masks come from its closest-landing probes).
+            let Ok(Some((_, base))) = solve_landing(&p, d.tf_s, Landing::Nearest, 10.0) else {
+                continue;
+            };
+            let keep = landing_keep(&p, &base, dilate);
+            let value = |pt: nalgebra::Vector3<f64>, s: &tpdg::solve::Solution| match landing {
+                Landing::Nearest => (pt - p.target).norm(),
+                _ => s.fuel_kg,
+            };
+            for dt in [-3.0, -1.0, -0.3, 0.0, 0.3, 1.0, 3.0] {
+                let tf = d.tf_s + dt;
+                let t = Instant::now();
+                let full = solve_landing(&p, tf, landing, 10.0);
+                let full_ms = t.elapsed().as_secs_f64() * 1e3;
+                let t = Instant::now();
+                let (red, solves) = solve_landing_kept(&p, tf, landing, 10.0, &keep);
+                let red_ms = t.elapsed().as_secs_f64() * 1e3;
+                let s = &mut stats[kind];
+                s.problems += 1;
+                s.solves += solves;
+                s.at_once += usize::from(solves == 1);
+                s.full_ms.push(full_ms);
+                s.reduced_ms.push(red_ms);
+                match (full, red) {
+                    (Ok(Some((pf, sf))), Ok(Some((pr, sr)))) => {
+                        let (vf, vr) = (value(pf, &sf), value(pr, &sr));
+                        let rel = (vr - vf).abs() / vf.abs().max(1.0);
+                        s.worst_rel = s.worst_rel.max(rel);
+                    }
+                    (Ok(None), Ok(None)) => {}
+                    (f, r) => println!(
+                        "draw {i} kind {kind} tf {tf:.2}: full {:?} reduced {:?}",
+                        f.map(|o| o.is_some()),
+                        r.map(|o| o.is_some())
+                    ),
+                }
+            }
+        }
+    }
+    for (kind, s) in stats.iter_mut().enumerate() {
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
+        println!(
+            "{}: {} problems, verified at once {} ({} Clarabel solves), largest relative difference \
+             {:.2e}, median full {:.2} ms, reduced {:.2} ms",
+            ["closest landing (1)", "least fuel within the radius (2)"][kind],
+            s.problems,
+            s.at_once,
+            s.solves,
+            s.worst_rel,
+            med(&mut s.full_ms),
+            med(&mut s.reduced_ms)
+        );
+    }
+}
