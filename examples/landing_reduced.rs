@@ -5,7 +5,8 @@
 //! keep mask ([`landing_keep`]) of the closest-landing solve at the divert's tf
 //! ([`solve_landing_kept`]). Per
 //! problem kind: how often the relaxation was verified at once, the largest difference of its
-//! landing error or fuel from the full solve's, and the median times of both.
+//! landing error or fuel from the full solve's, and the median times of both. `DTS=-5,5` sets
+//! the offsets, s; `DILATE=K` the mask's dilation (default `tpdg.dilate_nodes`).
 
 use std::time::Instant;
 
@@ -36,7 +37,7 @@ fn main() {
         a.get(1).copied().unwrap_or(60),
     );
     let cfg = Config::default();
-    let dilate = cfg.tpdg.dilate_nodes;
+    let dilate = std::env::var("DILATE").map_or(cfg.tpdg.dilate_nodes, |v| v.parse().unwrap());
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let mut stats = vec![Stats::default(); 2];
     for i in 0..count {
@@ -66,7 +67,9 @@ fn main() {
                 Landing::Nearest => (pt - p.target).norm(),
                 _ => s.fuel_kg,
             };
-            for dt in [-3.0, -1.0, -0.3, 0.0, 0.3, 1.0, 3.0] {
+            for dt in std::env::var("DTS").map_or(vec![-3.0, -1.0, -0.3, 0.0, 0.3, 1.0, 3.0], |v| {
+                v.split(",").map(|x| x.parse().unwrap()).collect()
+            }) {
                 let tf = d.tf_s + dt;
                 let t = Instant::now();
                 let full = solve_landing(&p, tf, landing, 10.0);
