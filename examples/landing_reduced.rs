@@ -99,6 +99,7 @@ fn main() {
             }
         }
     }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     for (kind, s) in stats.iter_mut().enumerate() {
         let med = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
@@ -106,14 +107,16 @@ fn main() {
         };
         println!(
             "{}: {} problems, verified at once {} ({} Clarabel solves), largest relative difference \
-             {:.2e}, median full {:.2} ms, reduced {:.2} ms",
+             {:.2e}, median full {:.2} ms, reduced {:.2} ms; mean full {:.2} ms, reduced {:.2} ms",
             ["closest landing (1)", "least fuel within the radius (2)"][kind],
             s.problems,
             s.at_once,
             s.solves,
             s.worst_rel,
             med(&mut s.full_ms),
-            med(&mut s.reduced_ms)
+            med(&mut s.reduced_ms),
+            mean(&s.full_ms),
+            mean(&s.reduced_ms)
         );
     }
 }
