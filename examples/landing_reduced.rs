@@ -5,15 +5,21 @@
 //! keep mask ([`landing_keep`]) of the closest-landing solve at the divert's tf
 //! ([`solve_landing_kept`]). Per
 //! problem kind: how often the relaxation was verified at once, the largest difference of its
-//! landing error or fuel from the full solve's, and the median times of both. `DTS=-5,5` sets
-//! the offsets, s; `DILATE=K` the mask's dilation (default `tpdg.dilate_nodes`).
+//! landing error or fuel from the full solve's, and the median and mean times of both.
+//!
+//! The variants BENCHMARKS.md reports, by environment: `DTS=-5,5` the offsets, s; `DILATE=K`
+//! the mask's dilation (default `tpdg.dilate_nodes`); `WEIGHT=W` the closest landing's fuel
+//! tie-break (`divert.miss_fuel_weight`); `BASE=own` each kind masked by its own solve at the
+//! divert's tf; `MASK=tight` the solved neighbour's tight set alone (no control constraint kept
+//! whole), `MASK=no-speed` every entry but the speed limit's, `NEAR_TOL=T` also the state
+//! entries whose slack there is at most T.
 
 use std::time::Instant;
 
-use tpdg::problem::OnInfeasible;
 use tpdg::problem::assemble::Landing;
+use tpdg::problem::{Family, OnInfeasible};
 use tpdg::solve::divert::{landing_keep, solve_landing, solve_landing_kept};
-use tpdg::solve::{SearchOutcome, solve_free_tf};
+use tpdg::solve::{SearchOutcome, Strategy, keep_mask, solve_free_tf};
 use tpdg::{Config, Problem};
 
 /// One problem kind's tally.
@@ -36,7 +42,14 @@ fn main() {
         a.first().copied().unwrap_or(20261222),
         a.get(1).copied().unwrap_or(60),
     );
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    if let Ok(w) = std::env::var("WEIGHT") {
+        cfg.divert.miss_fuel_weight = w.parse().expect("WEIGHT");
+    }
+    let near_tol: Option<f64> = std::env::var("NEAR_TOL")
+        .ok()
+        .map(|t| t.parse().expect("NEAR_TOL"));
+    let mask = std::env::var("MASK").unwrap_or_default();
     let dilate = std::env::var("DILATE").map_or(cfg.tpdg.dilate_nodes, |v| v.parse().unwrap());
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let mut stats = vec![Stats::default(); 2];
@@ -59,10 +72,26 @@ fn main() {
         {
             // The mask of the closest-landing solve at the divert's tf (the search's first
             // masks come from its closest-landing probes).
-            let Ok(Some((_, base))) = solve_landing(&p, d.tf_s, Landing::Nearest, 10.0) else {
+            let own = std::env::var("BASE").as_deref() == Ok("own");
+            let base_kind = if own { landing } else { Landing::Nearest };
+            let Ok(Some((_, base))) = solve_landing(&p, d.tf_s, base_kind, 10.0) else {
                 continue;
             };
-            let keep = landing_keep(&p, &base, dilate);
+            let cat = p.catalogue();
+            let state = |f: Family| matches!(f, Family::Glideslope | Family::Velocity);
+            let mut keep = match mask.as_str() {
+                "tight" => keep_mask(&cat, &Strategy::of_solution(&p, &base), dilate),
+                "no-speed" => cat
+                    .entries()
+                    .map(|e| e.family != Family::Velocity)
+                    .collect(),
+                _ => landing_keep(&p, &base, dilate),
+            };
+            for (i, e) in cat.entries().enumerate() {
+                if state(e.family) && near_tol.is_some_and(|t| base.slacks[i] <= t) {
+                    keep[i] = true;
+                }
+            }
             let value = |pt: nalgebra::Vector3<f64>, s: &tpdg::solve::Solution| match landing {
                 Landing::Nearest => (pt - p.target).norm(),
                 _ => s.fuel_kg,

@@ -117,8 +117,8 @@ pub(super) struct DivertState {
     /// Miss probes that failed numerically (those that found no safe landing are
     /// [`Self::no_landing_at`]).
     pub(super) failed: usize,
-    /// The state-constraint keep masks ([`landing_keep`]) of the landing solves so far, with
-    /// their final times: the fuel minimisation's relaxations take the nearest one's.
+    /// The keep masks ([`landing_keep`]) of the landing solves so far, with their final times:
+    /// a landing problem near one of them is solved as the relaxation with the nearest one's.
     pub(super) masks: Vec<(f64, Vec<bool>)>,
     /// The landing-error grid ran to its end (not cut by the deadline or `search.max_solves`):
     /// only then does a positive landing error everywhere certify the target unreachable.
@@ -154,9 +154,10 @@ pub fn solve_landing(
 /// Why the controls whole: `near` is often a closest-landing solve, whose optimum is a whole
 /// face (any thrust profile that lands there): the interior-point method returns its centre,
 /// where many control constraints are slack that bind once fuel is minimised.
-/// `examples/landing_reduced` (seed 20261222, 150 draws, 72 least-fuel problems near a
-/// divert's tf, each masked by a least-fuel solve at the divert's tf): 65 verified at once with
-/// the controls whole, 47 with `near`'s tight set alone.
+/// `BASE=own MASK=tight cargo run --release --example landing_reduced -- 20261222 150` (84
+/// problems of each kind near a divert's tf, each masked by its own kind's solve at the
+/// divert's tf): with `near`'s tight set alone 9 closest landings and 60 least-fuel problems
+/// verify at once, with the controls whole (`BASE=own`) 64 and 77.
 pub fn landing_keep(problem: &Problem, near: &Solution, dilate: usize) -> Vec<bool> {
     let strategy = Strategy::of_solution(problem, near);
     let cat = problem.catalogue();
