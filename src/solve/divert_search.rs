@@ -71,7 +71,8 @@ fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
 
 /// Landing problems at most this far in tf from one already solved are solved as relaxations
 /// with its keep mask (`divert.reduced_landing_solves`), s: the distances
-/// `examples/landing_reduced` measured (0.3 to 3 s, 64 and 72 of 84 verified at once).
+/// `examples/landing_reduced` measured (0 to 3 s: 64 and 72 of 84 verified at once; of the
+/// closest landings 5, 8 and 12 s away, 14, 11 and 9 of 24).
 const REDUCED_NEAR_S: f64 = 3.0;
 
 /// What a landing solve gives (see [`solve_landing`]).
@@ -198,8 +199,8 @@ impl Searcher<'_> {
         }
     }
 
-    /// Keeps the keep mask of a landing solved at `tf` for the relaxations of problem (2)
-    /// (when they are on).
+    /// Keeps the keep mask of a landing solved at `tf` for the relaxations of the landing
+    /// problems solved near it later (when `divert.reduced_landing_solves` is on).
     fn record_mask(&mut self, tf: f64, solution: &super::solution::Solution) {
         if self.problem.config.divert.reduced_landing_solves {
             let dilate = self.problem.config.tpdg.dilate_nodes;
