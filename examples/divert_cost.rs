@@ -5,8 +5,8 @@
 //! T-PDG pipeline's path, solves and reduced-solve time (its attempts before the fallback), and
 //! the search's probes by outcome; then p50 / p90 / max of both times. Wall times, one draw at
 //! a time, the divert's independent probes on all cores (`sequential`: on one,
-//! `divert.parallel_probes = false`; `full-fuel`: the fuel minimisation on the full problem,
-//! `divert.reduced_landing_solves = false`).
+//! `divert.parallel_probes = false`; `full-landing`: every landing problem in full, no
+//! relaxation, `divert.reduced_landing_solves = false`).
 
 use std::time::Instant;
 
@@ -16,7 +16,7 @@ use tpdg::solve::{SearchOutcome, solve_free_tf, solve_tpdg};
 use tpdg::{Config, Problem};
 
 fn main() {
-    let usage = "usage: divert_cost SEED COUNT [sequential] [full-fuel]";
+    let usage = "usage: divert_cost SEED COUNT [sequential] [full-landing]";
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |f: &str| args.iter().skip(2).any(|a| a == f);
     let sequential = flag("sequential");
@@ -30,7 +30,7 @@ fn main() {
     };
     let mut cfg = Config::default();
     cfg.divert.parallel_probes = !sequential;
-    cfg.divert.reduced_landing_solves = !flag("full-fuel");
+    cfg.divert.reduced_landing_solves = !flag("full-landing");
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let predictor = OnnxPredictor::embedded(&cfg).expect("the embedded models");
     println!(

@@ -19,7 +19,8 @@ use std::time::Instant;
 use tpdg::problem::assemble::Landing;
 use tpdg::problem::{Family, OnInfeasible};
 use tpdg::solve::divert::{landing_keep, solve_landing, solve_landing_kept};
-use tpdg::solve::{SearchOutcome, Strategy, keep_mask, solve_free_tf};
+use tpdg::solve::strategy::keep_mask_of;
+use tpdg::solve::{SearchOutcome, solve_free_tf};
 use tpdg::{Config, Problem};
 
 /// One problem kind's tally.
@@ -80,7 +81,7 @@ fn main() {
             let cat = p.catalogue();
             let state = |f: Family| matches!(f, Family::Glideslope | Family::Velocity);
             let mut keep = match mask.as_str() {
-                "tight" => keep_mask(&cat, &Strategy::of_solution(&p, &base), dilate),
+                "tight" => keep_mask_of(&cat, &base.tight_bits(), dilate),
                 "no-speed" => cat
                     .entries()
                     .map(|e| e.family != Family::Velocity)

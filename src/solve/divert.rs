@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 use super::check::CheckReport;
 use super::fixed::{build_solution, extract, run_clarabel};
 use super::solution::{Solution, Trajectory};
-use super::strategy::{Strategy, keep_mask};
+use super::strategy::keep_mask_of;
 use crate::problem::assemble::{Landing, assemble_landing, assemble_landing_kept};
 use crate::problem::{Family, Problem};
 
@@ -137,8 +137,7 @@ pub fn solve_landing(
     landing: Landing,
     limit: f64,
 ) -> Result<Option<LandingAt>, String> {
-    let (_, tf_max) = problem.tf_bounds();
-    if !(tf.is_finite() && tf > 0.0 && tf <= tf_max) {
+    if !landing_tf_in_range(problem, tf) {
         return Ok(None);
     }
     let start = std::time::Instant::now();
@@ -149,7 +148,7 @@ pub fn solve_landing(
 /// Which entries a landing solve at a final time near `near`'s keeps, for
 /// [`solve_landing_kept`]: every control constraint (thrust, pointing, mass), and of the state
 /// constraints (glideslope, speed) `near`'s tight entries, each widened to `dilate` neighbouring
-/// nodes ([`keep_mask`], the T-PDG pipeline's rule), so that few dense rows make it condensed.
+/// nodes ([`keep_mask_of`], the T-PDG pipeline's rule), so that few dense rows make it condensed.
 ///
 /// Why the controls whole: `near` is often a closest-landing solve, whose optimum is a whole
 /// face (any thrust profile that lands there): the interior-point method returns its centre,
@@ -159,9 +158,8 @@ pub fn solve_landing(
 /// divert's tf): with `near`'s tight set alone 9 closest landings and 60 least-fuel problems
 /// verify at once, with the controls whole (`BASE=own`) 64 and 77.
 pub fn landing_keep(problem: &Problem, near: &Solution, dilate: usize) -> Vec<bool> {
-    let strategy = Strategy::of_solution(problem, near);
     let cat = problem.catalogue();
-    let mut keep = keep_mask(&cat, &strategy, dilate);
+    let mut keep = keep_mask_of(&cat, &near.tight_bits(), dilate);
     for (i, e) in cat.entries().enumerate() {
         if !matches!(e.family, Family::Glideslope | Family::Velocity) {
             keep[i] = true;
@@ -187,8 +185,7 @@ pub fn solve_landing_kept(
     limit: f64,
     keep: &[bool],
 ) -> (Result<Option<LandingAt>, String>, usize) {
-    let (_, tf_max) = problem.tf_bounds();
-    if !(tf.is_finite() && tf > 0.0 && tf <= tf_max) {
+    if !landing_tf_in_range(problem, tf) {
         return (Ok(None), 0);
     }
     let start = std::time::Instant::now();
@@ -197,12 +194,7 @@ pub fn solve_landing_kept(
     match solve_landing_socp(problem, &socp, landing, limit, start) {
         Ok(None) => return (Ok(None), 1),
         Ok(Some((point, sol)))
-            if sol.guard.passed
-                && sol
-                    .slacks
-                    .iter()
-                    .zip(keep)
-                    .all(|(&slack, &kept)| kept || slack >= -tol) =>
+            if sol.guard.passed && sol.violated_dropped(keep, tol).is_empty() =>
         {
             return (Ok(Some((point, sol))), 1);
         }
@@ -210,6 +202,12 @@ pub fn solve_landing_kept(
     }
     let left = limit - start.elapsed().as_secs_f64();
     (solve_landing(problem, tf, landing, left.max(1e-3)), 2)
+}
+
+/// A final time a landing problem is posed at: finite, positive, at most tf_max (beyond it the
+/// propellant runs out at minimum throttle, so there is no landing).
+fn landing_tf_in_range(problem: &Problem, tf: f64) -> bool {
+    tf.is_finite() && tf > 0.0 && tf <= problem.tf_bounds().1
 }
 
 /// Solves an assembled landing problem: [`solve_landing`] after the assembly.

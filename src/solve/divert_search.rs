@@ -111,6 +111,15 @@ impl Searcher<'_> {
         }
     }
 
+    /// One probe of [`Self::solve_batch`] as the search records it: its solve, with a full
+    /// re-solve after a relaxation that did not verify counted in `search.max_solves` (None:
+    /// not solved, the deadline).
+    fn counted(&mut self, probe: Option<(Solved, usize)>) -> Option<Solved> {
+        let (solved, solves) = probe?;
+        self.extra_solves += solves.saturating_sub(1);
+        Some(solved)
+    }
+
     /// Solves the miss probes at `tfs` ([`Self::solve_batch`]) and records them in order, as
     /// one probe after another would be, until one finds the target reachable,
     /// the probes reach `stop_at`, or one was not solved (the deadline, then recorded as the
@@ -125,11 +134,10 @@ impl Searcher<'_> {
             {
                 break;
             }
-            let Some((s, solves)) = s else {
+            let Some(s) = self.counted(s) else {
                 self.out_of_budget();
                 break;
             };
-            self.extra_solves += solves.saturating_sub(1);
             out.push(self.record_miss(tf, s));
         }
         out
@@ -421,11 +429,10 @@ impl Searcher<'_> {
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             let mut failed = Vec::new();
             for ((&j, &start), s) in pending.iter().zip(&tfs).zip(solved) {
-                let Some((s, solves)) = s else {
+                let Some(s) = self.counted(s) else {
                     self.out_of_budget();
                     break;
                 };
-                self.extra_solves += solves.saturating_sub(1);
                 let f0 = self.record_within(start, s);
                 if !f0.is_finite() {
                     failed.push(j);
@@ -487,11 +494,10 @@ impl Searcher<'_> {
             let solved = self.solve_batch(&tfs, Landing::Within(radius));
             let mut fuels = Vec::with_capacity(tfs.len());
             for (&tf, s) in tfs.iter().zip(solved) {
-                let Some((s, solves)) = s else {
+                let Some(s) = self.counted(s) else {
                     self.out_of_budget();
                     return;
                 };
-                self.extra_solves += solves.saturating_sub(1);
                 fuels.push(self.record_within(tf, s));
             }
             m.observe_with((u, fuels[0]), next.zip(fuels.get(1).copied()));

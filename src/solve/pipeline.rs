@@ -63,19 +63,6 @@ pub fn keep_configured_families(problem: &Problem, cat: &Catalogue, tf_s: f64, k
     }
 }
 
-/// Checks a reduced solution: the dropped entries it violates, and whether the full-problem
-/// checker passed.
-fn guard(sol: &Solution, keep: &[bool], tol: f64) -> (Vec<usize>, bool) {
-    let violated = sol
-        .slacks
-        .iter()
-        .enumerate()
-        .filter(|&(i, &s)| !keep[i] && s < -tol)
-        .map(|(i, _)| i)
-        .collect();
-    (violated, sol.guard.passed)
-}
-
 struct Run<'a> {
     problem: &'a Problem,
     deadline: Option<Instant>,
@@ -122,8 +109,8 @@ impl Run<'_> {
         match out {
             FixedOutcome::Optimal(sol) => {
                 let tg = Instant::now();
-                let (violated, passed) =
-                    guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol);
+                let violated = sol.violated_dropped(keep, self.problem.config.tpdg.guard_slack_tol);
+                let passed = sol.guard.passed;
                 let guard_ms = ms(tg) + sol.check_time_ms;
                 self.timings.guard += guard_ms;
                 self.charge(first, elapsed - sol.check_time_ms);
@@ -165,8 +152,8 @@ impl Run<'_> {
         self.charge(first, ms(t));
         match made {
             Some(sol)
-                if guard(&sol, keep, self.problem.config.tpdg.guard_slack_tol)
-                    .0
+                if sol
+                    .violated_dropped(keep, self.problem.config.tpdg.guard_slack_tol)
                     .is_empty() =>
             {
                 Reduced::MadeLossless(sol)

@@ -67,6 +67,19 @@ pub struct Solution {
 }
 
 impl Solution {
+    /// The catalogue entries not flagged in `keep` (dropped from the relaxation this solves)
+    /// whose normalised slack is below `-tol`: what the guard of a reduced answer rejects it
+    /// for, besides the full-problem check.
+    pub fn violated_dropped(&self, keep: &[bool], tol: f64) -> Vec<usize> {
+        self.slacks
+            .iter()
+            .zip(keep)
+            .enumerate()
+            .filter(|&(_, (&s, &kept))| !kept && s < -tol)
+            .map(|(i, _)| i)
+            .collect()
+    }
+
     /// Tight bits over the catalogue, 1 = tight.
     pub fn tight_bits(&self) -> Vec<bool> {
         let mut bits = vec![false; self.slacks.len()];

@@ -26,12 +26,18 @@ use crate::problem::{Catalogue, Family, Problem};
 /// Keeping them (and dilating them to node N-2) cost four dense rows each in a condensed
 /// problem, a quarter of the reduced solve; the guard still checks them (slack exactly 0).
 pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<bool> {
+    keep_mask_of(cat, &strategy.tight, dilate)
+}
+
+/// [`keep_mask`] of the tight bits `tight` (a strategy's, or a solution's
+/// [`Solution::tight_bits`]).
+pub fn keep_mask_of(cat: &Catalogue, tight: &[bool], dilate: usize) -> Vec<bool> {
     let last = cat.nodes() - 1;
     let implied = [
         cat.index(Family::Glideslope, last),
         cat.index(Family::Velocity, last),
     ];
-    let mut tight = strategy.tight.clone();
+    let mut tight = tight.to_vec();
     for i in implied {
         tight[i] = false;
     }

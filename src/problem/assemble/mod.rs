@@ -502,12 +502,15 @@ fn assemble_inner(
 
     // Objective: dt * sum xi, normalised to the mean xi in units of a_s.
     let mut q = vec![0.0; nv];
-    if landing == Landing::Nearest {
-        q[if condensed {
-            condensed_col(n, miss)
+    let col = |full: usize| {
+        if condensed {
+            condensed_col(n, full)
         } else {
-            miss
-        }] = 1.0;
+            full
+        }
+    };
+    if landing == Landing::Nearest {
+        q[col(miss)] = 1.0;
     }
     // The closest landing's tie-break: among trajectories equally close, the least fuel.
     let fuel_weight = if landing == Landing::Nearest {
@@ -516,12 +519,7 @@ fn assemble_inner(
         1.0
     };
     for k in (0..n - 1).filter(|_| fuel_weight > 0.0) {
-        let col = if condensed {
-            condensed_col(n, lay.xi(k))
-        } else {
-            lay.xi(k)
-        };
-        q[col] = fuel_weight / (n - 1) as f64;
+        q[col(lay.xi(k))] = fuel_weight / (n - 1) as f64;
     }
 
     Socp {
