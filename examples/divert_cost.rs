@@ -6,7 +6,8 @@
 //! the search's probes by outcome; then p50 / p90 / max of both times. Wall times, one draw at
 //! a time, the divert's independent probes on all cores (`sequential`: on one,
 //! `divert.parallel_probes = false`; `full-landing`: every landing problem in full, no
-//! relaxation, `divert.reduced_landing_solves = false`).
+//! relaxation, `divert.reduced_landing_solves = false`). `DIVERT_TOL=T` in the environment sets
+//! `divert.solver_tol`.
 
 use std::time::Instant;
 
@@ -31,6 +32,9 @@ fn main() {
     let mut cfg = Config::default();
     cfg.divert.parallel_probes = !sequential;
     cfg.divert.reduced_landing_solves = !flag("full-landing");
+    if let Ok(t) = std::env::var("DIVERT_TOL") {
+        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
+    }
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let predictor = OnnxPredictor::embedded(&cfg).expect("the embedded models");
     println!(

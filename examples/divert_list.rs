@@ -1,6 +1,6 @@
 //! Every divert among the first COUNT draws of the paper's sampler, one line each, for
 //! comparing two builds of the divert search: `cargo run --release --example divert_list --
-//! SEED COUNT`. Prints the draw, the search's minimum landing error (m), the divert's own
+//! SEED COUNT` (`DIVERT_TOL=T` in the environment sets `divert.solver_tol`). Prints the draw, the search's minimum landing error (m), the divert's own
 //! landing error (m, inside the landing area's slack), its fuel (kg) and the full search's
 //! solves. Draws are solved in parallel, so no times are printed.
 
@@ -18,7 +18,10 @@ fn main() {
     let [seed, count] = a[..] else {
         panic!("{usage}")
     };
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    if let Ok(t) = std::env::var("DIVERT_TOL") {
+        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
+    }
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let rows: Vec<String> = (0..count)
         .into_par_iter()

@@ -143,9 +143,37 @@ fn parallel_probes_change_the_time_only() {
     assert_eq!(divert_key(&par), divert_key(&seq));
 }
 
+/// The closest-landing problems solved in full at `divert.solver_tol` (1e-6, the default) and
+/// at the `[solver]` tolerances (1e-9) give the same divert, verified either way: the same
+/// minimum landing error to 1e-4 of it (a gap tolerance of 1e-6 on a normalised objective moves
+/// it by about 1e-6; 0.006 % was the worst of 78 diverts of the paper's sampler,
+/// `examples/divert_list`), and the same fuel to 0.05 %, the fuel minimisation's own flat
+/// tolerance (its solves keep 1e-9; only its radius, 0.25 % over the minimum, moves).
+#[test]
+fn loose_closest_landing_probes_give_the_same_divert() {
+    let p = problem(&unreachable(), OnInfeasible::Divert);
+    assert_eq!(p.config.divert.solver_tol, 1e-6);
+    let mut tight = p.clone();
+    tight.config.divert.solver_tol = tight.config.solver.tol_gap_rel;
+    let divert = |p: &Problem| match solve_free_tf(p, None).outcome {
+        SearchOutcome::Infeasible {
+            divert: Some(Ok(d)),
+            ..
+        } => d,
+        o => panic!("not a divert: {o:?}"),
+    };
+    let (loose, tight) = (divert(&p), divert(&tight));
+    assert!(loose.guard.passed && tight.guard.passed);
+    let rel = (loose.min_miss_m - tight.min_miss_m).abs() / tight.min_miss_m;
+    assert!(rel < 1e-4, "{} {}", loose.min_miss_m, tight.min_miss_m);
+    let rel = (loose.fuel_kg - tight.fuel_kg).abs() / tight.fuel_kg;
+    assert!(rel < 5e-4, "{} {}", loose.fuel_kg, tight.fuel_kg);
+}
+
 /// A landing problem solved as the relaxation that keeps a nearby final time's tight state
 /// constraints and every control constraint gives the full problem's answer: the same closest
-/// landing (to 1e-3 m, the solver's accuracy being ~1e-5 m) and the same least fuel within a
+/// landing (to 1e-3 m; the full problem is solved at `divert.solver_tol`, whose objective is
+/// accurate to about 1e-6 of the landing error, 5 mm here at most) and the same least fuel within a
 /// radius (to 1e-6 of it; 1.7e-8 measured), in one solve when its own answer verifies. Without
 /// the glideslope, which is what keeps this start from the target, the relaxation lands too
 /// close, a dropped entry breaks, and the full problem is solved (two solves, its answer). The

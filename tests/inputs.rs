@@ -238,6 +238,14 @@ fn bad_config_names_the_key() {
             "probe_step_rel = 0.0",
             "tpdg.probe_step_rel",
         ),
+        // Looser than 1e-4 is refused: landing errors must stay well inside the divert's own
+        // slack (0.25 %).
+        (
+            "solver_tol = 1e-6",
+            "solver_tol = 1e-3",
+            "divert.solver_tol",
+        ),
+        ("solver_tol = 1e-6", "solver_tol = 0.0", "divert.solver_tol"),
     ] {
         let e = config_err(|s| s.replace(from, to)).to_string();
         assert!(e.contains(key), "{key}: {e}");

@@ -185,6 +185,27 @@ pub struct DivertConfig {
     /// weight is 1, both normalised): a tie-break among equally close trajectories, so that the
     /// relaxations of `reduced_landing_solves` keep to its optimum. 0 = the landing error alone.
     pub miss_fuel_weight: f64,
+    /// Clarabel's gap and feasibility tolerances for the closest-landing problems solved in
+    /// full (the landing-error grid, the minimiser's steps away from a solved landing). Looser
+    /// than the `[solver]` ones (1e-9): those probes give a landing error, wanted to well
+    /// inside the divert's 0.25 % slack, and a keep mask; each factor of 10 saves about one
+    /// interior-point iteration of 20. The relaxations and the fuel to a landing area, whose
+    /// trajectories must pass the checker (1 g on the mass dynamics), keep the `[solver]` ones.
+    pub solver_tol: f64,
+}
+
+impl Config {
+    /// Solver settings of the divert's closest-landing solves in full: the `[solver]` section
+    /// with `divert.solver_tol`.
+    pub fn divert_solver(&self) -> SolverConfig {
+        let t = self.divert.solver_tol;
+        SolverConfig {
+            tol_gap_abs: t,
+            tol_gap_rel: t,
+            tol_feas: t,
+            ..self.solver.clone()
+        }
+    }
 }
 
 /// Which trained strategy models to load.
@@ -404,6 +425,12 @@ impl Config {
             return Err(ConfigError::Invalid {
                 key: "divert.miss_tol_rel",
                 rule: "must be in [0, 0.1)".into(),
+            });
+        }
+        if !(d.solver_tol.is_finite() && d.solver_tol > 0.0 && d.solver_tol <= 1e-4) {
+            return Err(ConfigError::Invalid {
+                key: "divert.solver_tol",
+                rule: "must be in (0, 1e-4]".into(),
             });
         }
         if !(d.miss_fuel_weight.is_finite() && (0.0..0.01).contains(&d.miss_fuel_weight)) {

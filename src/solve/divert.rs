@@ -142,7 +142,13 @@ pub fn solve_landing(
     }
     let start = std::time::Instant::now();
     let socp = assemble_landing(problem, tf, landing);
-    solve_landing_socp(problem, &socp, landing, limit, start)
+    // The closest landing in full at `divert.solver_tol`; the fuel to a landing area, whose
+    // trajectory is the answer, at the `[solver]` tolerances.
+    let sc = match landing {
+        Landing::Nearest => problem.config.divert_solver(),
+        _ => problem.config.solver.clone(),
+    };
+    solve_landing_socp(problem, &socp, landing, &sc, limit, start)
 }
 
 /// Which entries a landing solve at a final time near `near`'s keeps, for
@@ -159,7 +165,9 @@ pub fn solve_landing(
 /// verify at once, with the controls whole (`BASE=own`) 64 and 77.
 pub fn landing_keep(problem: &Problem, near: &Solution, dilate: usize) -> Vec<bool> {
     let cat = problem.catalogue();
-    let mut keep = keep_mask_of(&cat, &near.tight_bits(), dilate);
+    let tol = landing_slack_tol(problem);
+    let tight: Vec<bool> = near.slacks.iter().map(|&s| s <= tol).collect();
+    let mut keep = keep_mask_of(&cat, &tight, dilate);
     for (i, e) in cat.entries().enumerate() {
         if !matches!(e.family, Family::Glideslope | Family::Velocity) {
             keep[i] = true;
@@ -191,7 +199,14 @@ pub fn solve_landing_kept(
     let start = std::time::Instant::now();
     let socp = assemble_landing_kept(problem, tf, landing, keep);
     let tol = problem.config.tpdg.guard_slack_tol;
-    match solve_landing_socp(problem, &socp, landing, limit, start) {
+    match solve_landing_socp(
+        problem,
+        &socp,
+        landing,
+        &problem.config.solver,
+        limit,
+        start,
+    ) {
         Ok(None) => return (Ok(None), 1),
         Ok(Some((point, sol)))
             if sol.guard.passed && sol.violated_dropped(keep, tol).is_empty() =>
@@ -204,21 +219,32 @@ pub fn solve_landing_kept(
     (solve_landing(problem, tf, landing, left.max(1e-3)), 2)
 }
 
+/// The normalised slack within which a landing solve's constraint counts as tight for the keep
+/// masks ([`landing_keep`]): `tightness.slack_tol`, but at least 10 `divert.solver_tol`, the
+/// tolerance of the closest-landing solves in full, because an interior-point answer to that
+/// tolerance sits about that far inside the constraints that bind.
+fn landing_slack_tol(problem: &Problem) -> f64 {
+    let c = &problem.config;
+    c.tightness.slack_tol.max(10.0 * c.divert.solver_tol)
+}
+
 /// A final time a landing problem is posed at: finite, positive, at most tf_max (beyond it the
 /// propellant runs out at minimum throttle, so there is no landing).
 fn landing_tf_in_range(problem: &Problem, tf: f64) -> bool {
     tf.is_finite() && tf > 0.0 && tf <= problem.tf_bounds().1
 }
 
-/// Solves an assembled landing problem: [`solve_landing`] after the assembly.
+/// Solves an assembled landing problem with the solver settings `sc`: [`solve_landing`] after
+/// the assembly.
 fn solve_landing_socp(
     problem: &Problem,
     socp: &crate::problem::Socp,
     landing: Landing,
+    sc: &crate::config::SolverConfig,
     limit: f64,
     start: std::time::Instant,
 ) -> Result<Option<LandingAt>, String> {
-    let raw = match run_clarabel(socp, &problem.config.solver, limit) {
+    let raw = match run_clarabel(socp, sc, limit) {
         Ok(raw) => raw,
         Err(super::fixed::FixedOutcome::Infeasible { .. }) => return Ok(None),
         Err(super::fixed::FixedOutcome::Failed { reason }) => return Err(reason),
@@ -352,12 +378,14 @@ pub fn starts_outside_glideslope(problem: &Problem) -> bool {
 /// [tf_min, tf_max], then a grid 10x finer around the best point), with its tf: the reference
 /// the divert search is measured against (`tpdg eval --divert-reference`, the tests). None when
 /// no grid point has a landing. The landing error alone is minimised (no fuel tie-break,
-/// `divert.miss_fuel_weight` = 0), so the reference is the true minimum.
+/// `divert.miss_fuel_weight` = 0), at the fuel search's solver tolerances (not the looser
+/// `divert.solver_tol`), so the reference is the true minimum.
 pub fn reference_min_miss(problem: &Problem, step_s: f64) -> Option<(f64, f64)> {
     let (lo, hi) = problem.tf_bounds();
     let limit = problem.config.solver.time_limit_s;
     let mut pure = problem.clone();
     pure.config.divert.miss_fuel_weight = 0.0;
+    pure.config.divert.solver_tol = problem.config.solver.tol_gap_rel;
     let miss_at = |tf: f64| match solve_landing(&pure, tf, Landing::Nearest, limit) {
         Ok(Some((l, _))) => Some((tf, (l - problem.target).norm())),
         _ => None,
