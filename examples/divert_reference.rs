@@ -7,6 +7,8 @@
 //! final times (0.5 s over [tf_min, tf_max], then 0.05 s around its best,
 //! `tpdg::solve::reference_min_miss`) and the divert's `miss_m` must be within 1 % (or 1 m)
 //! of it. Prints one line per divert and a summary; exits 1 when any check fails.
+//! `DIVERT_TOL=T` in the environment sets `divert.solver_tol` for the search (the dense grid
+//! keeps the `[solver]` tolerances, see `reference_min_miss`).
 
 use rayon::prelude::*;
 use tpdg::dataset::ThetaSampler;
@@ -18,7 +20,10 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let count: usize = args.next().map_or(50, |a| a.parse().expect("COUNT"));
     let seed: u64 = args.next().map_or(20261216, |a| a.parse().expect("SEED"));
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    if let Ok(t) = std::env::var("DIVERT_TOL") {
+        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
+    }
     let sampler = ThetaSampler::paper(seed);
     let t0 = std::time::Instant::now();
     let (mut diverts, mut nulls, mut feasible, mut drawn, mut bad) = (Vec::new(), 0, 0, 0u64, 0);
