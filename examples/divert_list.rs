@@ -1,8 +1,9 @@
 //! Every divert among the first COUNT draws of the paper's sampler, one line each, for
 //! comparing two builds of the divert search: `cargo run --release --example divert_list --
-//! SEED COUNT` (`DIVERT_TOL=T` in the environment sets `divert.solver_tol`). Prints the draw, the search's minimum landing error (m), the divert's own
-//! landing error (m, inside the landing area's slack), its fuel (kg) and the full search's
-//! solves. Draws are solved in parallel, so no times are printed.
+//! SEED COUNT` (`DIVERT_TOL=T` in the environment sets `divert.solver_tol`). Prints the draw,
+//! the search's minimum landing error (m), the divert's own landing error (m, inside the
+//! landing area's slack), its fuel (kg) and the full search's solves. Draws are solved in
+//! parallel, so no times are printed.
 
 use rayon::prelude::*;
 use tpdg::problem::OnInfeasible;

@@ -14,7 +14,7 @@ use tpdg::problem::Family;
 use tpdg::problem::OnInfeasible;
 use tpdg::problem::assemble::Landing;
 use tpdg::solve::divert::{
-    landing_keep, no_landing_certificate, solve_landing, solve_landing_kept,
+    REACHED_M, landing_keep, no_landing_certificate, solve_landing, solve_landing_kept,
 };
 use tpdg::solve::{
     Divert, Optimality, Path, ScanStart, SearchOutcome, SearchResult, SolveResponse, Status, check,
@@ -168,6 +168,25 @@ fn loose_closest_landing_probes_give_the_same_divert() {
     assert!(rel < 1e-4, "{} {}", loose.min_miss_m, tight.min_miss_m);
     let rel = (loose.fuel_kg - tight.fuel_kg).abs() / tight.fuel_kg;
     assert!(rel < 5e-4, "{} {}", loose.fuel_kg, tight.fuel_kg);
+}
+
+/// At `divert.solver_tol` a reachable target still reads as reached: the closest landing at
+/// the nominal theta's tf* (and 1 s either side, where the target is also reachable) is within
+/// a tenth of `REACHED_M` of it (2.9e-5 m was the worst of 105 such solves), so the looser
+/// tolerance never turns a reachable final time into a certified miss.
+#[test]
+fn loose_closest_landing_probes_still_reach_a_reachable_target() {
+    let p = problem(&Theta::nominal(), OnInfeasible::Divert);
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+        panic!("the nominal target is reachable");
+    };
+    for dt in [-1.0, 0.0, 1.0] {
+        let (l, _) = solve_landing(&p, solution.tf_s + dt, Landing::Nearest, 10.0)
+            .unwrap()
+            .expect("a landing");
+        let miss = (l - p.target).norm();
+        assert!(miss < 0.1 * REACHED_M, "tf* {dt:+}: {miss} m");
+    }
 }
 
 /// A landing problem solved as the relaxation that keeps a nearby final time's tight state

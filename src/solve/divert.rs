@@ -44,7 +44,9 @@ use crate::problem::assemble::{Landing, assemble_landing, assemble_landing_kept}
 use crate::problem::{Family, Problem};
 
 /// A landing error at or below this, m, counts as reaching the target (the checker accepts
-/// 1e-3 m on the terminal position; the solver's own accuracy is ~1e-5 m).
+/// 1e-3 m on the terminal position). At `divert.solver_tol` = 1e-6 a reachable target's
+/// closest landing came out at most 2.9e-5 m from it (105 solves at, and 1 s either side of,
+/// tf* of the nominal theta and 39 paper draws; under 1e-6 m at 1e-9).
 pub const REACHED_M: f64 = 1e-3;
 
 /// The closest safe landing when the target cannot be reached: a verified trajectory to it.
