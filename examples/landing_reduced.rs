@@ -16,12 +16,13 @@
 
 use std::time::Instant;
 
+use tpdg::Config;
+use tpdg::problem::Family;
 use tpdg::problem::assemble::Landing;
-use tpdg::problem::{Family, OnInfeasible};
 use tpdg::solve::divert::{landing_keep, solve_landing, solve_landing_kept};
 use tpdg::solve::strategy::keep_mask_of;
-use tpdg::solve::{SearchOutcome, solve_free_tf};
-use tpdg::{Config, Problem};
+
+mod common;
 
 /// One problem kind's tally.
 #[derive(Clone, Default)]
@@ -52,20 +53,8 @@ fn main() {
         .map(|t| t.parse().expect("NEAR_TOL"));
     let mask = std::env::var("MASK").unwrap_or_default();
     let dilate = std::env::var("DILATE").map_or(cfg.tpdg.dilate_nodes, |v| v.parse().unwrap());
-    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let mut stats = vec![Stats::default(); 2];
-    for i in 0..count {
-        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
-        let mut p = Problem::new(&cfg, &theta);
-        p.on_infeasible = OnInfeasible::Divert;
-        let r = solve_free_tf(&p, None);
-        let SearchOutcome::Infeasible {
-            divert: Some(Ok(d)),
-            ..
-        } = &r.outcome
-        else {
-            continue;
-        };
+    for (i, p, d) in common::paper_diverts(&cfg, seed, count) {
         let radius = d.min_miss_m * (1.0 + cfg.divert.miss_tol_rel) + cfg.divert.miss_tol_m;
         for (kind, landing) in [Landing::Nearest, Landing::Within(radius)]
             .into_iter()

@@ -9,10 +9,10 @@
 use std::time::Instant;
 
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
-use tpdg::problem::OnInfeasible;
+use tpdg::Config;
 use tpdg::problem::assemble::{Landing, assemble_landing};
-use tpdg::solve::{SearchOutcome, solve_free_tf};
-use tpdg::{Config, Problem};
+
+mod common;
 
 fn main() {
     let usage = "usage: landing_settings SEED COUNT";
@@ -25,20 +25,8 @@ fn main() {
         a.get(1).copied().unwrap_or(120),
     );
     let cfg = Config::default();
-    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let mut socps = Vec::new();
-    for i in 0..count {
-        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
-        let mut p = Problem::new(&cfg, &theta);
-        p.on_infeasible = OnInfeasible::Divert;
-        let r = solve_free_tf(&p, None);
-        let SearchOutcome::Infeasible {
-            divert: Some(Ok(d)),
-            ..
-        } = &r.outcome
-        else {
-            continue;
-        };
+    for (_, p, d) in common::paper_diverts(&cfg, seed, count) {
         for dt in [-10.0, -3.0, 0.0, 3.0, 10.0] {
             socps.push(assemble_landing(&p, d.tf_s + dt, Landing::Nearest));
         }

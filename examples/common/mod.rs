@@ -1,5 +1,6 @@
 //! Shared by the diagnostic examples: the feasible draws of a distribution, each with its
-//! full-search optimum and the shipped models' prediction (`first_try`, `tf_gap`), and the
+//! full-search optimum and the shipped models' prediction (`first_try`, `tf_gap`), the diverts
+//! of the paper's sampler (`landing_reduced`, `landing_settings`), and the
 //! `paper|box|flight SEED COUNT [STEP_S]` arguments of the landing-grid checks
 //! (`certificate_check`, `landing_window`), so each example says only what it does with them.
 
@@ -9,7 +10,8 @@
 use clap::ValueEnum;
 use tpdg::dataset::{Distribution, Draw, Drawer};
 use tpdg::predict::OnnxPredictor;
-use tpdg::solve::{SearchOutcome, Solution, Strategy, StrategyPredictor, solve_free_tf};
+use tpdg::problem::OnInfeasible;
+use tpdg::solve::{Divert, SearchOutcome, Solution, Strategy, StrategyPredictor, solve_free_tf};
 use tpdg::{Config, Problem};
 
 /// One feasible draw: its number, the draw, its problem, the full search's optimum, the
@@ -48,6 +50,29 @@ pub fn feasible_cases<'a>(
             solution,
             predicted,
         })
+    })
+}
+
+/// The draws among the first `count` of the paper's sampler (`seed`) whose target is out of
+/// reach and whose full search (`on_infeasible = divert`) found a divert: each draw's number,
+/// its problem (diverting) and the divert.
+pub fn paper_diverts(
+    cfg: &Config,
+    seed: u64,
+    count: u64,
+) -> impl Iterator<Item = (u64, Problem, Box<Divert>)> + '_ {
+    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    (0..count).filter_map(move |i| {
+        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
+        let mut p = Problem::new(cfg, &theta);
+        p.on_infeasible = OnInfeasible::Divert;
+        match solve_free_tf(&p, None).outcome {
+            SearchOutcome::Infeasible {
+                divert: Some(Ok(d)),
+                ..
+            } => Some((i, p, d)),
+            _ => None,
+        }
     })
 }
 

@@ -144,6 +144,19 @@ pub struct SolverConfig {
     pub structured: bool,
 }
 
+impl SolverConfig {
+    /// These settings with the gap (absolute and relative) and feasibility tolerances all set
+    /// to `tol`: how the reduced and the divert solves loosen the `[solver]` section.
+    pub fn with_tol(&self, tol: f64) -> SolverConfig {
+        SolverConfig {
+            tol_gap_abs: tol,
+            tol_gap_rel: tol,
+            tol_feas: tol,
+            ..self.clone()
+        }
+    }
+}
+
 /// Free-final-time search settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -198,13 +211,7 @@ impl Config {
     /// Solver settings of the divert's closest-landing solves in full: the `[solver]` section
     /// with `divert.solver_tol`.
     pub fn divert_solver(&self) -> SolverConfig {
-        let t = self.divert.solver_tol;
-        SolverConfig {
-            tol_gap_abs: t,
-            tol_gap_rel: t,
-            tol_feas: t,
-            ..self.solver.clone()
-        }
+        self.solver.with_tol(self.divert.solver_tol)
     }
 }
 

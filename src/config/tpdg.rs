@@ -119,12 +119,9 @@ impl Config {
     /// reduced-solve overrides.
     pub fn reduced_solver(&self) -> SolverConfig {
         SolverConfig {
-            tol_gap_abs: self.tpdg.reduced_tol,
-            tol_gap_rel: self.tpdg.reduced_tol,
-            tol_feas: self.tpdg.reduced_tol,
             equilibrate: self.tpdg.reduced_equilibrate,
             structured: self.tpdg.reduced_structured,
-            ..self.solver.clone()
+            ..self.solver.with_tol(self.tpdg.reduced_tol)
         }
     }
 }

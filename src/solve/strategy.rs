@@ -29,8 +29,8 @@ pub fn keep_mask(cat: &Catalogue, strategy: &Strategy, dilate: usize) -> Vec<boo
     keep_mask_of(cat, &strategy.tight, dilate)
 }
 
-/// [`keep_mask`] of the tight bits `tight` (a strategy's, or a solution's
-/// [`Solution::tight_bits`]).
+/// [`keep_mask`] of the tight bits `tight` (a strategy's, or a solution's slacks within a
+/// tolerance: the divert's `landing_keep`).
 pub fn keep_mask_of(cat: &Catalogue, tight: &[bool], dilate: usize) -> Vec<bool> {
     let last = cat.nodes() - 1;
     let implied = [
