@@ -1,6 +1,9 @@
 //! The landing error of one draw on a grid of final times: `cargo run --release --example
 //! miss_curve -- SEED INDEX TF_FROM TF_TO STEP`. Shows the shape the divert search minimises
-//! (and which constraints bind along it): glideslope nodes, thrust at its upper / lower bound.
+//! (and which constraints bind along it): glideslope nodes, thrust at its upper / lower bound,
+//! and the three smallest normalised glideslope slacks of the interior nodes (`node:slack`),
+//! whose lines in tf place the steps where the binding node changes (BENCHMARKS, "Dips of the
+//! landing error").
 
 use tpdg::problem::Family;
 use tpdg::problem::assemble::Landing;
@@ -32,20 +35,30 @@ fn main() {
                     .filter_map(|&i| cat.entry(i))
                     .collect();
                 let count = |f: Family| entries.iter().filter(|e| e.family == f).count();
+                let off = cat.offset(Family::Glideslope);
+                let mut slacks: Vec<(usize, f64)> =
+                    (1..p.n - 1).map(|k| (k, sol.slacks[off + k])).collect();
+                slacks.sort_by(|a, b| a.1.total_cmp(&b.1));
+                let smallest: Vec<String> = slacks
+                    .iter()
+                    .take(3)
+                    .map(|(k, s)| format!("{k}:{s:.2e}"))
+                    .collect();
                 let gs: Vec<usize> = entries
                     .iter()
                     .filter(|e| e.family == Family::Glideslope)
                     .map(|e| e.node)
                     .collect();
                 println!(
-                    "{tf:8.3} miss {:9.3} fuel {:8.2} it {:2} upper {:2} lower {:2} point {:2} gs {:?}",
+                    "{tf:8.3} miss {:9.3} fuel {:8.2} it {:2} upper {:2} lower {:2} point {:2} gs {:?} slack {}",
                     (l - p.target).norm(),
                     sol.fuel_kg,
                     sol.iterations,
                     count(Family::ThrustUpper),
                     count(Family::ThrustLower),
                     count(Family::Pointing),
-                    gs
+                    gs,
+                    smallest.join(" ")
                 );
             }
             Ok(None) => println!("{tf:8.3} no landing"),
