@@ -448,6 +448,49 @@ fn serve_config_is_layered_with_environment_and_validated() {
     assert!(err.contains("degraded_ok"), "{err}");
 }
 
+/// Numbers in `TPDG__SECTION__KEY` variables are read as a user writes them, exponents
+/// included (figment alone reads `1e-9` as a string), and still checked against their rules.
+#[test]
+fn environment_numbers_may_use_exponents() {
+    let theta = serde_json::to_string(&Theta::nominal()).unwrap();
+    let run = |env: &[(&str, &str)]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tpdg"))
+            .args(["solve", "--mode", "full", "-"])
+            .envs(env.iter().copied())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(theta.as_bytes())
+            .unwrap();
+        let out = child.wait_with_output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    for ok in ["1e-9", "1E-6", "0.000001", "1.0e-5"] {
+        let (code, err) = run(&[("TPDG__DIVERT__SOLVER_TOL", ok)]);
+        assert_eq!(code, Some(0), "{ok}: {err}");
+    }
+    // Parsed as a number, so the rule (0, 1e-4] applies and names the field.
+    let (code, err) = run(&[("TPDG__DIVERT__SOLVER_TOL", "1e-3")]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("divert.solver_tol"), "{err}");
+    // Not a number at all: the key is named.
+    let (code, err) = run(&[("TPDG__SEARCH__MAX_SOLVES", "many")]);
+    assert_eq!(code, Some(2));
+    assert!(
+        err.contains("MAX_SOLVES") || err.contains("max_solves"),
+        "{err}"
+    );
+}
+
 #[test]
 fn cli_default_mode_is_tpdg_with_the_shipped_models() {
     let theta = serde_json::to_string(&Theta::nominal()).unwrap();

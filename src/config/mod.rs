@@ -10,6 +10,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+mod env;
 mod server;
 mod tpdg;
 pub use server::{GRPC_PORT_OFFSET, ServerConfig};
@@ -311,9 +312,15 @@ impl Config {
     /// variables (figment), then validates. A key in the file or environment that the schema
     /// does not know is an error naming it.
     pub fn load_layered(path: Option<&Path>) -> Result<Self, ConfigError> {
-        use figment::Figment;
-        use figment::providers::{Env, Format, Toml};
-        let mut fig = Figment::from(Toml::string(DEFAULT_TOML));
+        use figment::providers::{Format, Toml};
+        use figment::{Figment, Provider};
+        let defaults = Toml::string(DEFAULT_TOML);
+        let shipped = defaults
+            .data()
+            .map_err(|e| ConfigError::Parse(e.to_string().replace('\n', " ")))?
+            .remove(&figment::Profile::Default)
+            .unwrap_or_default();
+        let mut fig = Figment::from(defaults);
         if let Some(p) = path {
             if !p.exists() {
                 return Err(ConfigError::Io {
@@ -323,7 +330,8 @@ impl Config {
             }
             fig = fig.merge(Toml::file(p));
         }
-        let fig = fig.merge(Env::prefixed("TPDG__").split("__"));
+        // Numbers in exponent notation read as numbers ([`env::NumericEnv`]).
+        let fig = fig.merge(env::NumericEnv::new(shipped));
         let cfg: Config = fig
             .extract()
             .map_err(|e| ConfigError::Parse(e.to_string().replace('\n', " ")))?;
