@@ -71,8 +71,9 @@ fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
 
 /// Landing problems at most this far in tf from one already solved are solved as relaxations
 /// with its keep mask (`divert.reduced_landing_solves`), s: the distances
-/// `examples/landing_reduced` measured (0 to 3 s: 64 and 72 of 84 verified at once; of the
-/// closest landings 5, 8 and 12 s away, 14, 11 and 9 of 24).
+/// `examples/landing_reduced` measured (0 to 3 s: 65 and 73 of 84 verified at once on
+/// 2026-12-18; of the closest landings 5, 8 and 12 s away, 14, 11 and 9 of 24 before
+/// `divert.solver_tol`).
 const REDUCED_NEAR_S: f64 = 3.0;
 
 /// What a landing solve gives (see [`solve_landing`]).
