@@ -11,10 +11,12 @@
 
 use std::time::Instant;
 
+use tpdg::Problem;
 use tpdg::predict::OnnxPredictor;
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::{SearchOutcome, solve_free_tf, solve_tpdg};
-use tpdg::{Config, Problem};
+
+mod common;
 
 fn main() {
     let usage = "usage: divert_cost SEED COUNT [sequential] [full-landing]";
@@ -29,12 +31,9 @@ fn main() {
     let [seed, count] = a[..] else {
         panic!("{usage}")
     };
-    let mut cfg = Config::default();
+    let mut cfg = common::divert_config();
     cfg.divert.parallel_probes = !sequential;
     cfg.divert.reduced_landing_solves = !flag("full-landing");
-    if let Ok(t) = std::env::var("DIVERT_TOL") {
-        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
-    }
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let predictor = OnnxPredictor::embedded(&cfg).expect("the embedded models");
     println!(

@@ -6,23 +6,19 @@
 //! parallel, so no times are printed.
 
 use rayon::prelude::*;
+use tpdg::Problem;
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::{SearchOutcome, solve_free_tf};
-use tpdg::{Config, Problem};
+
+mod common;
 
 fn main() {
     let usage = "usage: divert_list SEED COUNT";
-    let a: Vec<u64> = std::env::args()
-        .skip(1)
-        .map(|s| s.parse().expect(usage))
-        .collect();
+    let a = common::numbers(usage);
     let [seed, count] = a[..] else {
         panic!("{usage}")
     };
-    let mut cfg = Config::default();
-    if let Ok(t) = std::env::var("DIVERT_TOL") {
-        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
-    }
+    let cfg = common::divert_config();
     let sampler = tpdg::dataset::ThetaSampler::paper(seed);
     let rows: Vec<String> = (0..count)
         .into_par_iter()

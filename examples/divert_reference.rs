@@ -11,19 +11,18 @@
 //! keeps the `[solver]` tolerances, see `reference_min_miss`).
 
 use rayon::prelude::*;
+use tpdg::Problem;
 use tpdg::dataset::ThetaSampler;
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::{Status, check, reference_min_miss, solve_full};
-use tpdg::{Config, Problem};
+
+mod common;
 
 fn main() {
     let mut args = std::env::args().skip(1);
     let count: usize = args.next().map_or(50, |a| a.parse().expect("COUNT"));
     let seed: u64 = args.next().map_or(20261216, |a| a.parse().expect("SEED"));
-    let mut cfg = Config::default();
-    if let Ok(t) = std::env::var("DIVERT_TOL") {
-        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
-    }
+    let cfg = common::divert_config();
     let sampler = ThetaSampler::paper(seed);
     let t0 = std::time::Instant::now();
     let (mut diverts, mut nulls, mut feasible, mut drawn, mut bad) = (Vec::new(), 0, 0, 0u64, 0);

@@ -8,18 +8,16 @@
 
 use std::time::Instant;
 
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
+use clarabel::solver::{DefaultSolver, IPSolver};
 use tpdg::Config;
 use tpdg::problem::assemble::{Landing, assemble_landing};
+use tpdg::solve::fixed::clarabel_settings;
 
 mod common;
 
 fn main() {
     let usage = "usage: landing_settings SEED COUNT";
-    let a: Vec<u64> = std::env::args()
-        .skip(1)
-        .map(|s| s.parse().expect(usage))
-        .collect();
+    let a = common::numbers(usage);
     let (seed, count) = (
         a.first().copied().unwrap_or(20261223),
         a.get(1).copied().unwrap_or(120),
@@ -38,16 +36,7 @@ fn main() {
     for (case, tol) in tols.into_iter().enumerate() {
         let (mut ms, mut iterations, mut worst) = (0.0, 0u32, 0.0f64);
         for (j, socp) in socps.iter().enumerate() {
-            let settings = DefaultSettingsBuilder::default()
-                .verbose(false)
-                .max_iter(s.max_iter)
-                .tol_gap_abs(tol)
-                .tol_gap_rel(tol)
-                .tol_feas(tol)
-                .equilibrate_enable(s.equilibrate)
-                .iterative_refinement_enable(s.iterative_refinement)
-                .build()
-                .expect("settings");
+            let settings = clarabel_settings(&s.with_tol(tol), s.time_limit_s);
             let t = Instant::now();
             let mut solver =
                 DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings)

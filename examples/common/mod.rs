@@ -2,7 +2,8 @@
 //! full-search optimum and the shipped models' prediction (`first_try`, `tf_gap`), the diverts
 //! of the paper's sampler (`landing_reduced`, `landing_settings`), and the
 //! `paper|box|flight SEED COUNT [STEP_S]` arguments of the landing-grid checks
-//! (`certificate_check`, `landing_window`), so each example says only what it does with them.
+//! (`certificate_check`, `landing_window`), the numeric arguments of the others, and the
+//! `DIVERT_TOL` option of the divert examples, so each example says only what it does with them.
 
 // Each example reads the fields it needs, not all of them.
 #![allow(dead_code)]
@@ -51,6 +52,24 @@ pub fn feasible_cases<'a>(
             predicted,
         })
     })
+}
+
+/// Every command-line argument as a number (panics with `usage` on one that is not).
+pub fn numbers(usage: &str) -> Vec<u64> {
+    std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect(usage))
+        .collect()
+}
+
+/// The shipped config, with `divert.solver_tol` from the `DIVERT_TOL` environment variable
+/// when it is set (for comparing the divert search at two tolerances).
+pub fn divert_config() -> Config {
+    let mut cfg = Config::default();
+    if let Ok(t) = std::env::var("DIVERT_TOL") {
+        cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
+    }
+    cfg
 }
 
 /// The draws among the first `count` of the paper's sampler (`seed`) whose target is out of

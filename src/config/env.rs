@@ -35,15 +35,14 @@ impl NumericEnv {
 /// an f64 but not as an integer (integers figment already reads).
 fn retype(dict: &mut Dict, defaults: &Dict) {
     for (key, value) in dict.iter_mut() {
-        match (value, defaults.get(key)) {
+        match (&mut *value, defaults.get(key)) {
             (Value::Dict(_, inner), Some(Value::Dict(_, d))) => retype(inner, d),
-            (v @ Value::String(..), Some(Value::Num(..))) => {
-                let Value::String(tag, s) = &*v else { continue };
-                let s = s.trim();
+            (Value::String(tag, s), Some(Value::Num(..))) => {
+                let (tag, s) = (*tag, s.trim());
                 if s.parse::<i128>().is_err()
                     && let Ok(x) = s.parse::<f64>()
                 {
-                    *v = Value::Num(*tag, Num::F64(x));
+                    *value = Value::Num(tag, Num::F64(x));
                 }
             }
             _ => {}

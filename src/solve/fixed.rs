@@ -7,7 +7,9 @@
 
 use std::time::Instant;
 
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, SolverStatus as Cs};
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, SolverStatus as Cs,
+};
 use nalgebra::Vector3;
 
 use super::check::check;
@@ -455,14 +457,11 @@ pub(crate) fn run_structured(socp: &Socp, sc: &SolverConfig) -> Option<RawSoluti
     })
 }
 
-/// Runs Clarabel on `socp`: its primal-dual answer when (almost) solved, else the verdict
-/// (certified infeasible or failed) as the [`FixedOutcome`] to return.
-pub(crate) fn run_clarabel(
-    socp: &Socp,
-    sc: &SolverConfig,
-    time_limit_s: f64,
-) -> Result<RawSolution, FixedOutcome> {
-    let settings = DefaultSettingsBuilder::default()
+/// Clarabel's settings from a `[solver]`-style section, stopping at `time_limit_s` (at least
+/// 1 ms): quiet, with the section's iteration cap, tolerances, equilibration and iterative
+/// refinement. Public for the examples that time Clarabel settings on the project's problems.
+pub fn clarabel_settings(sc: &SolverConfig, time_limit_s: f64) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
         .verbose(false)
         .time_limit(time_limit_s.max(1e-3))
         .max_iter(sc.max_iter)
@@ -472,7 +471,17 @@ pub(crate) fn run_clarabel(
         .equilibrate_enable(sc.equilibrate)
         .iterative_refinement_enable(sc.iterative_refinement)
         .build()
-        .expect("validated solver settings");
+        .expect("validated solver settings")
+}
+
+/// Runs Clarabel on `socp`: its primal-dual answer when (almost) solved, else the verdict
+/// (certified infeasible or failed) as the [`FixedOutcome`] to return.
+pub(crate) fn run_clarabel(
+    socp: &Socp,
+    sc: &SolverConfig,
+    time_limit_s: f64,
+) -> Result<RawSolution, FixedOutcome> {
+    let settings = clarabel_settings(sc, time_limit_s);
     let read = |solver: &DefaultSolver<f64>| {
         let sol = &solver.solution;
         (sol.status, sol.iterations, sol.x.clone(), sol.z.clone())
