@@ -111,6 +111,33 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
     );
 }
 
+/// Small landing errors held off by the glideslope have their minimum at a kink of the landing
+/// error (where the glideslope's binding set changes) or in a smooth basin beside them, often
+/// far from the grid's best probe. Draws of the paper's sampler (seed 20261224) that Brent
+/// alone got wrong: 308 (deepest dip at the window's end: 94.2 against the dense grid's 89.6
+/// m), 638 (a dip between two coarse probes: 59.3 against 58.2 m), and 653, where the kinks are
+/// shallower than a smooth minimum at the propellant's end of the window (201.4 m). The divert
+/// (within its stated slack of the search's minimum) must be within 1 % or 1 m of the dense
+/// grid, the acceptance's check, and the search within `search.max_solves`.
+#[test]
+fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
+    let sampler = tpdg::dataset::ThetaSampler::paper(20261224);
+    for draw in [308, 638, 653] {
+        let p = problem(&sampler.draw(draw), OnInfeasible::Divert);
+        let r = solve_full(&p, None);
+        let d = divert_of(&r);
+        assert_verified_divert(&p, d);
+        let (_, reference) = reference_min_miss(&p, 0.5).expect("a landing on the grid");
+        assert!(
+            d.miss_m - reference <= (0.01 * reference).max(1.0),
+            "draw {draw}: divert {} m (closest {} m), grid {reference} m",
+            d.miss_m,
+            d.min_miss_m
+        );
+        assert!(r.solves <= p.config.search.max_solves, "{}", r.solves);
+    }
+}
+
 /// A search's probes, in order: final time, outcome, landing error and fuel.
 fn probe_list(r: &SearchResult) -> Vec<(f64, &'static str, Option<f64>, Option<f64>)> {
     r.probes

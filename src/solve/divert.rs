@@ -18,10 +18,13 @@
 //! found, as the final times with a landing form one interval), then Brent's minimisation of
 //! the landing error from the grid's best local minima, each in the bracket of its grid
 //! neighbours, to `divert.tf_tol_s`, all in lockstep (the last one left two points a round).
+//! A closest landing under 400 m held off by an interior glideslope node gets the kink search
+//! instead ([`super::divert_kinks`]): its landing error has sharp dips where the glideslope's
+//! binding set changes, which Brent does not find; then Brent from one smooth basin at most.
 //! With `divert.parallel_probes` each grid
-//! level, each lockstep round, the landing areas' first fuel solves and each two-point round of
-//! the fuel minimisation are solved at once (the probes and the answer do not change, only the
-//! time).
+//! level, each lockstep round, each round of kink probes, the landing areas' first fuel solves
+//! and each two-point round of the fuel minimisation are solved at once (the probes and the
+//! answer do not change, only the time).
 //!
 //! The landing error guides the scan toward a feasible window, where the dyadic fuel scan only
 //! samples; a zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
@@ -119,6 +122,9 @@ pub(super) struct DivertState {
     /// Miss probes that failed numerically (those that found no safe landing are
     /// [`Self::no_landing_at`]).
     pub(super) failed: usize,
+    /// The glideslope contacts of the closest-landing probes that found one (for the kink
+    /// search, [`super::divert_kinks`]).
+    pub(super) contacts: Vec<super::divert_kinks::Contact>,
     /// The keep masks ([`landing_keep`]) of the landing solves so far, with their final times:
     /// a landing problem near one of them is solved as the relaxation with the nearest one's.
     pub(super) masks: Vec<(f64, Vec<bool>)>,
@@ -225,7 +231,7 @@ pub fn solve_landing_kept(
 /// masks ([`landing_keep`]): `tightness.slack_tol`, but at least 10 `divert.solver_tol`, the
 /// tolerance of the closest-landing solves in full, because an interior-point answer to that
 /// tolerance sits about that far inside the constraints that bind.
-fn landing_slack_tol(problem: &Problem) -> f64 {
+pub(super) fn landing_slack_tol(problem: &Problem) -> f64 {
     let c = &problem.config;
     c.tightness.slack_tol.max(10.0 * c.divert.solver_tol)
 }

@@ -10,6 +10,7 @@ use super::brent::Brent;
 use super::divert::{
     Divert, Landed, LandingAt, REACHED_M, landing_keep, solve_landing, solve_landing_kept,
 };
+use super::divert_kinks::contact_of;
 use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
@@ -125,7 +126,7 @@ impl Searcher<'_> {
     /// one probe after another would be, until one finds the target reachable,
     /// the probes reach `stop_at`, or one was not solved (the deadline, then recorded as the
     /// search's stop): their landing errors, fewer than `tfs` when it stopped early.
-    fn eval_misses(&mut self, tfs: &[f64], stop_at: usize) -> Vec<f64> {
+    pub(super) fn eval_misses(&mut self, tfs: &[f64], stop_at: usize) -> Vec<f64> {
         let solved = self.solve_batch(tfs, Landing::Nearest);
         let stop_at = stop_at.min(self.problem.config.search.max_solves);
         let mut out = Vec::with_capacity(tfs.len());
@@ -151,7 +152,7 @@ impl Searcher<'_> {
     }
 
     /// Solves left before `search.max_solves`.
-    fn solves_left(&self) -> usize {
+    pub(super) fn solves_left(&self) -> usize {
         let used = self.probes.len() + self.extra_solves;
         self.problem.config.search.max_solves.saturating_sub(used)
     }
@@ -164,6 +165,9 @@ impl Searcher<'_> {
             Ok(Some((landing, solution))) => {
                 self.record_mask(tf, &solution);
                 let miss_m = (landing - self.problem.target).norm();
+                self.divert
+                    .contacts
+                    .extend(contact_of(self.problem, tf, miss_m, &solution));
                 if self
                     .divert
                     .closest
@@ -247,13 +251,14 @@ impl Searcher<'_> {
     }
 
     /// Every miss probe as (tf, landing error, +infinity without a landing), in tf order.
-    fn misses_by_tf(&self) -> Vec<(f64, f64)> {
+    pub(super) fn misses_by_tf(&self) -> Vec<(f64, f64)> {
         let mut grid = self.divert.misses.clone();
         grid.sort_by(|a, b| a.0.total_cmp(&b.0));
         grid
     }
 
-    fn miss_probed_near(&self, tf: f64, eps: f64) -> bool {
+    /// Whether a miss probe lies within `eps` of `tf`.
+    pub(super) fn miss_probed_near(&self, tf: f64, eps: f64) -> bool {
         self.divert.misses.iter().any(|(t, _)| (t - tf).abs() < eps)
     }
 
@@ -303,22 +308,37 @@ impl Searcher<'_> {
         }
         // Brent from each of the best local minima of the grid (the landing error has several
         // basins), each in the bracket of its grid neighbours, all in lockstep: each round
-        // solves every unfinished minimisation's next point at once.
-        let grid = self.misses_by_tf();
-        let mut starts: Vec<(f64, f64)> = (0..grid.len())
-            .filter(|&i| {
-                let m = grid[i].1;
-                let left = if i > 0 { grid[i - 1].1 } else { f64::INFINITY };
-                let right = grid.get(i + 1).map_or(f64::INFINITY, |g| g.1);
-                m.is_finite() && m <= left && m <= right
-            })
-            .map(|i| grid[i])
-            .collect();
-        starts.sort_by(|a, b| a.1.total_cmp(&b.1));
+        // solves every unfinished minimisation's next point at once. A close landing held off
+        // by the glideslope has its minima at kinks instead, which the kink search finds and
+        // Brent does not; Brent then starts only from a smooth basin it leaves.
+        let starts = if self.kinks_apply() {
+            let mut kinks = Vec::new();
+            if self.divert_kinks(&mut kinks) {
+                return true;
+            }
+            if self.stop.is_some() {
+                // Cut by the deadline or `search.max_solves`: not a converged minimum.
+                return false;
+            }
+            self.smooth_start(&kinks).into_iter().collect()
+        } else {
+            let grid = self.misses_by_tf();
+            let mut starts: Vec<(f64, f64)> = (0..grid.len())
+                .filter(|&i| {
+                    let m = grid[i].1;
+                    let left = if i > 0 { grid[i - 1].1 } else { f64::INFINITY };
+                    let right = grid.get(i + 1).map_or(f64::INFINITY, |g| g.1);
+                    m.is_finite() && m <= left && m <= right
+                })
+                .map(|i| grid[i])
+                .collect();
+            starts.sort_by(|a, b| a.1.total_cmp(&b.1));
+            starts.truncate(MISS_STARTS);
+            starts
+        };
         let tol = self.problem.config.divert.tf_tol_s;
         let mut runs: Vec<Option<Brent>> = starts
             .iter()
-            .take(MISS_STARTS)
             .map(|&(x0, f0)| Some(Brent::new(self.miss_bracket(x0, x0, lo, hi), (x0, f0), tol)))
             .collect();
         loop {

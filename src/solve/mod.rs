@@ -8,6 +8,7 @@
 mod brent;
 pub mod check;
 pub mod divert;
+mod divert_kinks;
 mod divert_search;
 pub mod fixed;
 pub mod ipm;

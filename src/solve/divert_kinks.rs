@@ -1,0 +1,316 @@
+//! The divert's kink search: the landing error's minimum where the glideslope's binding set
+//! changes, for closest landings close enough that its dips matter against 1 %.
+//!
+//! Why: the glideslope is enforced at the nodes only, so a closest landing whose trajectory
+//! touches the cone early in the descent can cut it a little between two nodes. As tf grows the
+//! nodes slide past the contact and the set of binding interior nodes changes, node by node.
+//! Between two changes the landing error is a smooth bump (a tent: the arms fall 2 to 5.5 m/s
+//! toward the change); at a change it has a sharp V-shaped dip. The bottoms differ by 1 to 6 m
+//! over tens of seconds of tf and the deepest is often far from the grid's best probe
+//! (`cargo run --release --example miss_curve -- 20261224 308 20 150 0.5`: bottoms 96.2, 95.2,
+//! 94.6, 93.9, 92.4 and 89.6 m at 51, 55, 66.7, 84.4, 97.3 and 115.3 s between bumps up to 104 m),
+//! so Brent, which assumes a smooth basin, stops in whichever V it started near: on a landing
+//! error under a few hundred metres, where 1 % is a metre or two, that missed the dense grid's
+//! minimum on 3 of 50 diverts of seed 20261224.
+//!
+//! The method: every pair of neighbouring landing probes (in tf) whose binding sets differ
+//! brackets a change (a kink). A node that joins the set has a slack that falls linearly to
+//! zero toward the kink, so two probes before it on that side place it within about 0.02 s; a
+//! node that leaves (a drop) has one that rises linearly from zero after it, placed from two
+//! probes after it the same way. Where a side has one probe only, the kink is interpolated in
+//! the bracket. Each round probes the placed or interpolated kinks of the brackets whose lower
+//! end is near the best landing error (all of them at once), until every promising kink is
+//! placed next to a probe; the bottom is that probe's landing error.
+
+use super::divert::landing_slack_tol;
+use super::search::Searcher;
+use super::solution::Solution;
+use crate::problem::{Family, Problem};
+
+/// Closest landings up to this far from the target get the kink search instead of Brent, m:
+/// the dips' depths (1 to 6 m on the paper's sampler) matter against the 1 % accuracy below
+/// about 500 m.
+pub(super) const KINK_MISS_M: f64 = 400.0;
+
+/// The steepest arm the landing error is taken to have near a kink, m/s (2 to 5.5 m/s on the
+/// draws `miss_curve` showed): a bracket of width w whose ends have landing errors L_a and L_b
+/// can hold a dip no deeper than (L_a + L_b - SLOPE w) / 2, the V of this slope through both.
+/// The first round's slope; later rounds take [`SLOPE_SAFETY`] times the steepest slope between
+/// neighbouring probes near the best (the first round's probes sit near kinks, so those slopes
+/// are the arms'), within [[`SLOPE_MIN`], `SLOPE`]: on flat landing errors (draw 314 of seed
+/// 20261224, arms of about 1.5 m/s) 6 m/s kept every bracket open.
+const SLOPE: f64 = 6.0;
+
+/// See [`SLOPE`].
+const SLOPE_SAFETY: f64 = 1.5;
+
+/// See [`SLOPE`], m/s.
+const SLOPE_MIN: f64 = 1.0;
+
+/// Probes within this factor of the best landing error give the slopes of [`SLOPE`].
+const SLOPE_NEAR: f64 = 1.2;
+
+/// A bracket is searched while that bound is below the best landing error by more than this
+/// fraction of the accuracy the divert is held to (max(1 %, 1 m) of the dense grid's minimum,
+/// issue 15): a dip that might beat the best by less is not worth its solves.
+const MARGIN_FRAC: f64 = 0.3;
+
+/// Rounds of kink probes (each probes every open bracket's kink at once, lowest bound first, as
+/// many as the solves left before [`FUEL_RESERVE`] allow). Capping the rounds at 6, 4 and 4
+/// probes, the lowest bounds first, lost the deepest dip on 3 of 150 diverts (draws 308 and 638
+/// of seed 20261224, 457 of 20261216): the bound ranks wide brackets first.
+const KINK_ROUNDS: usize = 4;
+
+/// Solves kept for the fuel minimisation that follows (its first fuel solves and about five
+/// two-point Brent rounds).
+const FUEL_RESERVE: usize = 12;
+
+/// A kink placed from two probes on one side is done once a probe lies this close to it, s (the
+/// slack lines place it within about 0.02 s; on a 5 m/s arm that is 0.1 m).
+const PLACED_S: f64 = 0.03;
+
+/// The interior glideslope contact of a closest landing (see the module doc).
+#[derive(Debug, Clone)]
+pub(super) struct Contact {
+    /// Final time, s.
+    tf: f64,
+    /// Landing error, m.
+    miss: f64,
+    /// The normalised glideslope slack of every node.
+    gs: Vec<f64>,
+    /// The interior nodes (1 to N - 2; node N - 1 is the apex) whose slack is within the keep
+    /// masks' tolerance: the binding set.
+    set: Vec<usize>,
+}
+
+/// The glideslope contact of a closest landing at `tf` with error `miss` (None when the
+/// solution has no glideslope slacks).
+pub(super) fn contact_of(problem: &Problem, tf: f64, miss: f64, sol: &Solution) -> Option<Contact> {
+    let off = problem.catalogue().offset(Family::Glideslope);
+    let n = problem.n;
+    let tol = landing_slack_tol(problem);
+    let gs = sol.slacks.get(off..off + n)?.to_vec();
+    let set = (1..n - 1).filter(|&k| gs[k] <= tol).collect();
+    Some(Contact { tf, miss, gs, set })
+}
+
+/// Where the kink between neighbouring probes `a` and `b` (in tf order, binding sets
+/// differing) lies, with `before` the probe before `a` and `after` the one after `b`: the zero
+/// of a joining node's slack line through `before` and `a`, or of a leaving node's through `b`
+/// and `after`, when it falls inside the bracket (true: placed); else interpolated in the
+/// bracket (false). None when the sets are the same.
+fn kink_of(
+    before: Option<&Contact>,
+    a: &Contact,
+    b: &Contact,
+    after: Option<&Contact>,
+) -> Option<(f64, bool)> {
+    let joins: Vec<usize> = b
+        .set
+        .iter()
+        .copied()
+        .filter(|k| !a.set.contains(k))
+        .collect();
+    let leaves: Vec<usize> = a
+        .set
+        .iter()
+        .copied()
+        .filter(|k| !b.set.contains(k))
+        .collect();
+    let inside = |x: f64| x > a.tf && x < b.tf;
+    // The zero of the line through (t0, s0) and (t1, s1).
+    let zero = |t0: f64, s0: f64, t1: f64, s1: f64| t1 - s1 * (t1 - t0) / (s1 - s0);
+    let w = b.tf - a.tf;
+    if let Some(&j) = joins.iter().min_by(|&&x, &&y| a.gs[x].total_cmp(&a.gs[y])) {
+        if let Some(p) = before.filter(|p| !p.set.contains(&j) && p.gs[j] > a.gs[j]) {
+            let x = zero(p.tf, p.gs[j], a.tf, a.gs[j]);
+            if inside(x) {
+                return Some((x, true));
+            }
+        }
+        // One side: the difference of the joining node's slack and a leaving one's, linear
+        // in the bracket (the leaving node's slack grows slowly after the kink, so the zero is
+        // kept at most three quarters of the way).
+        let h_a = a.gs[j] - leaves.first().map_or(0.0, |&l| a.gs[l]);
+        let h_b = b.gs[j] - leaves.first().map_or(0.0, |&l| b.gs[l]);
+        let frac = if h_b < 0.0 && h_a > 0.0 {
+            h_a / (h_a - h_b)
+        } else {
+            0.5
+        };
+        return Some((a.tf + frac.clamp(0.25, 0.75) * w, false));
+    }
+    let &l = leaves
+        .iter()
+        .min_by(|&&x, &&y| b.gs[x].total_cmp(&b.gs[y]))?;
+    if let Some(q) = after.filter(|q| !q.set.contains(&l) && q.gs[l] > b.gs[l]) {
+        let x = zero(q.tf, q.gs[l], b.tf, b.gs[l]);
+        if inside(x) {
+            return Some((x, true));
+        }
+    }
+    Some((b.tf - 0.5 * w, false))
+}
+
+impl Searcher<'_> {
+    /// Whether the closest landing so far calls for the kink search (see the module doc): under
+    /// [`KINK_MISS_M`], with an interior glideslope node binding.
+    pub(super) fn kinks_apply(&self) -> bool {
+        let Some(closest) = self.divert.closest.as_ref() else {
+            return false;
+        };
+        closest.miss_m <= KINK_MISS_M
+            && self
+                .divert
+                .contacts
+                .iter()
+                .any(|c| c.tf == closest.tf && !c.set.is_empty())
+    }
+
+    /// The kink search (see the module doc), in place of Brent on the landing error: its probes
+    /// are recorded as miss probes, so the closest landing and the landing areas of the fuel
+    /// minimisation take them in. True when a probe found the target reachable (the fuel search
+    /// takes over). The final times it probed are appended to `probed`.
+    pub(super) fn divert_kinks(&mut self, probed: &mut Vec<f64>) -> bool {
+        let tol = self.problem.config.divert.tf_tol_s;
+        for round in 0..KINK_ROUNDS {
+            let Some(best) = self.divert.closest.as_ref().map(|c| c.miss_m) else {
+                return false;
+            };
+            let limit = best - MARGIN_FRAC * (0.01 * best).max(1.0);
+            let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
+            c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
+            let slope = if round == 0 {
+                SLOPE
+            } else {
+                let steepest = c
+                    .windows(2)
+                    .filter(|w| w[1].tf - w[0].tf >= tol)
+                    .filter(|w| w[0].miss.max(w[1].miss) <= SLOPE_NEAR * best)
+                    .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
+                    .fold(0.0, f64::max);
+                (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE)
+            };
+            let mut wanted: Vec<(f64, f64)> = (0..c.len().saturating_sub(1))
+                .filter_map(|i| {
+                    let (a, b) = (c[i], c[i + 1]);
+                    let key = 0.5 * (a.miss + b.miss - slope * (b.tf - a.tf));
+                    if b.tf - a.tf < tol || key > limit {
+                        return None;
+                    }
+                    let before = i.checked_sub(1).map(|k| c[k]);
+                    let (x, placed) = kink_of(before, a, b, c.get(i + 2).copied())?;
+                    let near = if placed { PLACED_S } else { 0.5 * tol };
+                    (!self.miss_probed_near(x, near)).then_some((key, x))
+                })
+                .collect();
+            wanted.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let room = self.solves_left().saturating_sub(FUEL_RESERVE);
+            let tfs: Vec<f64> = wanted.iter().take(room).map(|w| w.1).collect();
+            if tfs.is_empty() || self.out_of_budget() {
+                return false;
+            }
+            self.eval_misses(&tfs, usize::MAX);
+            probed.extend(&tfs);
+            if self.divert.reachable_at.is_some() {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+/// A local minimum of the landing error among the probes counts as a smooth basin (one Brent
+/// may refine after the kink search) when it is within this fraction of the best: on draw 653
+/// of seed 20261224 the last landing probe, 206.0 m against the best kink's 203.1 m, sat above
+/// a smooth minimum of 201.4 m where the propellant limit ends the landing window.
+const SMOOTH_REL: f64 = 0.05;
+
+/// Local minima this close to a probe of the kink search are its, not a smooth basin's, s.
+const KINK_NEAR_S: f64 = 1.0;
+
+impl Searcher<'_> {
+    /// After the kink search: the best local minimum of the miss probes (tf and landing error)
+    /// whose landing neighbours have its binding set (a neighbour without a landing, the window's
+    /// end, counts as one), within [`SMOOTH_REL`] of the best landing error and not within
+    /// [`KINK_NEAR_S`] of the kink search's probes `kinks`: a basin with no kink in it, which
+    /// Brent refines. None when there is none.
+    pub(super) fn smooth_start(&self, kinks: &[f64]) -> Option<(f64, f64)> {
+        let best = self.divert.closest.as_ref()?.miss_m;
+        let grid = self.misses_by_tf();
+        let set_at = |t: f64| {
+            self.divert
+                .contacts
+                .iter()
+                .find(|c| c.tf == t)
+                .map(|c| c.set.as_slice())
+        };
+        (0..grid.len())
+            .filter(|&i| {
+                let (t, m) = grid[i];
+                let smooth_beside = |n: Option<&(f64, f64)>| {
+                    n.is_none_or(|&(tn, v)| !v.is_finite() || (v >= m && set_at(tn) == set_at(t)))
+                };
+                m.is_finite()
+                    && m <= best * (1.0 + SMOOTH_REL)
+                    && kinks.iter().all(|k| (k - t).abs() > KINK_NEAR_S)
+                    && smooth_beside(i.checked_sub(1).map(|k| &grid[k]))
+                    && smooth_beside(grid.get(i + 1))
+            })
+            .map(|i| grid[i])
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Contact, kink_of};
+
+    /// A contact at `tf` whose nodes `slacks` (node, slack) are as given, every other one at
+    /// 0.01, binding where the slack is under 1e-6.
+    fn contact(tf: f64, slacks: &[(usize, f64)]) -> Contact {
+        let mut gs = vec![0.01; 20];
+        for &(k, s) in slacks {
+            gs[k] = s;
+        }
+        let set = (1..19).filter(|&k| gs[k] <= 1e-6).collect();
+        Contact {
+            tf,
+            miss: 0.0,
+            gs,
+            set,
+        }
+    }
+
+    #[test]
+    fn a_join_is_placed_where_the_joining_nodes_slack_line_reaches_zero() {
+        // Draw 638 of seed 20261224 (`miss_curve`): node 7's slack 6.31e-4 at 104 s and
+        // 1.53e-4 at 105 s while node 8 binds; node 7 binds at 105.75 s. The dense grid's
+        // bottom is at 105.31 s.
+        let before = contact(104.0, &[(7, 6.31e-4), (8, 0.0)]);
+        let a = contact(105.0, &[(7, 1.53e-4), (8, 0.0)]);
+        let b = contact(105.75, &[(7, 0.0), (8, 1.58e-5)]);
+        let (x, placed) = kink_of(Some(&before), &a, &b, None).expect("a kink");
+        assert!(placed && (x - 105.32).abs() < 0.02, "{x}");
+        // Without the probe before: interpolated inside the bracket, not placed.
+        let (x, placed) = kink_of(None, &a, &b, None).expect("a kink");
+        assert!(!placed && x > 105.0 && x < 105.75, "{x}");
+        // The same sets: no kink.
+        assert!(kink_of(None, &a, &before, None).is_none());
+    }
+
+    #[test]
+    fn a_drop_is_placed_where_the_leaving_nodes_slack_line_leaves_zero() {
+        // Nodes 5 and 6 bind at 108 s; from about 109.2 s node 6 lifts off, its slack growing
+        // by 1e-4 a second.
+        let a = contact(108.0, &[(5, 0.0), (6, 0.0)]);
+        let b = contact(110.0, &[(5, 0.0), (6, 0.8e-4)]);
+        let after = contact(111.0, &[(5, 0.0), (6, 1.8e-4)]);
+        let (x, placed) = kink_of(None, &a, &b, Some(&after)).expect("a kink");
+        assert!(placed && (x - 109.2).abs() < 1e-9, "{x}");
+        // A line that would place it outside the bracket: the middle instead.
+        let far = contact(111.0, &[(5, 0.0), (6, 0.85e-4)]);
+        let (x, placed) = kink_of(None, &a, &b, Some(&far)).expect("a kink");
+        assert!(!placed && (x - 109.0).abs() < 1e-9, "{x}");
+    }
+}
