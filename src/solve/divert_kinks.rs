@@ -4,8 +4,8 @@
 //! Why: the glideslope is enforced at the nodes only, so a closest landing whose trajectory
 //! touches the cone early in the descent can cut it a little between two nodes. As tf grows the
 //! nodes slide past the contact and the set of binding interior nodes changes, node by node.
-//! Between two changes the landing error is a smooth bump (a tent: the arms fall 2 to 5.5 m/s
-//! toward the change); at a change it has a sharp V-shaped dip. The bottoms differ by 1 to 6 m
+//! Between two changes the landing error is a smooth bump (a tent whose arms fall 2 to 15 m/s
+//! toward the change); at a change it has a sharp V-shaped dip. The bottoms differ by metres
 //! over tens of seconds of tf and the deepest is often far from the grid's best probe
 //! (`cargo run --release --example miss_curve -- 20261224 308 20 150 0.5`: bottoms 96.2, 95.2,
 //! 94.6, 93.9, 92.4 and 89.6 m at 51, 55, 66.7, 84.4, 97.3 and 115.3 s between bumps up to 104 m),
@@ -18,9 +18,15 @@
 //! zero toward the kink, so two probes before it on that side place it within about 0.02 s; a
 //! node that leaves (a drop) has one that rises linearly from zero after it, placed from two
 //! probes after it the same way. Where a side has one probe only, the kink is interpolated in
-//! the bracket. Each round probes the placed or interpolated kinks of the brackets whose lower
-//! end is near the best landing error (all of them at once), until every promising kink is
-//! placed next to a probe; the bottom is that probe's landing error.
+//! the bracket. A bracket of width w whose ends have landing errors L_a and L_b can hold a dip
+//! no deeper than (L_a + L_b - s w) / 2 when the arms are no steeper than s (the V of slope s
+//! through both ends): each round probes, all at once, the kinks of the brackets whose bound is
+//! below the best landing error (the first round also every bracket near the best, and takes s =
+//! 6 m/s; later rounds take s from the slopes the probes show), so the brackets narrow around
+//! the dips that may be deepest until their bounds reach the best; the bottom is the landing
+//! error of the probe at the kink. Where the minimum is no kink but a smooth basin (the
+//! propellant's end of the window, draw 653 of seed 20261224), Brent refines the best such basin
+//! afterwards ([`Searcher::smooth_start`]).
 
 use super::divert::landing_slack_tol;
 use super::search::Searcher;
@@ -28,17 +34,27 @@ use super::solution::Solution;
 use crate::problem::{Family, Problem};
 
 /// Closest landings up to this far from the target get the kink search instead of Brent, m:
-/// the dips' depths (1 to 6 m on the paper's sampler) matter against the 1 % accuracy below
-/// about 500 m.
+/// the dips' depths (1 to 17 m on the paper's sampler) matter most against the 1 % accuracy
+/// below a few hundred metres; above it, kinks every second or two (draw 501 of seed 20261225,
+/// 661 m) are left to Brent, since about half of all diverts land over 800 m away.
 pub(super) const KINK_MISS_M: f64 = 400.0;
 
-/// The steepest arm the landing error is taken to have near a kink, m/s (2 to 5.5 m/s on the
-/// draws `miss_curve` showed): a bracket of width w whose ends have landing errors L_a and L_b
-/// can hold a dip no deeper than (L_a + L_b - SLOPE w) / 2, the V of this slope through both.
-/// The first round's slope; later rounds take [`SLOPE_SAFETY`] times the steepest slope between
-/// neighbouring probes near the best (the first round's probes sit near kinks, so those slopes
-/// are the arms'), within [[`SLOPE_MIN`], `SLOPE`]: on flat landing errors (draw 314 of seed
-/// 20261224, arms of about 1.5 m/s) 6 m/s kept every bracket open.
+/// The first round probes the kink of every bracket with an end within this fraction of the
+/// best landing error (plus [`REGION_M`]), and of every other whose V bound (below) with
+/// [`SLOPE`] is below the best: the bumps between the dips rise 10 % (draw 308 of seed
+/// 20261224) to 60 % (draw 531 of seed 20261226: 29 to 47 m) above the bottoms.
+const REGION_REL: f64 = 0.6;
+
+/// See [`REGION_REL`], m.
+const REGION_M: f64 = 2.0;
+
+/// The arm slope of the first round's V bound, m/s: a bracket of width w whose ends have
+/// landing errors L_a and L_b can hold a dip no deeper than (L_a + L_b - slope w) / 2, the V of
+/// this slope through both. Later rounds take [`SLOPE_SAFETY`] times the steepest slope between
+/// neighbouring probes in the first round's region (the first round's probes sit near kinks, so
+/// those are the arms' slopes), within [[`SLOPE_MIN`], [`SLOPE_MAX`]]: 2 to 15 m/s on the draws `miss_curve`
+/// showed (1.5 m/s on the flat landing error of draw 314 of seed 20261224, 12 to 15 m/s on draw
+/// 531 of seed 20261226).
 const SLOPE: f64 = 6.0;
 
 /// See [`SLOPE`].
@@ -47,8 +63,8 @@ const SLOPE_SAFETY: f64 = 1.5;
 /// See [`SLOPE`], m/s.
 const SLOPE_MIN: f64 = 1.0;
 
-/// Probes within this factor of the best landing error give the slopes of [`SLOPE`].
-const SLOPE_NEAR: f64 = 1.2;
+/// See [`SLOPE`], m/s.
+const SLOPE_MAX: f64 = 30.0;
 
 /// A bracket is searched while that bound is below the best landing error by more than this
 /// fraction of the accuracy the divert is held to (max(1 %, 1 m) of the dense grid's minimum,
@@ -178,6 +194,7 @@ impl Searcher<'_> {
                 return false;
             };
             let limit = best - MARGIN_FRAC * (0.01 * best).max(1.0);
+            let region = best * (1.0 + REGION_REL) + REGION_M;
             let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
             c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
             let slope = if round == 0 {
@@ -186,16 +203,17 @@ impl Searcher<'_> {
                 let steepest = c
                     .windows(2)
                     .filter(|w| w[1].tf - w[0].tf >= tol)
-                    .filter(|w| w[0].miss.max(w[1].miss) <= SLOPE_NEAR * best)
+                    .filter(|w| w[0].miss.max(w[1].miss) <= region)
                     .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
                     .fold(0.0, f64::max);
-                (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE)
+                (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE_MAX)
             };
             let mut wanted: Vec<(f64, f64)> = (0..c.len().saturating_sub(1))
                 .filter_map(|i| {
                     let (a, b) = (c[i], c[i + 1]);
                     let key = 0.5 * (a.miss + b.miss - slope * (b.tf - a.tf));
-                    if b.tf - a.tf < tol || key > limit {
+                    let near = round == 0 && a.miss.min(b.miss) <= region;
+                    if b.tf - a.tf < tol || (key > limit && !near) {
                         return None;
                     }
                     let before = i.checked_sub(1).map(|k| c[k]);

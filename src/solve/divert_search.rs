@@ -1,6 +1,7 @@
 //! The divert phases of the free-final-time search (see [`super::divert`] for the method):
 //! the landing-error scan that replaces the fuel scan's grid once the golden-section probes
-//! failed, Brent on the landing error, and the fuel minimisation to the divert's landing area.
+//! failed, Brent on the landing error (the kink search, [`super::divert_kinks`], for close
+//! landings held off by the glideslope), and the fuel minimisation to the divert's landing area.
 //! Methods of the search state, in their own file so that the search module stays readable and
 //! `divert` (the problems and the answer) does not depend on the search.
 
@@ -264,10 +265,12 @@ impl Searcher<'_> {
 
     /// The scan after the two golden-section fuel probes failed (or instead of them): miss
     /// probes on the dyadic grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a
-    /// landing, none outside the [`landing_window`] of the probes so far, within `search.max_scan_solves` probes,
-    /// the fuel probes counted; each level's points solved at once), then Brent on the landing
-    /// error from the grid's best local minima in lockstep, the last one left two points a
-    /// round. True when the target turned out reachable (the fuel search continues from
+    /// landing, none outside the [`landing_window`] of the probes so far, within
+    /// `search.max_scan_solves` probes, the fuel probes counted; each level's points solved at
+    /// once), then Brent on the landing error from the grid's best local minima in lockstep, the
+    /// last one left two points a round (for a close landing held off by the glideslope, the
+    /// kink search of [`super::divert_kinks`] and Brent from one smooth basin at most instead).
+    /// True when the target turned out reachable (the fuel search continues from
     /// [`DivertState::reachable_at`]).
     pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
         let budget = self.problem.config.search.max_scan_solves;
