@@ -138,6 +138,23 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
     }
 }
 
+/// A closest landing whose own trajectory fails the checker, with every fuel solve within the
+/// divert's radius of it (the relaxation not lossless at that V bottom of the landing error:
+/// thrust under its lower bound; draw 103 of the box distribution, seed 20261214, 242.5 m), still
+/// gets a divert: the closest landing whose trajectory passed, stated as the minimum (it is the
+/// closest safe one), where the search answered `divert: null` before.
+#[test]
+fn an_unverified_closest_landing_falls_back_to_the_closest_verified_one() {
+    let cfg = Config::default();
+    let draw = Drawer::new(Distribution::Box, 20261214, &cfg).draw(103);
+    let mut p = draw.problem(&cfg).expect("a valid draw");
+    p.on_infeasible = OnInfeasible::Divert;
+    let r = solve_full(&p, None);
+    let d = divert_of(&r);
+    assert_verified_divert(&p, d);
+    assert!(d.min_miss_m > 242.5, "{}", d.min_miss_m);
+}
+
 /// A search's probes, in order: final time, outcome, landing error and fuel.
 fn probe_list(r: &SearchResult) -> Vec<(f64, &'static str, Option<f64>, Option<f64>)> {
     r.probes

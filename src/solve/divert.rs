@@ -117,6 +117,11 @@ pub(super) struct DivertState {
     pub(super) no_landing_at: Vec<f64>,
     /// The smallest landing error so far.
     pub(super) closest: Option<Landed>,
+    /// The smallest landing error so far whose own trajectory passed the full-problem checker:
+    /// the divert when no trajectory within the divert's radius of [`Self::closest`] verifies
+    /// (the relaxation is not lossless at some V bottoms of the landing error: draw 103 of the
+    /// box distribution, seed 20261214).
+    pub(super) closest_verified: Option<Landed>,
     /// The least-fuel verified trajectory of the fuel minimisation (problem (2)).
     pub(super) cheapest: Option<Landed>,
     /// Miss probes that failed numerically (those that found no safe landing are

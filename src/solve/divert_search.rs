@@ -169,18 +169,18 @@ impl Searcher<'_> {
                 self.divert
                     .contacts
                     .extend(contact_of(self.problem, tf, miss_m, &solution));
-                if self
-                    .divert
-                    .closest
-                    .as_ref()
-                    .is_none_or(|c| miss_m < c.miss_m)
-                {
-                    self.divert.closest = Some(Landed {
-                        tf,
-                        miss_m,
-                        landing,
-                        solution,
-                    });
+                let landed = Landed {
+                    tf,
+                    miss_m,
+                    landing,
+                    solution,
+                };
+                let closer = |c: &Option<Landed>| c.as_ref().is_none_or(|c| miss_m < c.miss_m);
+                if landed.solution.guard.passed && closer(&self.divert.closest_verified) {
+                    self.divert.closest_verified = Some(landed.clone());
+                }
+                if closer(&self.divert.closest) {
+                    self.divert.closest = Some(landed);
                 }
                 (Some(miss_m), "landing")
             }
@@ -471,17 +471,21 @@ impl Searcher<'_> {
         {
             self.brent_fuel_within(radius, bracket, (start, f0), q.tf_tol_s);
         }
-        // The least-fuel verified trajectory, else the closest landing's own trajectory.
+        // The least-fuel verified trajectory, else the closest landing's own trajectory, else
+        // the closest landing whose own trajectory verified (then the closest safe one).
         let pick = self
             .divert
             .cheapest
             .clone()
-            .or_else(|| closest.solution.guard.passed.then_some(closest.clone()));
+            .or_else(|| closest.solution.guard.passed.then_some(closest.clone()))
+            .map(|l| (l, closest.miss_m));
+        let verified = self.divert.closest_verified.as_ref();
+        let pick = pick.or_else(|| verified.map(|v| (v.clone(), v.miss_m)));
         Some(match pick {
-            Some(l) => Ok(Box::new(Divert::new(
+            Some((l, min_miss_m)) => Ok(Box::new(Divert::new(
                 &l.solution,
                 l.landing,
-                closest.miss_m,
+                min_miss_m,
                 target,
             ))),
             None => Err(format!(
