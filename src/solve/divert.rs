@@ -60,7 +60,8 @@ pub struct Divert {
     /// Distance of the landing point to the target, m.
     pub miss_m: f64,
     /// The smallest landing error the search found, m (`miss_m` is within
-    /// `divert.miss_tol_m` + `divert.miss_tol_rel` of it).
+    /// `divert.miss_tol_m` + `divert.miss_tol_rel` of it); where no trajectory that close
+    /// passed the checker, the smallest whose own trajectory did.
     pub min_miss_m: f64,
     /// Final time, s.
     pub tf_s: f64,
