@@ -11,9 +11,7 @@
 
 use std::time::Instant;
 
-use tpdg::Problem;
 use tpdg::predict::OnnxPredictor;
-use tpdg::problem::OnInfeasible;
 use tpdg::solve::{SearchOutcome, solve_free_tf, solve_tpdg};
 
 mod common;
@@ -41,9 +39,7 @@ fn main() {
     );
     let (mut full_ms, mut tpdg_ms) = (Vec::new(), Vec::new());
     for i in 0..count {
-        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
-        let mut p = Problem::new(&cfg, &theta);
-        p.on_infeasible = OnInfeasible::Divert;
+        let p = common::divert_problem(&cfg, &sampler, i);
         let t = Instant::now();
         let r = solve_free_tf(&p, None);
         let ms = t.elapsed().as_secs_f64() * 1e3;

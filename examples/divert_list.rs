@@ -6,8 +6,6 @@
 //! parallel, so no times are printed.
 
 use rayon::prelude::*;
-use tpdg::Problem;
-use tpdg::problem::OnInfeasible;
 use tpdg::solve::{SearchOutcome, solve_free_tf};
 
 mod common;
@@ -23,9 +21,7 @@ fn main() {
     let rows: Vec<String> = (0..count)
         .into_par_iter()
         .filter_map(|i| {
-            let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
-            let mut p = Problem::new(&cfg, &theta);
-            p.on_infeasible = OnInfeasible::Divert;
+            let p = common::divert_problem(&cfg, &sampler, i);
             let r = solve_free_tf(&p, None);
             match &r.outcome {
                 SearchOutcome::Infeasible {

@@ -5,8 +5,6 @@
 //! fuel (kg), then the divert. Sort by the second column to see what the search sampled of the
 //! landing error (`miss_curve` draws the curve itself).
 
-use tpdg::Problem;
-use tpdg::problem::OnInfeasible;
 use tpdg::solve::{SearchOutcome, solve_free_tf};
 
 mod common;
@@ -18,12 +16,8 @@ fn main() {
         panic!("{usage}")
     };
     let cfg = common::divert_config();
-    let theta = tpdg::dataset::ThetaSampler::paper(seed)
-        .draw(draw)
-        .validate(&cfg.limits)
-        .expect("valid draw");
-    let mut p = Problem::new(&cfg, &theta);
-    p.on_infeasible = OnInfeasible::Divert;
+    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    let p = common::divert_problem(&cfg, &sampler, draw);
     let r = solve_free_tf(&p, None);
     let show = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for (i, q) in r.probes.iter().enumerate() {

@@ -11,9 +11,7 @@
 //! keeps the `[solver]` tolerances, see `reference_min_miss`).
 
 use rayon::prelude::*;
-use tpdg::Problem;
 use tpdg::dataset::ThetaSampler;
-use tpdg::problem::OnInfeasible;
 use tpdg::solve::{Status, check, reference_min_miss, solve_full};
 
 mod common;
@@ -32,9 +30,7 @@ fn main() {
         let batch: Vec<_> = (drawn..drawn + 200)
             .into_par_iter()
             .map(|i| {
-                let theta = sampler.draw(i);
-                let mut p = Problem::new(&cfg, &theta.validate(&cfg.limits).expect("valid"));
-                p.on_infeasible = OnInfeasible::Divert;
+                let p = common::divert_problem(&cfg, &sampler, i);
                 let r = solve_full(&p, None);
                 (i, p, r)
             })

@@ -9,7 +9,7 @@
 #![allow(dead_code)]
 
 use clap::ValueEnum;
-use tpdg::dataset::{Distribution, Draw, Drawer};
+use tpdg::dataset::{Distribution, Draw, Drawer, ThetaSampler};
 use tpdg::predict::OnnxPredictor;
 use tpdg::problem::OnInfeasible;
 use tpdg::solve::{Divert, SearchOutcome, Solution, Strategy, StrategyPredictor, solve_free_tf};
@@ -72,6 +72,15 @@ pub fn divert_config() -> Config {
     cfg
 }
 
+/// Draw `i` of the paper's sampler as a problem that diverts when its target is out of reach
+/// (`on_infeasible = divert`).
+pub fn divert_problem(cfg: &Config, sampler: &ThetaSampler, i: u64) -> Problem {
+    let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
+    let mut p = Problem::new(cfg, &theta);
+    p.on_infeasible = OnInfeasible::Divert;
+    p
+}
+
 /// The draws among the first `count` of the paper's sampler (`seed`) whose target is out of
 /// reach and whose full search (`on_infeasible = divert`) found a divert: each draw's number,
 /// its problem (diverting) and the divert.
@@ -80,11 +89,9 @@ pub fn paper_diverts(
     seed: u64,
     count: u64,
 ) -> impl Iterator<Item = (u64, Problem, Box<Divert>)> + '_ {
-    let sampler = tpdg::dataset::ThetaSampler::paper(seed);
+    let sampler = ThetaSampler::paper(seed);
     (0..count).filter_map(move |i| {
-        let theta = sampler.draw(i).validate(&cfg.limits).expect("valid draw");
-        let mut p = Problem::new(cfg, &theta);
-        p.on_infeasible = OnInfeasible::Divert;
+        let p = divert_problem(cfg, &sampler, i);
         match solve_free_tf(&p, None).outcome {
             SearchOutcome::Infeasible {
                 divert: Some(Ok(d)),

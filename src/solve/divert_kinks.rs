@@ -110,6 +110,17 @@ pub(super) fn contact_of(problem: &Problem, tf: f64, miss: f64, sol: &Solution) 
     Some(Contact { tf, miss, gs, set })
 }
 
+/// The indices of the local minima of `grid` (tf and landing error in tf order, +infinity
+/// without a landing): finite, and no larger than either neighbour (a missing one counts as
+/// +infinity).
+pub(super) fn local_minima(grid: &[(f64, f64)]) -> impl Iterator<Item = usize> + '_ {
+    let at = |i: Option<usize>| i.and_then(|i| grid.get(i)).map_or(f64::INFINITY, |g| g.1);
+    (0..grid.len()).filter(move |&i| {
+        let m = grid[i].1;
+        m.is_finite() && m <= at(i.checked_sub(1)) && m <= at(Some(i + 1))
+    })
+}
+
 /// Where the kink between neighbouring probes `a` and `b` (in tf order, binding sets
 /// differing) lies, with `before` the probe before `a` and `after` the one after `b`: the zero
 /// of a joining node's slack line through `before` and `a`, or of a leaving node's through `b`
@@ -121,18 +132,15 @@ fn kink_of(
     b: &Contact,
     after: Option<&Contact>,
 ) -> Option<(f64, bool)> {
-    let joins: Vec<usize> = b
-        .set
-        .iter()
-        .copied()
-        .filter(|k| !a.set.contains(k))
-        .collect();
-    let leaves: Vec<usize> = a
-        .set
-        .iter()
-        .copied()
-        .filter(|k| !b.set.contains(k))
-        .collect();
+    // The nodes of `x`'s set that `y`'s lacks.
+    let beyond = |x: &Contact, y: &Contact| -> Vec<usize> {
+        x.set
+            .iter()
+            .copied()
+            .filter(|k| !y.set.contains(k))
+            .collect()
+    };
+    let (joins, leaves) = (beyond(b, a), beyond(a, b));
     let inside = |x: f64| x > a.tf && x < b.tf;
     // The zero of the line through (t0, s0) and (t1, s1).
     let zero = |t0: f64, s0: f64, t1: f64, s1: f64| t1 - s1 * (t1 - t0) / (s1 - s0);
@@ -167,6 +175,15 @@ fn kink_of(
     }
     Some((b.tf - 0.5 * w, false))
 }
+
+/// A local minimum of the landing error among the probes counts as a smooth basin (one Brent
+/// may refine after the kink search) when it is within this fraction of the best: on draw 653
+/// of seed 20261224 the last landing probe, 206.0 m against the best kink's 203.1 m, sat above
+/// a smooth minimum of 201.4 m where the propellant limit ends the landing window.
+const SMOOTH_REL: f64 = 0.05;
+
+/// Local minima this close to a probe of the kink search are its, not a smooth basin's, s.
+const KINK_NEAR_S: f64 = 1.0;
 
 impl Searcher<'_> {
     /// Whether the closest landing so far calls for the kink search (see the module doc): under
@@ -236,18 +253,7 @@ impl Searcher<'_> {
         }
         false
     }
-}
 
-/// A local minimum of the landing error among the probes counts as a smooth basin (one Brent
-/// may refine after the kink search) when it is within this fraction of the best: on draw 653
-/// of seed 20261224 the last landing probe, 206.0 m against the best kink's 203.1 m, sat above
-/// a smooth minimum of 201.4 m where the propellant limit ends the landing window.
-const SMOOTH_REL: f64 = 0.05;
-
-/// Local minima this close to a probe of the kink search are its, not a smooth basin's, s.
-const KINK_NEAR_S: f64 = 1.0;
-
-impl Searcher<'_> {
     /// After the kink search: the best local minimum of the miss probes (tf and landing error)
     /// whose landing neighbours have its binding set (a neighbour without a landing, the window's
     /// end, counts as one), within [`SMOOTH_REL`] of the best landing error and not within
@@ -263,14 +269,13 @@ impl Searcher<'_> {
                 .find(|c| c.tf == t)
                 .map(|c| c.set.as_slice())
         };
-        (0..grid.len())
+        local_minima(&grid)
             .filter(|&i| {
                 let (t, m) = grid[i];
                 let smooth_beside = |n: Option<&(f64, f64)>| {
-                    n.is_none_or(|&(tn, v)| !v.is_finite() || (v >= m && set_at(tn) == set_at(t)))
+                    n.is_none_or(|&(tn, v)| !v.is_finite() || set_at(tn) == set_at(t))
                 };
-                m.is_finite()
-                    && m <= best * (1.0 + SMOOTH_REL)
+                m <= best * (1.0 + SMOOTH_REL)
                     && kinks.iter().all(|k| (k - t).abs() > KINK_NEAR_S)
                     && smooth_beside(i.checked_sub(1).map(|k| &grid[k]))
                     && smooth_beside(grid.get(i + 1))

@@ -11,7 +11,7 @@ use super::brent::Brent;
 use super::divert::{
     Divert, Landed, LandingAt, REACHED_M, landing_keep, solve_landing, solve_landing_kept,
 };
-use super::divert_kinks::contact_of;
+use super::divert_kinks::{contact_of, local_minima};
 use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
 use crate::problem::assemble::Landing;
 
@@ -326,15 +326,7 @@ impl Searcher<'_> {
             self.smooth_start(&kinks).into_iter().collect()
         } else {
             let grid = self.misses_by_tf();
-            let mut starts: Vec<(f64, f64)> = (0..grid.len())
-                .filter(|&i| {
-                    let m = grid[i].1;
-                    let left = if i > 0 { grid[i - 1].1 } else { f64::INFINITY };
-                    let right = grid.get(i + 1).map_or(f64::INFINITY, |g| g.1);
-                    m.is_finite() && m <= left && m <= right
-                })
-                .map(|i| grid[i])
-                .collect();
+            let mut starts: Vec<(f64, f64)> = local_minima(&grid).map(|i| grid[i]).collect();
             starts.sort_by(|a, b| a.1.total_cmp(&b.1));
             starts.truncate(MISS_STARTS);
             starts
