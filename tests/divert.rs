@@ -113,16 +113,24 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 
 /// Small landing errors held off by the glideslope have their minimum at a kink of the landing
 /// error (where the glideslope's binding set changes) or in a smooth basin beside them, often
-/// far from the grid's best probe. Draws of the paper's sampler (seed 20261224) that Brent
-/// alone got wrong: 308 (deepest dip at the window's end: 94.2 against the dense grid's 89.6
-/// m), 638 (a dip between two coarse probes: 59.3 against 58.2 m), and 653, where the kinks are
-/// shallower than a smooth minimum at the propellant's end of the window (201.4 m). The divert
-/// (within its stated slack of the search's minimum) must be within 1 % or 1 m of the dense
-/// grid, the acceptance's check, and the search within `search.max_solves`.
+/// far from the grid's best probe. Draws of the paper's sampler that Brent alone got wrong (seed
+/// 20261224): 308 (deepest dip at the window's end: 94.2 against the dense grid's 89.6 m), 638
+/// (a dip between two coarse probes: 59.3 against 58.2 m), and 653, where the kinks are
+/// shallower than a smooth minimum at the propellant's end of the window (201.4 m); and one the
+/// kink search got wrong while it knew the glideslope only (seed 20261227): 156, whose minimum
+/// (46.2 m at 128.5 s) is where the propellant starts to bind, 4 s past the probe the search
+/// stopped at (48.4 m). The divert (within its stated slack of the search's minimum) must be
+/// within 1 % or 1 m of the dense grid, the acceptance's check, and the search within
+/// `search.max_solves`.
 #[test]
 fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
-    let sampler = tpdg::dataset::ThetaSampler::paper(20261224);
-    for draw in [308, 638, 653] {
+    for (seed, draw) in [
+        (20261224, 308),
+        (20261224, 638),
+        (20261224, 653),
+        (20261227, 156),
+    ] {
+        let sampler = tpdg::dataset::ThetaSampler::paper(seed);
         let p = problem(&sampler.draw(draw), OnInfeasible::Divert);
         let r = solve_full(&p, None);
         let d = divert_of(&r);
@@ -136,6 +144,26 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
         );
         assert!(r.solves <= p.config.search.max_solves, "{}", r.solves);
     }
+}
+
+/// A target reachable only in a window about 0.3 s wide is found: draw 446 of the paper's
+/// sampler (seed 20261227) has its landing error 75.2 m at 111.1 s and no landing at 120.5 s,
+/// and reaches zero between 114.75 and 115.0 s, where glideslope node 6 joins the binding set
+/// (`miss_curve -- 20261227 446 108 121 0.25`). The search answered "infeasible" with a 14 m
+/// divert until the end of the landing window was probed where a node's slack line reaches
+/// zero. The answer is the fuel optimum there, verified, with no divert.
+#[test]
+fn a_target_reachable_where_a_node_joins_near_the_windows_end_is_found() {
+    let sampler = tpdg::dataset::ThetaSampler::paper(20261227);
+    let p = problem(&sampler.draw(446), OnInfeasible::Divert);
+    let r = solve_full(&p, None);
+    assert_eq!(r.status, Status::Optimal, "{:?}", r.reason);
+    assert!(r.divert.is_none());
+    let sol = r.solution.expect("a solution");
+    assert!(sol.guard.passed, "{:?}", sol.guard.failed);
+    // Inside the window the dense grid shows (miss 0 at 114.75 and 115.0 s, 5.1 m either side a
+    // quarter second out).
+    assert!((114.5..115.25).contains(&sol.tf_s), "{}", sol.tf_s);
 }
 
 /// A closest landing whose own trajectory fails the checker, with every fuel solve within the

@@ -24,11 +24,16 @@
 //! below the best landing error (the first round also every bracket near the best, and takes s =
 //! 6 m/s; later rounds take s from the slopes the probes show), so the brackets narrow around
 //! the dips that may be deepest until their bounds reach the best; the bottom is the landing
-//! error of the probe at the kink. Where the minimum is no kink but a smooth basin (the
-//! propellant's end of the window, draw 653 of seed 20261224), Brent refines the best such basin
-//! afterwards ([`Searcher::smooth_start`]).
+//! error of the probe at the kink. The dry mass counts as a node: the propellant running out
+//! changes the piece as a joining node does. The ends of the landing window (the last landing
+//! before a probe without one) are no brackets, so before all this each gets one probe where a
+//! free node's slack line reaches zero inside it ([`window_end_kink`]; this runs on every
+//! divert search, a target reachable there changing the verdict). Where the minimum is no kink
+//! but a smooth basin (the propellant's end of the window, draw 653 of seed 20261224), Brent
+//! refines the best such basin afterwards ([`Searcher::smooth_start`]).
 
 use super::divert::landing_slack_tol;
+use super::divert_search::landing_window;
 use super::search::Searcher;
 use super::solution::Solution;
 use crate::problem::{Family, Problem};
@@ -54,7 +59,10 @@ const REGION_M: f64 = 2.0;
 /// neighbouring probes in the first round's region (the first round's probes sit near kinks, so
 /// those are the arms' slopes), within [[`SLOPE_MIN`], [`SLOPE_MAX`]]: 2 to 15 m/s on the draws `miss_curve`
 /// showed (1.5 m/s on the flat landing error of draw 314 of seed 20261224, 12 to 15 m/s on draw
-/// 531 of seed 20261226).
+/// 531 of seed 20261226), or [`SLOPE_SAFETY`] times the slope of an arm falling into the
+/// bracket from its neighbour when that is steeper (up to [`SLOPE_MAX`]): the V beside the
+/// window's end on draw 446 of seed 20261227 falls 25 m/s a side, between two probes only a
+/// metre apart, 8.8 and 10.0 m, with none steeper in the region yet.
 const SLOPE: f64 = 6.0;
 
 /// See [`SLOPE`].
@@ -92,22 +100,49 @@ pub(super) struct Contact {
     tf: f64,
     /// Landing error, m.
     miss: f64,
-    /// The normalised glideslope slack of every node.
+    /// The normalised glideslope slack of every node (0 to N - 1), then the dry-mass slack
+    /// (ln of the final over the dry mass) at index N: the propellant running out changes the
+    /// landing error's piece as a joining node does (draw 156 of seed 20261227: the least
+    /// landing error, 46.3 m at 128.5 s, is where the propellant starts to bind).
     gs: Vec<f64>,
-    /// The interior nodes (1 to N - 2; node N - 1 is the apex) whose slack is within the keep
-    /// masks' tolerance: the binding set.
+    /// The binding set: the interior nodes (1 to N - 2; node N - 1 is the apex) and the dry
+    /// mass (N) whose slack is within the keep masks' tolerance.
     set: Vec<usize>,
 }
 
-/// The glideslope contact of a closest landing at `tf` with error `miss` (None when the
-/// solution has no glideslope slacks).
+impl Contact {
+    /// The indices of [`Self::gs`] that can join or leave the binding set: the interior nodes
+    /// and the dry mass.
+    fn movable(&self) -> impl Iterator<Item = usize> {
+        let n = self.gs.len() - 1;
+        (1..n.saturating_sub(1)).chain(std::iter::once(n))
+    }
+
+    /// Whether an interior glideslope node binds (the dry mass aside).
+    fn touches_glideslope(&self) -> bool {
+        self.set.iter().any(|&k| k + 1 < self.gs.len())
+    }
+}
+
+/// The glideslope and propellant contact of a closest landing at `tf` with error `miss` (None
+/// when the solution has no slacks).
 pub(super) fn contact_of(problem: &Problem, tf: f64, miss: f64, sol: &Solution) -> Option<Contact> {
     let off = problem.catalogue().offset(Family::Glideslope);
     let n = problem.n;
     let tol = landing_slack_tol(problem);
-    let gs = sol.slacks.get(off..off + n)?.to_vec();
-    let set = (1..n - 1).filter(|&k| gs[k] <= tol).collect();
-    Some(Contact { tf, miss, gs, set })
+    let mut gs = sol.slacks.get(off..off + n)?.to_vec();
+    gs.push(
+        *sol.slacks
+            .get(problem.catalogue().offset(Family::DryMass))?,
+    );
+    let mut c = Contact {
+        tf,
+        miss,
+        gs,
+        set: Vec::new(),
+    };
+    c.set = c.movable().filter(|&k| c.gs[k] <= tol).collect();
+    Some(c)
 }
 
 /// The indices of the local minima of `grid` (tf and landing error in tf order, +infinity
@@ -185,6 +220,35 @@ const SMOOTH_REL: f64 = 0.05;
 /// Local minima this close to a probe of the kink search are its, not a smooth basin's, s.
 const KINK_NEAR_S: f64 = 1.0;
 
+/// Where a free interior glideslope node's slack, falling toward an end of the landing window,
+/// reaches zero before the window ends: for the contacts `c` (in tf order) and the end's
+/// certified no-landing probe `beyond` (above the last contact when `upper`, below the first
+/// otherwise), the zero of the line through the slacks of the two contacts nearest that end,
+/// nearest the end's contact and more than `tol` inside the bracket. None when no node's
+/// slack falls toward the end or its zero lies outside.
+///
+/// Why: the window's end is no local minimum of the probes, so neither Brent nor the kink
+/// brackets (two landings) look between its last landing and the first probe without one, yet
+/// a glideslope node joining there can pull the landing error down to a dip as deep as any,
+/// even to the target (draw 446 of seed 20261227: landing errors 75.2 m at 111.1 s and none at
+/// 120.5 s, node 6's slack falling to zero at 114.9 s, where the target is reachable).
+fn window_end_kink(c: &[&Contact], beyond: f64, upper: bool, tol: f64) -> Option<f64> {
+    let (a, p) = match (upper, c) {
+        (true, [.., p, a]) | (false, [a, p, ..]) => (*a, *p),
+        _ => return None,
+    };
+    let (lo, hi) = if upper {
+        (a.tf + tol, beyond - tol)
+    } else {
+        (beyond + tol, a.tf - tol)
+    };
+    a.movable()
+        .filter(|k| !a.set.contains(k) && p.gs[*k] > a.gs[*k])
+        .map(|k| a.tf - a.gs[k] * (p.tf - a.tf) / (p.gs[k] - a.gs[k]))
+        .filter(|&x| x > lo && x < hi)
+        .min_by(|x, y| (x - a.tf).abs().total_cmp(&(y - a.tf).abs()))
+}
+
 impl Searcher<'_> {
     /// Whether the closest landing so far calls for the kink search (see the module doc): under
     /// [`KINK_MISS_M`], with an interior glideslope node binding.
@@ -197,7 +261,30 @@ impl Searcher<'_> {
                 .divert
                 .contacts
                 .iter()
-                .any(|c| c.tf == closest.tf && !c.set.is_empty())
+                .any(|c| c.tf == closest.tf && c.touches_glideslope())
+    }
+
+    /// Probes, at once, the [`window_end_kink`] of each end of the landing window that a
+    /// certified no-landing probe bounds (every divert search, before Brent or the kink
+    /// search: a target reachable there changes the verdict). True when one found the target
+    /// reachable.
+    pub(super) fn probe_window_ends(&mut self) -> bool {
+        let tol = self.problem.config.divert.tf_tol_s;
+        let (below, above) = landing_window(&self.divert.misses, &self.divert.no_landing_at);
+        let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
+        c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
+        let tfs: Vec<f64> = [(above, true), (below, false)]
+            .into_iter()
+            .filter(|e| e.0.is_finite())
+            .filter_map(|(beyond, upper)| window_end_kink(&c, beyond, upper, tol))
+            .filter(|&x| !self.miss_probed_near(x, 0.5 * tol))
+            .take(self.solves_left())
+            .collect();
+        if tfs.is_empty() || self.out_of_budget() {
+            return false;
+        }
+        self.eval_misses(&tfs, usize::MAX);
+        self.divert.reachable_at.is_some()
     }
 
     /// The kink search (see the module doc), in place of Brent on the landing error: its probes
@@ -228,13 +315,25 @@ impl Searcher<'_> {
             let mut wanted: Vec<(f64, f64)> = (0..c.len().saturating_sub(1))
                 .filter_map(|i| {
                     let (a, b) = (c[i], c[i + 1]);
+                    let before = i.checked_sub(1).map(|k| c[k]);
+                    let after = c.get(i + 2).copied();
+                    // The arms falling into the bracket from its neighbours, when they do.
+                    let arm = |x: Option<&Contact>, y: &Contact| {
+                        x.filter(|x| x.miss > y.miss && (x.tf - y.tf).abs() >= tol)
+                            .map_or(0.0, |x| (x.miss - y.miss) / (x.tf - y.tf).abs())
+                    };
+                    let local = SLOPE_SAFETY * arm(before, a).max(arm(after, b));
+                    let slope = if round == 0 {
+                        slope
+                    } else {
+                        slope.max(local.min(SLOPE_MAX))
+                    };
                     let key = 0.5 * (a.miss + b.miss - slope * (b.tf - a.tf));
                     let near = round == 0 && a.miss.min(b.miss) <= region;
                     if b.tf - a.tf < tol || (key > limit && !near) {
                         return None;
                     }
-                    let before = i.checked_sub(1).map(|k| c[k]);
-                    let (x, placed) = kink_of(before, a, b, c.get(i + 2).copied())?;
+                    let (x, placed) = kink_of(before, a, b, after)?;
                     let near = if placed { PLACED_S } else { 0.5 * tol };
                     (!self.miss_probed_near(x, near)).then_some((key, x))
                 })
@@ -287,22 +386,23 @@ impl Searcher<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::{Contact, kink_of};
+    use super::{Contact, kink_of, window_end_kink};
 
-    /// A contact at `tf` whose nodes `slacks` (node, slack) are as given, every other one at
-    /// 0.01, binding where the slack is under 1e-6.
+    /// A contact at `tf` of 20 nodes and the dry mass (index 20) whose slacks `slacks` (index,
+    /// slack) are as given, every other one at 0.01, binding where the slack is under 1e-6.
     fn contact(tf: f64, slacks: &[(usize, f64)]) -> Contact {
-        let mut gs = vec![0.01; 20];
+        let mut gs = vec![0.01; 21];
         for &(k, s) in slacks {
             gs[k] = s;
         }
-        let set = (1..19).filter(|&k| gs[k] <= 1e-6).collect();
-        Contact {
+        let mut c = Contact {
             tf,
             miss: 0.0,
             gs,
-            set,
-        }
+            set: Vec::new(),
+        };
+        c.set = c.movable().filter(|&k| c.gs[k] <= 1e-6).collect();
+        c
     }
 
     #[test]
@@ -335,5 +435,31 @@ mod tests {
         let far = contact(111.0, &[(5, 0.0), (6, 0.85e-4)]);
         let (x, placed) = kink_of(None, &a, &b, Some(&far)).expect("a kink");
         assert!(!placed && (x - 109.0).abs() < 1e-9, "{x}");
+    }
+
+    #[test]
+    fn a_windows_end_is_probed_where_a_falling_slack_reaches_zero() {
+        // Draw 446 of seed 20261227: node 6's slack 2.85e-3 at 108 s and 1.65e-3 at 111 s
+        // while node 7 binds; no landing at 120.5 s. The line reaches zero at 115.125 s.
+        let p = contact(108.0, &[(6, 2.85e-3), (7, 0.0), (8, 0.02)]);
+        let a = contact(111.0, &[(6, 1.65e-3), (7, 0.0), (8, 0.03)]);
+        let x = window_end_kink(&[&p, &a], 120.5, true, 0.01).expect("a kink");
+        assert!((x - 115.125).abs() < 1e-9, "{x}");
+        // Beyond the first no-landing probe: nothing to probe.
+        assert!(window_end_kink(&[&p, &a], 114.0, true, 0.01).is_none());
+        // The lower end, mirrored: slacks falling as tf decreases toward no landing at 90 s.
+        let a = contact(100.0, &[(6, 1.65e-3), (7, 0.0)]);
+        let q = contact(103.0, &[(6, 2.85e-3), (7, 0.0)]);
+        let x = window_end_kink(&[&a, &q], 90.0, false, 0.01).expect("a kink");
+        assert!((x - 95.875).abs() < 1e-9, "{x}");
+        // The propellant (index 20) running out counts as a node joining.
+        let p = contact(119.5, &[(20, 0.016)]);
+        let a = contact(124.5, &[(20, 0.007)]);
+        let x = window_end_kink(&[&p, &a], 138.9, true, 0.01).expect("a kink");
+        assert!((x - 128.389).abs() < 1e-3, "{x}");
+        // Every free slack rising toward the end: none.
+        let p = contact(108.0, &[(6, 1.0e-3), (20, 0.005)]);
+        let a = contact(111.0, &[(6, 2.0e-3), (20, 0.006)]);
+        assert!(window_end_kink(&[&p, &a], 120.5, true, 0.01).is_none());
     }
 }

@@ -55,7 +55,7 @@ const FUEL_FLAT_REL: f64 = 5e-4;
 /// cannot stop, too long and its propellant runs out at minimum throttle. That held on every
 /// draw checked on a 1 s grid (`examples/landing_window`: 389 paper, box and flight draws with a
 /// landing), so probes beyond these bounds would all find none.
-fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
+pub(super) fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
     let landed = misses.iter().filter(|m| m.1.is_finite());
     let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
     let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
@@ -314,6 +314,9 @@ impl Searcher<'_> {
         // solves every unfinished minimisation's next point at once. A close landing held off
         // by the glideslope has its minima at kinks instead, which the kink search finds and
         // Brent does not; Brent then starts only from a smooth basin it leaves.
+        if self.probe_window_ends() {
+            return true;
+        }
         let starts = if self.kinks_apply() {
             let mut kinks = Vec::new();
             if self.divert_kinks(&mut kinks) {
