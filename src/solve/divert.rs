@@ -418,3 +418,59 @@ pub fn reference_min_miss(problem: &Problem, step_s: f64) -> Option<(f64, f64)> 
     );
     Some(fine.map_or(coarse, |f| if f.1 < coarse.1 { f } else { coarse }))
 }
+
+/// The final times outside which no landing is expected, from the miss probes `misses` (tf and
+/// landing error, +infinity without a landing or after a numerical failure) and the final times
+/// `no_landing` whose probe certified there is none: the certified no-landing probes nearest
+/// below the first landing and above the last (-/+infinity where there is none, and both
+/// before any landing; a failed probe bounds nothing).
+///
+/// Why: the final times with a safe landing form one interval, too short and the vehicle
+/// cannot stop, too long and its propellant runs out at minimum throttle. That held on every
+/// draw checked on a 1 s grid (`examples/landing_window`: 389 paper, box and flight draws with a
+/// landing), so probes beyond these bounds would all find none.
+pub(super) fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
+    let landed = misses.iter().filter(|m| m.1.is_finite());
+    let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
+    let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
+    if first > last {
+        return (f64::NEG_INFINITY, f64::INFINITY);
+    }
+    let none = no_landing.iter().copied();
+    let below = none
+        .clone()
+        .filter(|&t| t < first)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let above = none.filter(|&t| t > last).fold(f64::INFINITY, f64::min);
+    (below, above)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::landing_window;
+
+    const INF: f64 = f64::INFINITY;
+
+    #[test]
+    fn the_landing_window_is_bounded_by_certified_no_landing_probes_only() {
+        // Before any landing: no bound, whatever was certified.
+        assert_eq!(landing_window(&[(30.0, INF)], &[30.0]), (-INF, INF));
+        // Landings at 50 and 80; certified none at 20, 40 and 120; one at 65 between the
+        // landings is ignored; a failed probe (infinite, not certified) at 100 bounds nothing.
+        let misses = [
+            (20.0, INF),
+            (40.0, INF),
+            (50.0, 600.0),
+            (65.0, INF),
+            (80.0, 610.0),
+            (100.0, INF),
+            (120.0, INF),
+        ];
+        assert_eq!(
+            landing_window(&misses, &[20.0, 40.0, 65.0, 120.0]),
+            (40.0, 120.0)
+        );
+        // Nothing certified on one side: that side stays open.
+        assert_eq!(landing_window(&misses, &[20.0, 40.0]), (40.0, INF));
+    }
+}

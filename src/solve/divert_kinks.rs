@@ -32,8 +32,7 @@
 //! but a smooth basin (the propellant's end of the window, draw 653 of seed 20261224), Brent
 //! refines the best such basin afterwards ([`Searcher::smooth_start`]).
 
-use super::divert::landing_slack_tol;
-use super::divert_search::landing_window;
+use super::divert::{landing_slack_tol, landing_window};
 use super::search::Searcher;
 use super::solution::Solution;
 use crate::problem::{Family, Problem};
@@ -220,8 +219,8 @@ const SMOOTH_REL: f64 = 0.05;
 /// Local minima this close to a probe of the kink search are its, not a smooth basin's, s.
 const KINK_NEAR_S: f64 = 1.0;
 
-/// Where a free interior glideslope node's slack, falling toward an end of the landing window,
-/// reaches zero before the window ends: for the contacts `c` (in tf order) and the end's
+/// Where the slack of a free interior glideslope node or of the dry mass, falling toward an end
+/// of the landing window, reaches zero before the window ends: for the contacts `c` (in tf order) and the end's
 /// certified no-landing probe `beyond` (above the last contact when `upper`, below the first
 /// otherwise), the zero of the line through the slacks of the two contacts nearest that end,
 /// nearest the end's contact and more than `tol` inside the bracket. None when no node's

@@ -9,7 +9,8 @@ use rayon::prelude::*;
 
 use super::brent::Brent;
 use super::divert::{
-    Divert, Landed, LandingAt, REACHED_M, landing_keep, solve_landing, solve_landing_kept,
+    Divert, Landed, LandingAt, REACHED_M, landing_keep, landing_window, solve_landing,
+    solve_landing_kept,
 };
 use super::divert_kinks::{contact_of, local_minima};
 use super::search::{SearchOutcome, SearchStop, Searcher, dyadic_level};
@@ -44,32 +45,6 @@ const MISS_FLAT_REL: f64 = 1e-3;
 
 /// The same for the fuel minimisation to the divert's landing area: 0.05 % of fuel.
 const FUEL_FLAT_REL: f64 = 5e-4;
-
-/// The final times outside which no landing is expected, from the miss probes `misses` (tf and
-/// landing error, +infinity without a landing or after a numerical failure) and the final times
-/// `no_landing` whose probe certified there is none: the certified no-landing probes nearest
-/// below the first landing and above the last (-/+infinity where there is none, and both
-/// before any landing; a failed probe bounds nothing).
-///
-/// Why: the final times with a safe landing form one interval, too short and the vehicle
-/// cannot stop, too long and its propellant runs out at minimum throttle. That held on every
-/// draw checked on a 1 s grid (`examples/landing_window`: 389 paper, box and flight draws with a
-/// landing), so probes beyond these bounds would all find none.
-pub(super) fn landing_window(misses: &[(f64, f64)], no_landing: &[f64]) -> (f64, f64) {
-    let landed = misses.iter().filter(|m| m.1.is_finite());
-    let first = landed.clone().map(|m| m.0).fold(f64::INFINITY, f64::min);
-    let last = landed.map(|m| m.0).fold(f64::NEG_INFINITY, f64::max);
-    if first > last {
-        return (f64::NEG_INFINITY, f64::INFINITY);
-    }
-    let none = no_landing.iter().copied();
-    let below = none
-        .clone()
-        .filter(|&t| t < first)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let above = none.filter(|&t| t > last).fold(f64::INFINITY, f64::min);
-    (below, above)
-}
 
 /// Landing problems at most this far in tf from one already solved are solved as relaxations
 /// with its keep mask (`divert.reduced_landing_solves`), s: the distances
@@ -267,7 +242,8 @@ impl Searcher<'_> {
     /// probes on the dyadic grid (to level [`MISS_GRID_LEVELS`], deeper while no tf has a
     /// landing, none outside the [`landing_window`] of the probes so far, within
     /// `search.max_scan_solves` probes, the fuel probes counted; each level's points solved at
-    /// once), then Brent on the landing error from the grid's best local minima in lockstep, the
+    /// once), one probe at each end of the landing window where a free node's slack line
+    /// reaches zero ([`Searcher::probe_window_ends`]), then Brent on the landing error from the grid's best local minima in lockstep, the
     /// last one left two points a round (for a close landing held off by the glideslope, the
     /// kink search of [`super::divert_kinks`] and Brent from one smooth basin at most instead).
     /// True when the target turned out reachable (the fuel search continues from
@@ -309,14 +285,16 @@ impl Searcher<'_> {
         if self.divert.closest.is_none() {
             return false;
         }
+        // The ends of the landing window, where neither minimiser looks (see
+        // `divert_kinks::window_end_kink`): a target reachable there changes the verdict.
+        if self.probe_window_ends() {
+            return true;
+        }
         // Brent from each of the best local minima of the grid (the landing error has several
         // basins), each in the bracket of its grid neighbours, all in lockstep: each round
         // solves every unfinished minimisation's next point at once. A close landing held off
         // by the glideslope has its minima at kinks instead, which the kink search finds and
         // Brent does not; Brent then starts only from a smooth basin it leaves.
-        if self.probe_window_ends() {
-            return true;
-        }
         let starts = if self.kinks_apply() {
             let mut kinks = Vec::new();
             if self.divert_kinks(&mut kinks) {
@@ -560,35 +538,5 @@ impl Searcher<'_> {
             stop: divert.is_ok().then_some(stop),
             divert: Some(divert),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::landing_window;
-
-    const INF: f64 = f64::INFINITY;
-
-    #[test]
-    fn the_landing_window_is_bounded_by_certified_no_landing_probes_only() {
-        // Before any landing: no bound, whatever was certified.
-        assert_eq!(landing_window(&[(30.0, INF)], &[30.0]), (-INF, INF));
-        // Landings at 50 and 80; certified none at 20, 40 and 120; one at 65 between the
-        // landings is ignored; a failed probe (infinite, not certified) at 100 bounds nothing.
-        let misses = [
-            (20.0, INF),
-            (40.0, INF),
-            (50.0, 600.0),
-            (65.0, INF),
-            (80.0, 610.0),
-            (100.0, INF),
-            (120.0, INF),
-        ];
-        assert_eq!(
-            landing_window(&misses, &[20.0, 40.0, 65.0, 120.0]),
-            (40.0, 120.0)
-        );
-        // Nothing certified on one side: that side stays open.
-        assert_eq!(landing_window(&misses, &[20.0, 40.0]), (40.0, INF));
     }
 }
