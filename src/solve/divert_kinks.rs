@@ -59,9 +59,11 @@ const REGION_M: f64 = 2.0;
 /// those are the arms' slopes), within [[`SLOPE_MIN`], [`SLOPE_MAX`]]: 2 to 15 m/s on the draws `miss_curve`
 /// showed (1.5 m/s on the flat landing error of draw 314 of seed 20261224, 12 to 15 m/s on draw
 /// 531 of seed 20261226), or [`SLOPE_SAFETY`] times the slope of an arm falling into the
-/// bracket from its neighbour when that is steeper (up to [`SLOPE_MAX`]): the V beside the
-/// window's end on draw 446 of seed 20261227 falls 25 m/s a side, between two probes only a
-/// metre apart, 8.8 and 10.0 m, with none steeper in the region yet.
+/// bracket from its neighbour on the same piece (the same binding set) when that is steeper (up
+/// to [`SLOPE_MAX`]): the V beside the window's end on draw 446 of seed 20261227 falls 25 m/s a
+/// side, between two probes only a metre apart, 8.8 and 10.0 m, with none steeper in the
+/// region yet. An arm from another piece is no slope of this one: draw 69 of seed 20261228 took
+/// 60 solves instead of 40 with those counted.
 const SLOPE: f64 = 6.0;
 
 /// See [`SLOPE`].
@@ -316,9 +318,11 @@ impl Searcher<'_> {
                     let (a, b) = (c[i], c[i + 1]);
                     let before = i.checked_sub(1).map(|k| c[k]);
                     let after = c.get(i + 2).copied();
-                    // The arms falling into the bracket from its neighbours, when they do.
+                    // The arms falling into the bracket from its neighbours on the same
+                    // pieces, when they do.
                     let arm = |x: Option<&Contact>, y: &Contact| {
-                        x.filter(|x| x.miss > y.miss && (x.tf - y.tf).abs() >= tol)
+                        x.filter(|x| x.set == y.set && x.miss > y.miss)
+                            .filter(|x| (x.tf - y.tf).abs() >= tol)
                             .map_or(0.0, |x| (x.miss - y.miss) / (x.tf - y.tf).abs())
                     };
                     let local = SLOPE_SAFETY * arm(before, a).max(arm(after, b));
