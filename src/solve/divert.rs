@@ -21,6 +21,8 @@
 //! A closest landing under 400 m held off by an interior glideslope node gets the kink search
 //! instead ([`super::divert_kinks`]): its landing error has sharp dips where the glideslope's
 //! binding set changes, which Brent does not find; then Brent from one smooth basin at most.
+//! Before either, each end of the landing window gets one probe where a free node's slack line
+//! reaches zero there, the one place neither looks (a target reachable only there is found).
 //! With `divert.parallel_probes` each grid
 //! level, each lockstep round, each round of kink probes, the landing areas' first fuel solves
 //! and each two-point round of the fuel minimisation are solved at once (the probes and the

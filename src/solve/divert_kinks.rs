@@ -128,14 +128,11 @@ impl Contact {
 /// The glideslope and propellant contact of a closest landing at `tf` with error `miss` (None
 /// when the solution has no slacks).
 pub(super) fn contact_of(problem: &Problem, tf: f64, miss: f64, sol: &Solution) -> Option<Contact> {
-    let off = problem.catalogue().offset(Family::Glideslope);
-    let n = problem.n;
+    let cat = problem.catalogue();
+    let off = cat.offset(Family::Glideslope);
     let tol = landing_slack_tol(problem);
-    let mut gs = sol.slacks.get(off..off + n)?.to_vec();
-    gs.push(
-        *sol.slacks
-            .get(problem.catalogue().offset(Family::DryMass))?,
-    );
+    let mut gs = sol.slacks.get(off..off + problem.n)?.to_vec();
+    gs.push(*sol.slacks.get(cat.offset(Family::DryMass))?);
     let mut c = Contact {
         tf,
         miss,
@@ -265,6 +262,13 @@ impl Searcher<'_> {
                 .any(|c| c.tf == closest.tf && c.touches_glideslope())
     }
 
+    /// The glideslope and propellant contacts so far, in tf order.
+    fn contacts_by_tf(&self) -> Vec<&Contact> {
+        let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
+        c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
+        c
+    }
+
     /// Probes, at once, the [`window_end_kink`] of each end of the landing window that a
     /// certified no-landing probe bounds (every divert search, before Brent or the kink
     /// search: a target reachable there changes the verdict). True when one found the target
@@ -272,8 +276,7 @@ impl Searcher<'_> {
     pub(super) fn probe_window_ends(&mut self) -> bool {
         let tol = self.problem.config.divert.tf_tol_s;
         let (below, above) = landing_window(&self.divert.misses, &self.divert.no_landing_at);
-        let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
-        c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
+        let c = self.contacts_by_tf();
         let tfs: Vec<f64> = [(above, true), (below, false)]
             .into_iter()
             .filter(|e| e.0.is_finite())
@@ -300,8 +303,7 @@ impl Searcher<'_> {
             };
             let limit = best - MARGIN_FRAC * (0.01 * best).max(1.0);
             let region = best * (1.0 + REGION_REL) + REGION_M;
-            let mut c: Vec<&Contact> = self.divert.contacts.iter().collect();
-            c.sort_by(|x, y| x.tf.total_cmp(&y.tf));
+            let c = self.contacts_by_tf();
             let slope = if round == 0 {
                 SLOPE
             } else {
@@ -313,22 +315,22 @@ impl Searcher<'_> {
                     .fold(0.0, f64::max);
                 (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE_MAX)
             };
+            // The slope of the arm falling from `x` into the bracket end `y` on the same piece
+            // (0 when it does not).
+            let arm = |x: Option<&Contact>, y: &Contact| {
+                x.filter(|x| x.set == y.set && x.miss > y.miss)
+                    .filter(|x| (x.tf - y.tf).abs() >= tol)
+                    .map_or(0.0, |x| (x.miss - y.miss) / (x.tf - y.tf).abs())
+            };
             let mut wanted: Vec<(f64, f64)> = (0..c.len().saturating_sub(1))
                 .filter_map(|i| {
                     let (a, b) = (c[i], c[i + 1]);
                     let before = i.checked_sub(1).map(|k| c[k]);
                     let after = c.get(i + 2).copied();
-                    // The arms falling into the bracket from its neighbours on the same
-                    // pieces, when they do.
-                    let arm = |x: Option<&Contact>, y: &Contact| {
-                        x.filter(|x| x.set == y.set && x.miss > y.miss)
-                            .filter(|x| (x.tf - y.tf).abs() >= tol)
-                            .map_or(0.0, |x| (x.miss - y.miss) / (x.tf - y.tf).abs())
-                    };
-                    let local = SLOPE_SAFETY * arm(before, a).max(arm(after, b));
                     let slope = if round == 0 {
                         slope
                     } else {
+                        let local = SLOPE_SAFETY * arm(before, a).max(arm(after, b));
                         slope.max(local.min(SLOPE_MAX))
                     };
                     let key = 0.5 * (a.miss + b.miss - slope * (b.tf - a.tf));

@@ -243,9 +243,10 @@ impl Searcher<'_> {
     /// landing, none outside the [`landing_window`] of the probes so far, within
     /// `search.max_scan_solves` probes, the fuel probes counted; each level's points solved at
     /// once), one probe at each end of the landing window where a free node's slack line
-    /// reaches zero ([`Searcher::probe_window_ends`]), then Brent on the landing error from the grid's best local minima in lockstep, the
-    /// last one left two points a round (for a close landing held off by the glideslope, the
-    /// kink search of [`super::divert_kinks`] and Brent from one smooth basin at most instead).
+    /// reaches zero ([`Searcher::probe_window_ends`]), then Brent on the landing error from the
+    /// grid's best local minima in lockstep, the last one left two points a round (for a close
+    /// landing held off by the glideslope, the kink search of [`super::divert_kinks`] and Brent
+    /// from one smooth basin at most instead).
     /// True when the target turned out reachable (the fuel search continues from
     /// [`DivertState::reachable_at`]).
     pub(super) fn divert_scan(&mut self, lo: f64, hi: f64) -> bool {
