@@ -219,11 +219,11 @@ const SMOOTH_REL: f64 = 0.05;
 const KINK_NEAR_S: f64 = 1.0;
 
 /// Where the slack of a free interior glideslope node or of the dry mass, falling toward an end
-/// of the landing window, reaches zero before the window ends: for the contacts `c` (in tf order) and the end's
-/// certified no-landing probe `beyond` (above the last contact when `upper`, below the first
-/// otherwise), the zero of the line through the slacks of the two contacts nearest that end,
-/// nearest the end's contact and more than `tol` inside the bracket. None when no node's
-/// slack falls toward the end or its zero lies outside.
+/// of the landing window, reaches zero before the window ends: for the contacts `c` (in tf
+/// order) and the end's certified no-landing probe `beyond` (above the last contact when
+/// `upper`, below the first otherwise), the zero of the line through the slacks of the two
+/// contacts nearest that end, nearest the end's contact and more than `tol` inside the bracket.
+/// None when no node's slack falls toward the end or its zero lies outside.
 ///
 /// Why: the window's end is no local minimum of the probes, so neither Brent nor the kink
 /// brackets (two landings) look between its last landing and the first probe without one, yet
@@ -318,8 +318,7 @@ impl Searcher<'_> {
             // The slope of the arm falling from `x` into the bracket end `y` on the same piece
             // (0 when it does not).
             let arm = |x: Option<&Contact>, y: &Contact| {
-                x.filter(|x| x.set == y.set && x.miss > y.miss)
-                    .filter(|x| (x.tf - y.tf).abs() >= tol)
+                x.filter(|x| x.set == y.set && x.miss > y.miss && (x.tf - y.tf).abs() >= tol)
                     .map_or(0.0, |x| (x.miss - y.miss) / (x.tf - y.tf).abs())
             };
             let mut wanted: Vec<(f64, f64)> = (0..c.len().saturating_sub(1))
