@@ -433,3 +433,60 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
         }
     }
 }
+
+/// An unreachable first plan stops trying final times after `tpdg.first_plan_max_infeasible_tfs`
+/// certified-infeasible ones (the reduced problems are relaxations, so the full problem is
+/// infeasible there too) and gets the same answer as with the whole schedule: the verdict and
+/// the divert come from the full search either way. The same state as a re-plan (a kilogram
+/// under the wet mass) tries the whole schedule, as a re-plan near touchdown needs.
+#[test]
+fn an_unreachable_first_plan_stops_after_a_few_certified_infeasible_final_times() {
+    use tpdg::problem::OnInfeasible;
+    let mut all = Config::default();
+    all.tpdg.first_plan_max_infeasible_tfs = 0;
+    let cut = Config::default();
+    let most = cut.tpdg.first_plan_max_infeasible_tfs;
+    assert!(most > 0, "the shipped config stops early");
+    let tries = 1 + cut.tpdg.tf_schedule_rel.len();
+    let onnx = OnnxPredictor::embedded(&cut).expect("shipped models");
+    let sampler = ThetaSampler::paper(20261228);
+    let attempts = |r: &tpdg::solve::SolveResponse| r.pipeline.as_ref().unwrap().tf_attempts;
+    let mut stopped = 0;
+    for i in 0..60 {
+        let theta = sampler.draw(i).validate(&cut.limits).expect("valid draw");
+        let mut p = Problem::new(&cut, &theta);
+        p.on_infeasible = OnInfeasible::Divert;
+        let r = solve_tpdg(&p, &onnx, None);
+        if r.status != Status::Infeasible || attempts(&r) == 0 {
+            continue;
+        }
+        let mut q = Problem::new(&all, &theta);
+        q.on_infeasible = OnInfeasible::Divert;
+        let whole = solve_tpdg(&q, &onnx, None);
+        assert_eq!(attempts(&whole), tries, "draw {i}: the whole schedule");
+        assert!(
+            attempts(&r) == most || attempts(&r) == tries,
+            "draw {i}: {}",
+            attempts(&r)
+        );
+        let landing = |r: &tpdg::solve::SolveResponse| {
+            r.divert.as_ref().map(|d| d.as_ref().map(|d| d.landing_m))
+        };
+        assert_eq!((r.status, r.path), (whole.status, whole.path), "draw {i}");
+        assert_eq!(landing(&r), landing(&whole), "draw {i}: the same divert");
+        if attempts(&r) == most {
+            stopped += 1;
+            let m0 = cut.vehicle.wet_mass_kg - 1.0;
+            let mut replan = Problem::with_initial_mass(&cut, &theta, m0).expect("a mass");
+            replan.on_infeasible = OnInfeasible::Report;
+            let rr = solve_tpdg(&replan, &onnx, None);
+            assert_eq!(rr.status, Status::Infeasible, "draw {i} as a re-plan");
+            assert!(
+                attempts(&rr) > most,
+                "draw {i} as a re-plan: {}",
+                attempts(&rr)
+            );
+        }
+    }
+    assert!(stopped >= 3, "only {stopped} first plans stopped early");
+}

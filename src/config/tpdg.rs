@@ -53,6 +53,12 @@ pub struct TpdgConfig {
     pub reduced_lossless_rounds: usize,
     /// Relative tf offsets tried, in order, when the reduced problem is infeasible.
     pub tf_schedule_rel: Vec<f64>,
+    /// A first plan (initial mass the wet mass) stops trying final times once this many reduced
+    /// problems, from the first, were all certified infeasible (0: tries every one): its target
+    /// is then most likely out of reach, and the full search's verdict (and divert) follows at
+    /// once. Re-plans try them all: near touchdown the first few fall below the shortest
+    /// feasible final time.
+    pub first_plan_max_infeasible_tfs: usize,
     /// Try the previous plan's time to go (a re-plan's `previous_plan`) as the first final time.
     pub use_previous_plan: bool,
     /// Relative offsets of the previous plan's time to go tried, in order, before the model's

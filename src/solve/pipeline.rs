@@ -194,6 +194,16 @@ impl Run<'_> {
                     r @ (Reduced::Infeasible | Reduced::NoSolution) => {
                         self.infeasible_tfs += usize::from(matches!(r, Reduced::Infeasible));
                         failed.push(tf);
+                        let p = self.problem;
+                        let most = p.config.tpdg.first_plan_max_infeasible_tfs;
+                        let first_plan = p.m_wet >= p.config.vehicle.wet_mass_kg;
+                        if first_plan
+                            && most > 0
+                            && self.infeasible_tfs >= most
+                            && self.infeasible_tfs == report.tf_attempts
+                        {
+                            break 'tf;
+                        }
                         continue 'tf;
                     }
                     // Convex constraints all hold but the checker failed: the relaxation is
