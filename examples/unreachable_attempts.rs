@@ -9,6 +9,8 @@
 
 use std::time::Instant;
 
+use clap::ValueEnum;
+
 use tpdg::dataset::{Distribution, Drawer};
 use tpdg::predict::OnnxPredictor;
 use tpdg::problem::OnInfeasible;
@@ -20,12 +22,10 @@ mod common;
 fn main() {
     let usage = "usage: unreachable_attempts paper|box|flight SEED COUNT [K]";
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let distribution = match args.first().map(String::as_str) {
-        Some("paper") => Distribution::Paper,
-        Some("box") => Distribution::Box,
-        Some("flight") => Distribution::Flight,
-        _ => panic!("{usage}"),
-    };
+    let distribution = args
+        .first()
+        .and_then(|s| Distribution::from_str(s, false).ok())
+        .expect(usage);
     let a: Vec<u64> = args[1..].iter().map(|s| s.parse().expect(usage)).collect();
     let (seed, count) = match a[..] {
         [s, c] | [s, c, _] => (s, c),

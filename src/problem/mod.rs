@@ -174,6 +174,13 @@ impl Problem {
         Ok(p)
     }
 
+    /// Whether this is an in-flight re-plan (initial mass below the configured wet mass) rather
+    /// than a first plan: the pipeline keeps more families whole for re-plans and tries their
+    /// whole tf schedule.
+    pub fn is_replan(&self) -> bool {
+        self.m_wet < self.config.vehicle.wet_mass_kg
+    }
+
     /// The constraint catalogue of this problem's discretisation.
     pub fn catalogue(&self) -> Catalogue {
         Catalogue::new(self.n)

@@ -49,7 +49,7 @@ fn ms(since: Instant) -> f64 {
 /// previous plan's, else the model's tf) is below `tpdg.short_replan_s`.
 pub fn keep_configured_families(problem: &Problem, cat: &Catalogue, tf_s: f64, keep: &mut [bool]) {
     let cfg = &problem.config.tpdg;
-    let replan = problem.m_wet < problem.config.vehicle.wet_mass_kg;
+    let replan = problem.is_replan();
     let short = replan && tf_s < cfg.short_replan_s;
     for family in Family::ORDER {
         if family.in_set(&cfg.keep)
@@ -165,7 +165,8 @@ impl Run<'_> {
     /// Tries the final times `candidates` in order, each with up to `tpdg.max_repair_rounds`
     /// repairs (violated dropped entries added to `keep`, the same tf re-solved): the first
     /// verified answer, or `None`. Final times where no verified answer was found go to
-    /// `failed`.
+    /// `failed`. A first plan stops after `tpdg.first_plan_max_infeasible_tfs` final times, from
+    /// the first, all certified infeasible.
     fn try_candidates(
         &mut self,
         candidates: &[f64],
@@ -174,6 +175,9 @@ impl Run<'_> {
         report: &mut PipelineReport,
     ) -> Option<Box<Solution>> {
         let max_rounds = self.problem.config.tpdg.max_repair_rounds;
+        // A first plan stops after this many final times, all certified infeasible, from the first.
+        let most = self.problem.config.tpdg.first_plan_max_infeasible_tfs;
+        let stop_after = (most > 0 && !self.problem.is_replan()).then_some(most);
         'tf: for &tf in candidates {
             if self.expired() {
                 break;
@@ -194,12 +198,7 @@ impl Run<'_> {
                     r @ (Reduced::Infeasible | Reduced::NoSolution) => {
                         self.infeasible_tfs += usize::from(matches!(r, Reduced::Infeasible));
                         failed.push(tf);
-                        let p = self.problem;
-                        let most = p.config.tpdg.first_plan_max_infeasible_tfs;
-                        let first_plan = p.m_wet >= p.config.vehicle.wet_mass_kg;
-                        if first_plan
-                            && most > 0
-                            && self.infeasible_tfs >= most
+                        if stop_after.is_some_and(|most| self.infeasible_tfs >= most)
                             && self.infeasible_tfs == report.tf_attempts
                         {
                             break 'tf;
