@@ -63,11 +63,15 @@ pub fn numbers(usage: &str) -> Vec<u64> {
 }
 
 /// The shipped config, with `divert.solver_tol` from the `DIVERT_TOL` environment variable
-/// when it is set (for comparing the divert search at two tolerances).
+/// and `divert.equilibrate` from `DIVERT_EQUILIBRATE` when they are set (for comparing the
+/// divert search at two settings).
 pub fn divert_config() -> Config {
     let mut cfg = Config::default();
     if let Ok(t) = std::env::var("DIVERT_TOL") {
         cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
+    }
+    if let Ok(e) = std::env::var("DIVERT_EQUILIBRATE") {
+        cfg.divert.equilibrate = e.parse().expect("DIVERT_EQUILIBRATE: true or false");
     }
     cfg
 }

@@ -206,13 +206,34 @@ pub struct DivertConfig {
     /// interior-point iteration of 20. The relaxations and the fuel to a landing area, whose
     /// trajectories must pass the checker (1 g on the mass dynamics), keep the `[solver]` ones.
     pub solver_tol: f64,
+    /// Clarabel's Ruiz equilibration in every divert solve (the closest landings, their
+    /// relaxations, the fuel to a landing area), where the `[solver]` section's `equilibrate`
+    /// holds for the full search. Off, a landing problem at a final time within 10 % of one
+    /// solved earlier in the same search is solved by that solver with its data overwritten,
+    /// bit for bit a new solver's answer (`solve::reuse`), on every thread of the parallel
+    /// probes: about a fifth of a closest-landing solve's time here (`cargo run --release
+    /// --example landing_reuse`). Labels never divert, so the datasets do not depend on it.
+    pub equilibrate: bool,
 }
 
 impl Config {
     /// Solver settings of the divert's closest-landing solves in full: the `[solver]` section
-    /// with `divert.solver_tol`.
+    /// with `divert.solver_tol` and `divert.equilibrate`.
     pub fn divert_solver(&self) -> SolverConfig {
-        self.solver.with_tol(self.divert.solver_tol)
+        SolverConfig {
+            equilibrate: self.divert.equilibrate,
+            ..self.solver.with_tol(self.divert.solver_tol)
+        }
+    }
+
+    /// Solver settings of the divert's other solves (the relaxed closest landings, the fuel
+    /// to a landing area), whose trajectories must pass the checker: the `[solver]` section's
+    /// tolerances with `divert.equilibrate`.
+    pub fn divert_fuel_solver(&self) -> SolverConfig {
+        SolverConfig {
+            equilibrate: self.divert.equilibrate,
+            ..self.solver.clone()
+        }
     }
 }
 

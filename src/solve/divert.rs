@@ -162,7 +162,7 @@ pub fn solve_landing(
     // trajectory is the answer, at the `[solver]` tolerances.
     let sc = match landing {
         Landing::Nearest => problem.config.divert_solver(),
-        _ => problem.config.solver.clone(),
+        _ => problem.config.divert_fuel_solver(),
     };
     solve_landing_socp(problem, &socp, landing, &sc, limit, start)
 }
@@ -219,7 +219,7 @@ pub fn solve_landing_kept(
         problem,
         &socp,
         landing,
-        &problem.config.solver,
+        &problem.config.divert_fuel_solver(),
         limit,
         start,
     ) {
@@ -402,6 +402,7 @@ pub fn reference_min_miss(problem: &Problem, step_s: f64) -> Option<(f64, f64)> 
     let mut pure = problem.clone();
     pure.config.divert.miss_fuel_weight = 0.0;
     pure.config.divert.solver_tol = problem.config.solver.tol_gap_rel;
+    pure.config.divert.equilibrate = problem.config.solver.equilibrate;
     let miss_at = |tf: f64| match solve_landing(&pure, tf, Landing::Nearest, limit) {
         Ok(Some((l, _))) => Some((tf, (l - problem.target).norm())),
         _ => None,

@@ -83,7 +83,10 @@ impl Searcher<'_> {
             })
         };
         if self.problem.config.divert.parallel_probes && tfs.len() > 1 {
-            tfs.par_iter().map(solve).collect()
+            let cache = super::reuse::handle();
+            tfs.par_iter()
+                .map(|tf| super::reuse::within(&cache, || solve(tf)))
+                .collect()
         } else {
             tfs.iter().map(solve).collect()
         }

@@ -10,17 +10,21 @@
 //! iterations are the same.
 //!
 //! Only where it is exact: a solver is reused only when Clarabel's equilibration is off (the
-//! T-PDG reduced solves, `tpdg.reduced_equilibrate = false`), so that nothing numerical carries
-//! over (the KKT pattern, its ordering and symbolic factorisation belong to the pattern) and a
-//! reused solve is bit for bit a new solver's. With equilibration on (the full search, the
-//! divert search) the scaling computed from the first problem's data would carry over and
-//! move the optima by ~1e-10 relative, enough to move a search's tf* in the seventh digit and
-//! break the datasets' bit-for-bit labels (`tests/dataset.rs`), so those solves always get a
-//! new solver. The final times must also be within [`REUSE_TF_REL`] of each other. Reuse is
-//! scoped ([`scoped`]): the cache starts empty when the outermost scope of a thread is entered
-//! and is dropped when it is left.
+//! T-PDG reduced solves, `tpdg.reduced_equilibrate = false`; the divert search's solves,
+//! `divert.equilibrate = false`), so that nothing numerical carries over (the KKT pattern, its
+//! ordering and symbolic factorisation belong to the pattern) and a reused solve is bit for bit
+//! a new solver's. With equilibration on (the full search) the scaling computed from the first
+//! problem's data would carry over and move the optima by ~1e-10 relative, enough to move a
+//! search's tf* in the seventh digit and break the datasets' bit-for-bit labels
+//! (`tests/dataset.rs`), so those solves always get a new solver. The final times must also be
+//! within [`REUSE_TF_REL`] of each other. Reuse is scoped ([`scoped`]): the cache starts empty
+//! when the outermost scope of a thread is entered and is dropped when it is left. Work that a
+//! scope hands to other threads (the divert search's parallel probes on rayon's pool) carries
+//! the scope's cache with it ([`handle`], [`within`]): a solver is taken out of the cache while
+//! it solves, so two threads never share one.
 
 use std::cell::RefCell;
+use std::sync::{Arc, Mutex};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
@@ -32,9 +36,10 @@ use crate::problem::assemble::Socp;
 /// region of a wide scan).
 pub const REUSE_TF_REL: f64 = 0.1;
 
-/// Cached solvers per thread (a repair adds kept entries, a new pattern, and later final times
-/// may be solved with either).
-const SLOTS: usize = 4;
+/// Cached solvers per scope (a repair adds kept entries, a new pattern, and later final times
+/// may be solved with either; the divert search's parallel probes hold one each while they
+/// solve, in the full and the condensed form).
+const SLOTS: usize = 6;
 
 /// A cached solver with the pattern it was built for.
 struct Slot {
@@ -64,12 +69,24 @@ impl Slot {
     }
 }
 
+/// One scope's cache, shared with the threads its work runs on.
 #[derive(Default)]
-struct Reuse {
-    depth: usize,
+struct Pool {
+    /// Solvers not in use.
     slots: Vec<Slot>,
     /// Solves answered by a cached solver in this scope.
     reused: usize,
+}
+
+/// A scope's cache, to hand to work on another thread ([`within`]).
+#[derive(Clone, Default)]
+pub struct Handle(Option<Arc<Mutex<Pool>>>);
+
+/// This thread's scope: its depth and cache.
+#[derive(Default)]
+struct Reuse {
+    depth: usize,
+    pool: Option<Arc<Mutex<Pool>>>,
 }
 
 thread_local! {
@@ -85,8 +102,7 @@ impl Drop for Scope {
             let mut r = r.borrow_mut();
             r.depth -= 1;
             if r.depth == 0 {
-                r.slots.clear();
-                r.reused = 0;
+                r.pool = None;
             }
         });
     }
@@ -95,9 +111,59 @@ impl Drop for Scope {
 /// Runs `f` with solver reuse on for this thread (see the module docs); nested scopes share
 /// the outermost one's cache.
 pub fn scoped<R>(f: impl FnOnce() -> R) -> R {
-    REUSE.with(|r| r.borrow_mut().depth += 1);
+    REUSE.with(|r| {
+        let mut r = r.borrow_mut();
+        r.depth += 1;
+        if r.pool.is_none() {
+            r.pool = Some(Arc::default());
+        }
+    });
     let _scope = Scope;
     f()
+}
+
+/// The cache of this thread's scope (none outside a scope), for [`within`].
+pub fn handle() -> Handle {
+    Handle(REUSE.with(|r| r.borrow().pool.clone()))
+}
+
+/// Runs `f` on this thread inside the scope `h` came from (as [`scoped`] when `h` is none, a
+/// cache of its own for `f`), this thread's own scope restored afterwards.
+pub fn within<R>(h: &Handle, f: impl FnOnce() -> R) -> R {
+    let Some(pool) = &h.0 else {
+        return scoped(f);
+    };
+    let saved = REUSE.with(|r| {
+        let mut r = r.borrow_mut();
+        let saved = (r.depth, r.pool.replace(pool.clone()));
+        r.depth = 1;
+        saved
+    });
+    /// Restores the thread's scope when dropped (also on unwinding).
+    struct Restore(Option<(usize, Option<Arc<Mutex<Pool>>>)>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            if let Some((depth, pool)) = self.0.take() {
+                REUSE.with(|r| {
+                    let mut r = r.borrow_mut();
+                    r.depth = depth;
+                    r.pool = pool;
+                });
+            }
+        }
+    }
+    let _restore = Restore(Some(saved));
+    f()
+}
+
+/// Solves answered by a cached solver so far in this thread's scope (0 outside one).
+pub fn reused() -> usize {
+    REUSE.with(|r| {
+        r.borrow()
+            .pool
+            .as_ref()
+            .map_or(0, |p| p.lock().map_or(0, |p| p.reused))
+    })
 }
 
 /// The fixed-tf problem `socp` solved with `settings`; `read` reads the answer off the solver.
@@ -110,53 +176,63 @@ pub fn solve<R>(
     read: impl FnOnce(&DefaultSolver<f64>) -> R,
 ) -> Result<R, String> {
     let (p, a, cones, tf) = (&socp.p, &socp.a, &socp.cones, socp.tf);
-    REUSE.with(|r| {
-        let mut r = r.borrow_mut();
-        let cache = r.depth > 0 && !settings.equilibrate_enable;
-        if cache {
-            let nearest = r
-                .slots
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| s.fits(p, a, cones, tf))
-                .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
-                .map(|(i, _)| i);
-            if let Some(i) = nearest {
-                let s = &mut r.slots[i].solver;
-                let updated = s.update_P(&p.nzval).is_ok()
-                    && s.update_A(&a.nzval).is_ok()
-                    && s.update_q(&socp.q).is_ok()
-                    && s.update_b(&socp.b).is_ok()
-                    && s.update_settings(settings.clone()).is_ok();
-                if updated {
-                    s.solve();
-                    let out = read(s);
-                    r.reused += 1;
-                    return Ok(out);
-                }
-                r.slots.remove(i);
+    let pool = REUSE
+        .with(|r| r.borrow().pool.clone())
+        .filter(|_| !settings.equilibrate_enable);
+    // A poisoned cache (a panic while it was locked) is only a lost cache: solve without it.
+    let take = |pool: &Mutex<Pool>| {
+        let mut pool = pool.lock().ok()?;
+        let i = pool
+            .slots
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.fits(p, a, cones, tf))
+            .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
+            .map(|(i, _)| i)?;
+        Some(pool.slots.remove(i))
+    };
+    let put = |pool: &Mutex<Pool>, slot: Slot, reused: bool| {
+        if let Ok(mut pool) = pool.lock() {
+            if pool.slots.len() == SLOTS {
+                pool.slots.remove(0);
             }
+            pool.slots.push(slot);
+            pool.reused += usize::from(reused);
         }
-        let mut solver = DefaultSolver::new(p, &socp.q, a, &socp.b, cones, settings)
-            .map_err(|e| e.to_string())?;
-        solver.solve();
-        let out = read(&solver);
-        if cache {
-            if r.slots.len() == SLOTS {
-                r.slots.remove(0);
-            }
-            r.slots.push(Slot {
-                a_colptr: a.colptr.clone(),
-                a_rowval: a.rowval.clone(),
-                p_colptr: p.colptr.clone(),
-                p_rowval: p.rowval.clone(),
-                cones: cones.clone(),
-                tf,
-                solver,
-            });
+    };
+    if let Some(pool) = &pool
+        && let Some(mut slot) = take(pool)
+    {
+        let s = &mut slot.solver;
+        let updated = s.update_P(&p.nzval).is_ok()
+            && s.update_A(&a.nzval).is_ok()
+            && s.update_q(&socp.q).is_ok()
+            && s.update_b(&socp.b).is_ok()
+            && s.update_settings(settings.clone()).is_ok();
+        if updated {
+            s.solve();
+            let out = read(s);
+            put(pool, slot, true);
+            return Ok(out);
         }
-        Ok(out)
-    })
+    }
+    let mut solver =
+        DefaultSolver::new(p, &socp.q, a, &socp.b, cones, settings).map_err(|e| e.to_string())?;
+    solver.solve();
+    let out = read(&solver);
+    if let Some(pool) = &pool {
+        let slot = Slot {
+            a_colptr: a.colptr.clone(),
+            a_rowval: a.rowval.clone(),
+            p_colptr: p.colptr.clone(),
+            p_rowval: p.rowval.clone(),
+            cones: cones.clone(),
+            tf,
+            solver,
+        };
+        put(pool, slot, false);
+    }
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -165,6 +241,16 @@ mod tests {
     use crate::Config;
     use crate::problem::{Problem, Theta};
     use crate::solve::{FixedOutcome, solve_fixed_tf_kept};
+
+    /// Solvers in this thread's cache (0 outside a scope).
+    fn cached() -> usize {
+        REUSE.with(|r| {
+            r.borrow()
+                .pool
+                .as_ref()
+                .map_or(0, |p| p.lock().map_or(0, |p| p.slots.len()))
+        })
+    }
 
     /// The nominal problem at 0.99 x a first tf with the reduced solves' settings (equilibration
     /// off), solved with a new solver and with the first tf's solver reused: one solver cached
@@ -187,10 +273,7 @@ mod tests {
             let (reused, counts) = scoped(|| {
                 answer(solve_fixed_tf_kept(&p, tf, None, sc, 10.0));
                 let a = answer(solve_fixed_tf_kept(&p, near, None, sc, 10.0));
-                (
-                    a,
-                    REUSE.with(|r| (r.borrow().slots.len(), r.borrow().reused)),
-                )
+                (a, (cached(), reused()))
             });
             if reuses {
                 assert_eq!(counts, (1, 1), "the second solve reused the first's solver");
@@ -201,10 +284,50 @@ mod tests {
         }
     }
 
+    /// Work handed to another thread with the scope's [`handle`] caches into, and reuses from,
+    /// the scope's cache: the nominal problem solved at 50 s on a second thread, then at 49.5 s
+    /// on this one, is one new solver and one reuse, the answer bit for bit a new solver's; the
+    /// other thread's own scope is none after [`within`].
+    #[test]
+    fn work_on_another_thread_shares_the_scopes_cache() {
+        let cfg = Config::default();
+        let theta = Theta::nominal().validate(&cfg.limits).expect("valid");
+        let p = Problem::new(&cfg, &theta);
+        let sc = cfg.divert_solver();
+        assert!(
+            !sc.equilibrate,
+            "the divert's solves are the ones handed to other threads"
+        );
+        let fuel = |tf: f64| match solve_fixed_tf_kept(&p, tf, None, &sc, 10.0) {
+            FixedOutcome::Optimal(s) => s.fuel_kg,
+            other => panic!("optimal expected, got {other:?}"),
+        };
+        let new = fuel(49.5);
+        let (reused_fuel, counts) = scoped(|| {
+            let h = handle();
+            std::thread::scope(|t| {
+                t.spawn(|| {
+                    within(&h, || fuel(50.0));
+                    assert_eq!(
+                        REUSE.with(|r| r.borrow().depth),
+                        0,
+                        "the thread's own scope back"
+                    );
+                });
+            });
+            (fuel(49.5), (cached(), reused()))
+        });
+        assert_eq!(
+            counts,
+            (1, 1),
+            "the second solve reused the other thread's solver"
+        );
+        assert_eq!(reused_fuel, new);
+    }
+
     /// Reuse is off outside a scope, on inside, and the cache is gone after the scope.
     #[test]
     fn the_cache_lives_only_inside_the_outermost_scope() {
-        let cached = || REUSE.with(|r| r.borrow().slots.len());
         let depth = || REUSE.with(|r| r.borrow().depth);
         assert_eq!(depth(), 0);
         scoped(|| {
