@@ -24,7 +24,9 @@
 //! below the best landing error (the first round also every bracket near the best, and takes s =
 //! 6 m/s; later rounds take s from the slopes the probes show), so the brackets narrow around
 //! the dips that may be deepest until their bounds reach the best; the bottom is the landing
-//! error of the probe at the kink. The dry mass counts as a node: the propellant running out
+//! error of the probe at the kink. A bracket with one binding set at both ends that the probes
+//! fall into from both sides is a smooth valley of one piece, probed at its parabola's vertex
+//! ([`basin_of`]). The dry mass counts as a node: the propellant running out
 //! changes the piece as a joining node does. The ends of the landing window (the last landing
 //! before a probe without one) are no brackets, so before all this each gets one probe where a
 //! free node's slack line reaches zero inside it ([`window_end_kink`]; this runs on every
@@ -83,8 +85,11 @@ const MARGIN_FRAC: f64 = 0.3;
 /// Rounds of kink probes (each probes every open bracket's kink at once, lowest bound first, as
 /// many as the solves left before [`FUEL_RESERVE`] allow). Capping the rounds at 6, 4 and 4
 /// probes, the lowest bounds first, lost the deepest dip on 3 of 150 diverts (draws 308 and 638
-/// of seed 20261224, 457 of 20261216): the bound ranks wide brackets first.
-const KINK_ROUNDS: usize = 4;
+/// of seed 20261224, 457 of 20261216): the bound ranks wide brackets first. Four rounds ended
+/// before the bracket holding the deepest dip was split on draws 217 of seed 20261229 and 699
+/// of seed 20261225 (`examples/divert_reference`); six cost 0.16 solves a divert more on seed
+/// 20261228 (`examples/divert_list`, 43 diverts).
+const KINK_ROUNDS: usize = 6;
 
 /// Solves kept for the fuel minimisation that follows (its first fuel solves and about five
 /// two-point Brent rounds).
@@ -207,6 +212,47 @@ fn kink_of(
         }
     }
     Some((b.tf - 0.5 * w, false))
+}
+
+/// Where to probe a bracket whose ends share their binding set (no kink between them, so
+/// [`kink_of`] has none) but which the probes fall into from both sides (`before` above `a`,
+/// `after` above `b`, each on either piece): the landing error of one piece can be a smooth
+/// valley as well as a bump, its bottom between the two (draw 157 of seed 20261229: nodes 6 and
+/// 7 both binding from 107.6 to 108.9 s, 205.70 m at both ends, 204.39 m at 108.3 s, the dense
+/// grid's minimum, which no kink bracket reaches). The vertex of the parabola through the
+/// three lowest of the four, kept within the middle half of the bracket; never placed (a probe
+/// there is done once it lies within half the tf tolerance). None unless both sides fall in.
+fn basin_of(
+    before: Option<&Contact>,
+    a: &Contact,
+    b: &Contact,
+    after: Option<&Contact>,
+) -> Option<(f64, bool)> {
+    let (p, q) = (before?, after?);
+    if a.set != b.set || p.miss <= a.miss || q.miss <= b.miss {
+        return None;
+    }
+    // Of the outer two, the lower one with the bracket's ends.
+    let o = if p.miss <= q.miss { p } else { q };
+    let (x0, x1, x2) = if o.tf < a.tf {
+        ((o.tf, o.miss), (a.tf, a.miss), (b.tf, b.miss))
+    } else {
+        ((a.tf, a.miss), (b.tf, b.miss), (o.tf, o.miss))
+    };
+    let (d1, d2) = (x1.0 - x0.0, x2.0 - x1.0);
+    let (s1, s2) = ((x1.1 - x0.1) / d1, (x2.1 - x1.1) / d2);
+    let curvature = (s2 - s1) / (d1 + d2);
+    let w = b.tf - a.tf;
+    let mid = 0.5 * (a.tf + b.tf);
+    let x = if curvature > 0.0 {
+        // The vertex: where the slope, s1 at the middle of [x0, x1] rising by 2 curvature a
+        // second, is zero.
+        0.5 * (x0.0 + x1.0) - s1 / (2.0 * curvature)
+    } else {
+        mid
+    };
+    let x = if x.is_finite() { x } else { mid };
+    Some((x.clamp(a.tf + 0.25 * w, b.tf - 0.25 * w), false))
 }
 
 /// A local minimum of the landing error among the probes counts as a smooth basin (one Brent
@@ -337,7 +383,8 @@ impl Searcher<'_> {
                     if b.tf - a.tf < tol || (key > limit && !near) {
                         return None;
                     }
-                    let (x, placed) = kink_of(before, a, b, after)?;
+                    let (x, placed) =
+                        kink_of(before, a, b, after).or_else(|| basin_of(before, a, b, after))?;
                     let near = if placed { PLACED_S } else { 0.5 * tol };
                     (!self.miss_probed_near(x, near)).then_some((key, x))
                 })
@@ -390,7 +437,7 @@ impl Searcher<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::{Contact, kink_of, window_end_kink};
+    use super::{Contact, basin_of, kink_of, window_end_kink};
 
     /// A contact at `tf` of 20 nodes and the dry mass (index 20) whose slacks `slacks` (index,
     /// slack) are as given, every other one at 0.01, binding where the slack is under 1e-6.
@@ -424,6 +471,33 @@ mod tests {
         assert!(!placed && x > 105.0 && x < 105.75, "{x}");
         // The same sets: no kink.
         assert!(kink_of(None, &a, &before, None).is_none());
+    }
+
+    #[test]
+    fn a_valley_inside_one_piece_is_probed_at_its_parabolas_vertex() {
+        // Draw 157 of seed 20261229 (`divert_probes`, `miss_curve`): nodes 6 and 7 bind at both
+        // 107.632 and 108.867 s (205.698 and 205.695 m), the probes beside them are higher
+        // (209.694 m at 106.051 s, 207.722 m at 109.658 s), and the dense grid's bottom is
+        // 204.39 m near 108.3 s.
+        let at = |tf: f64, miss: f64, slacks: &[(usize, f64)]| {
+            let mut c = contact(tf, slacks);
+            c.miss = miss;
+            c
+        };
+        let p = at(106.051, 209.694, &[(7, 0.0)]);
+        let a = at(107.632, 205.698, &[(6, 0.0), (7, 0.0)]);
+        let b = at(108.867, 205.695, &[(6, 0.0), (7, 0.0)]);
+        let q = at(109.658, 207.722, &[(6, 0.0)]);
+        assert!(kink_of(Some(&p), &a, &b, Some(&q)).is_none(), "no kink inside");
+        let (x, placed) = basin_of(Some(&p), &a, &b, Some(&q)).expect("a valley");
+        // The parabola through 107.632, 108.867 and 109.658 s (the lower side) has its vertex at
+        // 108.25 s.
+        assert!(!placed && (x - 108.25).abs() < 0.01, "{x}");
+        // A side that does not fall into the bracket, a missing side, or a kink: none.
+        let flat = at(109.658, 205.0, &[(6, 0.0)]);
+        assert!(basin_of(Some(&p), &a, &b, Some(&flat)).is_none());
+        assert!(basin_of(None, &a, &b, Some(&q)).is_none());
+        assert!(basin_of(Some(&p), &a, &q, None).is_none());
     }
 
     #[test]
