@@ -488,7 +488,10 @@ mod tests {
         let a = at(107.632, 205.698, &[(6, 0.0), (7, 0.0)]);
         let b = at(108.867, 205.695, &[(6, 0.0), (7, 0.0)]);
         let q = at(109.658, 207.722, &[(6, 0.0)]);
-        assert!(kink_of(Some(&p), &a, &b, Some(&q)).is_none(), "no kink inside");
+        assert!(
+            kink_of(Some(&p), &a, &b, Some(&q)).is_none(),
+            "no kink inside"
+        );
         let (x, placed) = basin_of(Some(&p), &a, &b, Some(&q)).expect("a valley");
         // The parabola through 107.632, 108.867 and 109.658 s (the lower side) has its vertex at
         // 108.25 s.

@@ -127,8 +127,8 @@ pub fn handle() -> Handle {
     Handle(REUSE.with(|r| r.borrow().pool.clone()))
 }
 
-/// Runs `f` on this thread inside the scope `h` came from (as [`scoped`] when `h` is none, a
-/// cache of its own for `f`), this thread's own scope restored afterwards.
+/// Runs `f` on this thread inside the scope `h` came from, this thread's own scope restored
+/// afterwards; as [`scoped`] when `h` is none (it came from outside any scope).
 pub fn within<R>(h: &Handle, f: impl FnOnce() -> R) -> R {
     let Some(pool) = &h.0 else {
         return scoped(f);
