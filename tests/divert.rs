@@ -169,10 +169,14 @@ fn a_target_reachable_where_a_node_joins_near_the_windows_end_is_found() {
 /// A closest landing whose own trajectory fails the checker, with every fuel solve within the
 /// divert's radius of it (the relaxation not lossless at that V bottom of the landing error:
 /// thrust under its lower bound; draw 103 of the box distribution, seed 20261214, 242.5 m), still
-/// gets a divert: the closest landing whose trajectory passed, stated as the minimum (it is the
-/// closest safe one), where the search answered `divert: null` before.
+/// gets a divert, where the search once answered `divert: null`: then the closest landing whose
+/// trajectory passed, stated as the minimum (commit 0da95f0). Since the kink search also probes
+/// the valleys inside one piece (commit 2fdcfc1) it finds a closer V bottom on this draw,
+/// 242.18 m at 59.37 s, with a verified fuel solve within its radius, so the draw no longer
+/// takes that fallback (nor did any of 3,300 paper and box draws scanned for it). The test holds
+/// what both answers share: a verified divert, within the divert's radius of its stated minimum.
 #[test]
-fn an_unverified_closest_landing_falls_back_to_the_closest_verified_one() {
+fn an_unverified_v_bottom_still_gets_a_verified_divert() {
     let cfg = Config::default();
     let draw = Drawer::new(Distribution::Box, 20261214, &cfg).draw(103);
     let mut p = draw.problem(&cfg).expect("a valid draw");
@@ -180,7 +184,9 @@ fn an_unverified_closest_landing_falls_back_to_the_closest_verified_one() {
     let r = solve_full(&p, None);
     let d = divert_of(&r);
     assert_verified_divert(&p, d);
-    assert!(d.min_miss_m > 242.5, "{}", d.min_miss_m);
+    let q = &cfg.divert;
+    let radius = d.min_miss_m * (1.0 + q.miss_tol_rel) + q.miss_tol_m;
+    assert!(d.miss_m <= radius + 1e-6, "{} beyond {radius}", d.miss_m);
 }
 
 /// A search's probes, in order: final time, outcome, landing error and fuel.
