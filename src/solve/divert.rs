@@ -123,7 +123,8 @@ pub(super) struct DivertState {
     /// The smallest landing error so far whose own trajectory passed the full-problem checker:
     /// the divert when no trajectory within the divert's radius of [`Self::closest`] verifies
     /// (the relaxation is not lossless at some V bottoms of the landing error: draw 103 of the
-    /// box distribution, seed 20261214).
+    /// box distribution, seed 20261214, until the kink search's valley probes found a closer
+    /// bottom whose radius holds a verified trajectory).
     pub(super) closest_verified: Option<Landed>,
     /// The least-fuel verified trajectory of the fuel minimisation (problem (2)).
     pub(super) cheapest: Option<Landed>,
