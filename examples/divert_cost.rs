@@ -7,7 +7,7 @@
 //! a time, the divert's independent probes on all cores (`sequential`: on one,
 //! `divert.parallel_probes = false`; `full-landing`: every landing problem in full, no
 //! relaxation, `divert.reduced_landing_solves = false`). `DIVERT_TOL=T` in the environment sets
-//! `divert.solver_tol`, `DIVERT_EQUILIBRATE=true|false` `divert.equilibrate`.
+//! `divert.solver_tol`; `TPDG__SECTION__KEY` overrides any other setting.
 
 use std::time::Instant;
 

@@ -63,16 +63,13 @@ pub fn numbers(usage: &str) -> Vec<u64> {
 }
 
 /// The shipped config with `TPDG__SECTION__KEY` environment overrides (as `tpdg serve` reads
-/// them, e.g. `TPDG__DIVERT__MISS_TOL_REL=0.001`), and `divert.solver_tol` from the
-/// `DIVERT_TOL` environment variable and `divert.equilibrate` from `DIVERT_EQUILIBRATE` when
-/// they are set (for comparing the divert search at two settings).
+/// them, e.g. `TPDG__DIVERT__EQUILIBRATE=true`), and `divert.solver_tol` from the `DIVERT_TOL`
+/// environment variable when it is set (the older spelling of `TPDG__DIVERT__SOLVER_TOL`, which
+/// earlier measurements' commands use).
 pub fn divert_config() -> Config {
     let mut cfg = Config::load_layered(None).expect("the config with its environment overrides");
     if let Ok(t) = std::env::var("DIVERT_TOL") {
         cfg.divert.solver_tol = t.parse().expect("DIVERT_TOL");
-    }
-    if let Ok(e) = std::env::var("DIVERT_EQUILIBRATE") {
-        cfg.divert.equilibrate = e.parse().expect("DIVERT_EQUILIBRATE: true or false");
     }
     cfg
 }

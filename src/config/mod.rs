@@ -220,10 +220,7 @@ impl Config {
     /// Solver settings of the divert's closest-landing solves in full: the `[solver]` section
     /// with `divert.solver_tol` and `divert.equilibrate`.
     pub fn divert_solver(&self) -> SolverConfig {
-        SolverConfig {
-            equilibrate: self.divert.equilibrate,
-            ..self.solver.with_tol(self.divert.solver_tol)
-        }
+        self.divert_fuel_solver().with_tol(self.divert.solver_tol)
     }
 
     /// Solver settings of the divert's other solves (the relaxed closest landings, the fuel

@@ -79,7 +79,6 @@ struct Pool {
 }
 
 /// A scope's cache, to hand to work on another thread ([`within`]).
-#[derive(Clone, Default)]
 pub struct Handle(Option<Arc<Mutex<Pool>>>);
 
 /// This thread's scope: its depth and cache.
@@ -134,36 +133,23 @@ pub fn within<R>(h: &Handle, f: impl FnOnce() -> R) -> R {
         return scoped(f);
     };
     let saved = REUSE.with(|r| {
-        let mut r = r.borrow_mut();
-        let saved = (r.depth, r.pool.replace(pool.clone()));
-        r.depth = 1;
-        saved
+        std::mem::replace(
+            &mut *r.borrow_mut(),
+            Reuse {
+                depth: 1,
+                pool: Some(pool.clone()),
+            },
+        )
     });
-    /// Restores the thread's scope when dropped (also on unwinding).
-    struct Restore(Option<(usize, Option<Arc<Mutex<Pool>>>)>);
+    /// Restores the thread's own scope when dropped (also on unwinding).
+    struct Restore(Reuse);
     impl Drop for Restore {
         fn drop(&mut self) {
-            if let Some((depth, pool)) = self.0.take() {
-                REUSE.with(|r| {
-                    let mut r = r.borrow_mut();
-                    r.depth = depth;
-                    r.pool = pool;
-                });
-            }
+            REUSE.with(|r| *r.borrow_mut() = std::mem::take(&mut self.0));
         }
     }
-    let _restore = Restore(Some(saved));
+    let _restore = Restore(saved);
     f()
-}
-
-/// Solves answered by a cached solver so far in this thread's scope (0 outside one).
-pub fn reused() -> usize {
-    REUSE.with(|r| {
-        r.borrow()
-            .pool
-            .as_ref()
-            .map_or(0, |p| p.lock().map_or(0, |p| p.reused))
-    })
 }
 
 /// The fixed-tf problem `socp` solved with `settings`; `read` reads the answer off the solver.
@@ -242,14 +228,24 @@ mod tests {
     use crate::problem::{Problem, Theta};
     use crate::solve::{FixedOutcome, solve_fixed_tf_kept};
 
-    /// Solvers in this thread's cache (0 outside a scope).
-    fn cached() -> usize {
+    /// `count` of this thread's cache (0 outside a scope).
+    fn of_pool(count: impl Fn(&Pool) -> usize) -> usize {
         REUSE.with(|r| {
             r.borrow()
                 .pool
                 .as_ref()
-                .map_or(0, |p| p.lock().map_or(0, |p| p.slots.len()))
+                .map_or(0, |p| p.lock().map_or(0, |p| count(&p)))
         })
+    }
+
+    /// Solvers in this thread's cache.
+    fn cached() -> usize {
+        of_pool(|p| p.slots.len())
+    }
+
+    /// Solves answered by a cached solver so far in this thread's scope.
+    fn reused() -> usize {
+        of_pool(|p| p.reused)
     }
 
     /// The nominal problem at 0.99 x a first tf with the reduced solves' settings (equilibration
