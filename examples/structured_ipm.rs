@@ -4,7 +4,9 @@
 //! condensed formulation, solved by both at the reduced solves' settings; prints statuses,
 //! iterations and median times of each (the structured one's including the trajectory and
 //! checker, as Clarabel's through `solve::fixed::solve_socp` does), and the largest relative
-//! fuel difference.
+//! fuel difference; then warm starts: from the structured method's own solution at tf* (at 1 and
+//! 3 % longer) and from Clarabel's (at 1 % shorter, 1 and 3 % longer), against Clarabel's solve
+//! there. The keep mask is the pipeline's (the configured families kept whole included).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -16,7 +18,7 @@ use tpdg::problem::assemble::{Formulation, assemble};
 use tpdg::solve::FixedOutcome;
 use tpdg::solve::fixed::{build_solution, extract, solve_socp as solve_socp_clarabel};
 use tpdg::solve::ipm::{IpmSettings, IpmStatus, solve_socp, solve_socp_from};
-use tpdg::solve::pipeline::keep_mask;
+use tpdg::solve::pipeline::{keep_configured_families, keep_mask};
 use tpdg::solve::solution::SolverStatus;
 
 fn main() {
@@ -36,6 +38,8 @@ fn main() {
     let (mut worst, mut both) = (0.0f64, 0usize);
     let mut clarabel_only = 0;
     let (mut warm_it, mut cold_it, mut warm_t, mut cold_t) = (vec![], vec![], vec![], vec![]);
+    // Warm starts from Clarabel's solution at tf*, and Clarabel's own solve at the new tf.
+    let (mut cw_it, mut cw_t, mut cl_t, mut cw_fail) = (vec![], vec![], vec![], 0usize);
     for r in 0..count.min(s.len()) {
         let Some(p) = s.draw_of(r).problem(&cfg) else {
             continue;
@@ -49,10 +53,32 @@ fn main() {
             tf_s: s.tf_s[r],
             probabilities: None,
         };
-        let keep = keep_mask(&p.catalogue(), &strat, 1);
+        // The pipeline's keep mask: the strategy dilated, and the families the configuration
+        // keeps whole for this request (pointing always; thrust bounds on re-plans).
+        let mut keep = keep_mask(&p.catalogue(), &strat, cfg.tpdg.dilate_nodes);
+        keep_configured_families(&p, &p.catalogue(), s.tf_s[r], &mut keep);
         // Warm start: the solution at tf* starts the solve at 1 % and 3 % longer.
         let base = assemble(&p, s.tf_s[r], Some(&keep));
         let first = solve_socp(&base, &settings);
+        if let Some(seed) = clarabel_iterate(&base, &clarabel) {
+            for f in [1.01, 1.03, 0.99] {
+                let next = assemble(&p, f * s.tf_s[r], Some(&keep));
+                let t0 = Instant::now();
+                let warm = solve_socp_from(&next, &settings, Some(&seed));
+                let t1 = Instant::now();
+                let cl = solve_socp_clarabel(&p, &next, &clarabel, 10.0, t1);
+                let t2 = Instant::now();
+                if matches!(cl, FixedOutcome::Optimal(_)) {
+                    cl_t.push((t2 - t1).as_secs_f64() * 1e3);
+                    cw_t.push((t1 - t0).as_secs_f64() * 1e3);
+                    if warm.status == IpmStatus::Solved {
+                        cw_it.push(warm.iterations as f64);
+                    } else {
+                        cw_fail += 1;
+                    }
+                }
+            }
+        }
         if first.status == IpmStatus::Solved {
             for f in [1.01, 1.03] {
                 let next = assemble(&p, f * s.tf_s[r], Some(&keep));
@@ -125,10 +151,37 @@ fn main() {
     println!(
         "warm start at +1 %, +3 %: iterations p50 / p99 {wi} / {wi99} (cold {ci} / {ci99}), {wfail} warm not solved; time p50 {wt:.3} ms (cold {ct:.3})"
     );
+    let (wi, wi99) = med(&mut cw_it);
+    let (wt, wt99) = med(&mut cw_t);
+    let (ct, ct99) = med(&mut cl_t);
+    println!(
+        "from Clarabel's solution at tf*, at 0.99, 1.01, 1.03 tf*: {} solved by Clarabel, warm structured not solved {cw_fail}; iterations p50 / p99 {wi} / {wi99}; time p50 / p99 warm structured {wt:.3} / {wt99:.3} ms, Clarabel {ct:.3} / {ct99:.3} ms",
+        cl_t.len()
+    );
     let (a, a99) = med(&mut t_ipm);
     let (b, b99) = med(&mut t_cl);
     let (ia, _) = med(&mut it_ipm);
     let (ib, _) = med(&mut it_cl);
     println!("structured: p50 {a:.3} ms, p99 {a99:.3} ms, iterations p50 {ia}");
     println!("Clarabel:   p50 {b:.3} ms, p99 {b99:.3} ms, iterations p50 {ib}");
+}
+
+/// Clarabel's primal-dual solution of `socp` (x, z, s), to warm-start the structured method.
+fn clarabel_iterate(
+    socp: &tpdg::problem::assemble::Socp,
+    sc: &tpdg::config::SolverConfig,
+) -> Option<tpdg::solve::ipm::IpmSolution> {
+    use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus as Cs};
+    let settings = tpdg::solve::fixed::clarabel_settings(sc, 10.0);
+    let mut solver =
+        DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings).ok()?;
+    solver.solve();
+    let sol = &solver.solution;
+    (sol.status == Cs::Solved).then(|| tpdg::solve::ipm::IpmSolution {
+        status: IpmStatus::Solved,
+        x: sol.x.clone(),
+        z: sol.z.clone(),
+        s: sol.s.clone(),
+        iterations: sol.iterations,
+    })
 }
