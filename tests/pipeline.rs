@@ -384,7 +384,9 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
 ///   checker finds thrust below rho_min, no dropped constraint violated). The reduced problem
 ///   there gets the full search's lossless round (`tpdg.reduced_lossless_rounds`), so the steps
 ///   verify and reach tf*; without it the answer stays at its first tf, 0.29 and 0.36 % over
-///   the full search's fuel.
+///   the full search's fuel. (Both now reach tf* without the round too: the steps below a time
+///   to go that verified at once are capped at `tpdg.probe_step_rel`, and the capped steps
+///   pass clear of their lossy final times; their contrast is with both off.)
 /// - draws 154 and 245 (tf* 7.2 and 6.2 s, near touchdown, the time to go 0.36 and 1.25 % long
 ///   of tf*, which is the feasible edge): once the time to go verified, the steps below it are
 ///   capped at `tpdg.probe_step_rel` of tf (0.5 %); with the old 0.5 s cap (7 and 8 % of tf)
@@ -400,6 +402,8 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
     no_rounds.tpdg.reduced_lossless_rounds = 0;
     let mut wide_steps = cfg.clone();
     wide_steps.tpdg.probe_step_rel = 0.99;
+    let mut neither = no_rounds.clone();
+    neither.tpdg.probe_step_rel = 0.99;
     let gap = |c: &Config, i: u64, fuel: f64| {
         let p = drawer.draw(i).problem(c).expect("valid draw");
         let r = solve_tpdg(&p, &onnx, None);
@@ -410,8 +414,8 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
     };
     // Draw 245 is within 0.1 % without the fix too (0.084 %): no contrast asserted there.
     let cases = [
-        (59, Some(&no_rounds)),
-        (226, Some(&no_rounds)),
+        (59, Some(&neither)),
+        (226, Some(&neither)),
         (154, Some(&wide_steps)),
         (245, None),
     ];
@@ -431,6 +435,50 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
                 100.0 * without
             );
         }
+    }
+}
+
+/// Re-plans answered at once at their time to go, 0.18 and 0.19 % above tf* (flight draws 11
+/// and 43 of seed 31337, tf* 14.42 and 14.78 s). Toward shorter final times the fuel falls at
+/// about 1.5 kg/s down to tf*, where it meets the feasible edge's steep wall (slopes of -30 to
+/// -70 kg/s a few hundredths of a second below). The time to go verified, so the correction's
+/// steps below it are capped at `tpdg.probe_step_rel` (0.5 % of tf): 6 and 5 solves in all.
+/// With the prior curvature's Newton step instead (0.22 s, past the edge) and the bisection back
+/// (`probe_step_rel = 0.99`, the behaviour before), 7 and 7. Both end within 0.01 % of the full
+/// search's fuel (measured 0.0015 and 0.0039 % capped, 0.0022 and 0.0043 % before;
+/// `examples/tf_gap.rs`).
+#[test]
+fn a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps() {
+    let (cfg, onnx, drawer) = flight_draws(31337);
+    let mut wide_steps = cfg.clone();
+    wide_steps.tpdg.probe_step_rel = 0.99;
+    for i in [11, 43] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("draw {i}: feasible");
+        };
+        let (tf, fuel) = (solution.tf_s, solution.fuel_kg);
+        assert!(
+            hint > tf && hint < 1.005 * tf,
+            "draw {i}: {hint} s to go, tf* {tf}"
+        );
+        let answer = |c: &Config| {
+            let r = solve_tpdg(&drawer.draw(i).problem(c).expect("valid"), &onnx, None);
+            assert_eq!(r.path, Path::Reduced, "draw {i}");
+            let sol = r.solution.as_ref().expect("an answer");
+            assert!(sol.guard.passed, "draw {i}");
+            ((sol.fuel_kg - fuel) / fuel, r.solves)
+        };
+        let (gap, solves) = answer(&cfg);
+        let (gap_wide, solves_wide) = answer(&wide_steps);
+        for (g, how) in [(gap, "capped"), (gap_wide, "wide")] {
+            assert!(g <= 1e-4, "draw {i}, {how}: fuel gap {:.4} %", 100.0 * g);
+        }
+        assert!(
+            solves < solves_wide,
+            "draw {i}: {solves} solves capped, {solves_wide} with wide steps"
+        );
     }
 }
 

@@ -99,9 +99,9 @@ pub struct TpdgConfig {
     pub tf_correction_max_step_rel: f64,
     /// ... or this many seconds, whichever is larger (short re-plans near touchdown).
     pub tf_correction_max_step_s: f64,
-    /// Largest correction step below a re-plan's time to go once that verified (a re-plan near
-    /// touchdown tried above it first), relative to tf: tf* is the feasible edge there, within
-    /// about 1 % below.
+    /// Largest correction step below a re-plan's time to go once that verified (stepped to by a
+    /// re-plan near touchdown tried above it first, or the first try itself), relative to tf:
+    /// tf* is most often the feasible edge there, within about 1 % below.
     pub probe_step_rel: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,

@@ -27,9 +27,12 @@ impl Run<'_> {
     /// reported one) is the first step when the slope points toward it: a re-plan near
     /// touchdown is first tried a few per cent above its time to go (`tpdg.near_touchdown_tf_rel`),
     /// and the time to go is the best guess of the feasible edge below (when it fails, it is the
-    /// floor the next steps bisect toward); once it verified, the steps below it are at most
-    /// `tpdg.probe_step_rel` of tf (tf* is the feasible edge a fraction of a per cent below
-    /// there, and a step far past it costs a bisection back).
+    /// floor the next steps bisect toward); once it verified (stepped to, or the accepted tf
+    /// itself: a re-plan answered at its time to go), the steps below it are at most
+    /// `tpdg.probe_step_rel` of tf (tf* is then most often a fraction of a per cent below, at
+    /// the foot of the feasible edge's steep fuel wall, and a Newton step from the prior
+    /// curvature lands past it and costs a bisection back: `examples/tf_gap.rs`, flight draws
+    /// 11 and 43 of seed 31337).
     /// Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
@@ -67,8 +70,10 @@ impl Run<'_> {
         // (typically past the shortest feasible tf) becomes the floor or ceiling below.
         let mut keep = keep.to_vec();
         let mut retry: Option<f64> = None;
-        // The probe, once stepped to (the steps below it are capped by `tpdg.probe_step_rel`).
-        let mut probed: Option<f64> = None;
+        // The probe once it verified (the steps below it are capped by `tpdg.probe_step_rel`):
+        // the accepted tf itself when that is the probe (a re-plan answered at its time to go),
+        // else once stepped to.
+        let mut probed: Option<f64> = probe.filter(|&p| (p - tf_a).abs() <= 1e-9 * tf_a);
         // The nearest final times on either side where no verified answer was found (the
         // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
         // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
