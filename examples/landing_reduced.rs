@@ -36,14 +36,7 @@ struct Stats {
 }
 
 fn main() {
-    let a: Vec<u64> = std::env::args()
-        .skip(1)
-        .map(|s| s.parse().expect("usage: landing_reduced SEED COUNT"))
-        .collect();
-    let (seed, count) = (
-        a.first().copied().unwrap_or(20261222),
-        a.get(1).copied().unwrap_or(60),
-    );
+    let (seed, count) = common::seed_and_count("usage: landing_reduced SEED COUNT", (20261222, 60));
     let mut cfg = Config::default();
     if let Ok(w) = std::env::var("WEIGHT") {
         cfg.divert.miss_fuel_weight = w.parse().expect("WEIGHT");

@@ -17,12 +17,7 @@ use tpdg::solve::fixed::clarabel_settings;
 mod common;
 
 fn main() {
-    let usage = "usage: landing_reuse SEED COUNT";
-    let a = common::numbers(usage);
-    let (seed, count) = (
-        a.first().copied().unwrap_or(20261223),
-        a.get(1).copied().unwrap_or(120),
-    );
+    let (seed, count) = common::seed_and_count("usage: landing_reuse SEED COUNT", (20261223, 120));
     let cfg = Config::default();
     let mut groups = Vec::new();
     for (_, p, d) in common::paper_diverts(&cfg, seed, count) {

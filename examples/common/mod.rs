@@ -62,6 +62,16 @@ pub fn numbers(usage: &str) -> Vec<u64> {
         .collect()
 }
 
+/// The optional arguments `SEED COUNT`, each `default`'s when left out (panics with `usage` on
+/// one that is not a number).
+pub fn seed_and_count(usage: &str, default: (u64, u64)) -> (u64, u64) {
+    let a = numbers(usage);
+    (
+        a.first().copied().unwrap_or(default.0),
+        a.get(1).copied().unwrap_or(default.1),
+    )
+}
+
 /// The shipped config with `TPDG__SECTION__KEY` environment overrides (as `tpdg serve` reads
 /// them, e.g. `TPDG__DIVERT__EQUILIBRATE=true`), and `divert.solver_tol` from the `DIVERT_TOL`
 /// environment variable when it is set (the older spelling of `TPDG__DIVERT__SOLVER_TOL`, which

@@ -162,9 +162,7 @@ pub fn solve<R>(
     read: impl FnOnce(&DefaultSolver<f64>) -> R,
 ) -> Result<R, String> {
     let (p, a, cones, tf) = (&socp.p, &socp.a, &socp.cones, socp.tf);
-    let pool = REUSE
-        .with(|r| r.borrow().pool.clone())
-        .filter(|_| !settings.equilibrate_enable);
+    let pool = handle().0.filter(|_| !settings.equilibrate_enable);
     // A poisoned cache (a panic while it was locked) is only a lost cache: solve without it.
     let take = |pool: &Mutex<Pool>| {
         let mut pool = pool.lock().ok()?;
