@@ -386,7 +386,9 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
 ///   verify and reach tf*; without it the answer stays at its first tf, 0.29 and 0.36 % over
 ///   the full search's fuel. (Both now reach tf* without the round too: the steps below a time
 ///   to go that verified at once are capped at `tpdg.probe_step_rel`, and the capped steps
-///   pass clear of their lossy final times; their contrast is with both off.)
+///   pass clear of their lossy final times; the contrast is with both off, on draw 226 only:
+///   with the cubic steps inside the correction's bracket, draw 59 ends 0.011 % over with
+///   both off, against 0.29 % before them.)
 /// - draws 154 and 245 (tf* 7.2 and 6.2 s, near touchdown, the time to go 0.36 and 1.25 % long
 ///   of tf*, which is the feasible edge): once the time to go verified, the steps below it are
 ///   capped at `tpdg.probe_step_rel` of tf (0.5 %); with the old 0.5 s cap (7 and 8 % of tf)
@@ -412,9 +414,10 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
         assert!(sol.guard.passed, "draw {i}");
         (sol.fuel_kg - fuel) / fuel
     };
-    // Draw 245 is within 0.1 % without the fix too (0.084 %): no contrast asserted there.
+    // Draw 245 is within 0.1 % without the fix too (0.084 %), and draw 59 now (above): no
+    // contrast asserted there.
     let cases = [
-        (59, Some(&neither)),
+        (59, None),
         (226, Some(&neither)),
         (154, Some(&wide_steps)),
         (245, None),
@@ -442,10 +445,11 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
 /// and 43 of seed 31337, tf* 14.42 and 14.78 s). Toward shorter final times the fuel falls at
 /// about 1.5 kg/s down to tf*, where it meets the feasible edge's steep wall (slopes of -30 to
 /// -70 kg/s a few hundredths of a second below). The time to go verified, so the correction's
-/// steps below it are capped at `tpdg.probe_step_rel` (0.5 % of tf): 6 and 5 solves in all.
-/// With the prior curvature's Newton step instead (0.22 s, past the edge) and the bisection back
-/// (`probe_step_rel = 0.99`, the behaviour before), 7 and 7. Both end within 0.01 % of the full
-/// search's fuel (measured 0.0015 and 0.0039 % capped, 0.0022 and 0.0043 % before;
+/// steps below it are capped at `tpdg.probe_step_rel` (0.5 % of tf): 4 and 3 solves in all
+/// (6 and 5 before the cubic steps inside the correction's bracket). With the prior curvature's
+/// Newton step instead (0.22 s, past the edge) and the way back (`probe_step_rel = 0.99`, the
+/// behaviour before), 5 and 5 (7 and 7 before the cubic steps). Both end within 0.01 % of the
+/// full search's fuel (measured 0.0014 and 0.0003 % capped, 0.0021 and 0.0000 % wide;
 /// `examples/tf_gap.rs`).
 #[test]
 fn a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps() {
@@ -479,6 +483,31 @@ fn a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps() {
             solves < solves_wide,
             "draw {i}: {solves} solves capped, {solves_wide} with wide steps"
         );
+    }
+}
+
+/// Re-plans whose tf* is the foot of the feasible edge's steep fuel wall, a fraction of a per
+/// cent below their time to go: once a step lands on the wall, the next goes to the cubic
+/// through the bracket's ends (nearer the tangents' meeting point on so steep a bracket) and
+/// stops when the cubic leaves less than the minimum gain. Stepping to the tangents' meeting
+/// point crept up the wall: draws 11, 43, 77 and 104 of seed 31337 took 6, 5, 5 and 5 solves
+/// (`cargo run --release --example tf_gap -- 31337 300`, before the cubic steps); now at most 4,
+/// each within 0.01 % of the full search's fuel.
+#[test]
+fn the_correction_finds_the_foot_of_the_feasible_edges_wall_in_few_solves() {
+    let (cfg, onnx, drawer) = flight_draws(31337);
+    for i in [11, 43, 77, 104] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("draw {i}: feasible");
+        };
+        let r = solve_tpdg(&p, &onnx, None);
+        assert_eq!(r.path, Path::Reduced, "draw {i}");
+        let sol = r.solution.as_ref().expect("an answer");
+        assert!(sol.guard.passed, "draw {i}");
+        let gap = (sol.fuel_kg - solution.fuel_kg) / solution.fuel_kg;
+        assert!(gap <= 1e-4, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
+        assert!(r.solves <= 4, "draw {i}: {} solves", r.solves);
     }
 }
 

@@ -9,6 +9,48 @@ use std::time::Instant;
 use super::{Reduced, Run, ms};
 use crate::solve::solution::Solution;
 
+/// A bracket end replaced by a point whose slope is above this fraction of its own is on a
+/// straight piece of the fuel curve (below it, the piece curves).
+const STRAIGHT_SLOPE_RATIO: f64 = 0.9;
+
+/// A bracket whose one end's slope is this many times steeper than the other's holds the
+/// feasible edge's wall.
+const STEEP_RATIO: f64 = 5.0;
+
+/// Where a step inside a steep bracket goes, from the tangents' meeting point (0) to the cubic's
+/// minimum (1). Of the 126 first brackets of `tf_gap -- 31337 300`, 49 are steep: the cubic's
+/// minimum lies past tf* on 36 of them and the meeting point short of it on 47; 0.7 lies past it
+/// on 18, at a mean error of 0.13 of the bracket (the cubic 0.13, the meeting point 0.30).
+const STEEP_CUBIC_WEIGHT: f64 = 0.7;
+
+/// A verified point of the fuel curve: tf, fuel, slope.
+#[derive(Clone, Copy)]
+struct Point {
+    tf: f64,
+    fuel: f64,
+    slope: f64,
+}
+
+/// The minimum of the cubic through `l` and `r` with their slopes (Hermite interpolation; a
+/// slope below zero at `l` and above at `r`, so the minimum is inside): Nocedal and Wright,
+/// Numerical Optimization, eq. 3.59.
+fn hermite_min(l: Point, r: Point) -> Option<(f64, f64)> {
+    let d1 = l.slope + r.slope - 3.0 * (l.fuel - r.fuel) / (l.tf - r.tf);
+    let d2 = (d1 * d1 - l.slope * r.slope).sqrt();
+    let x = r.tf - (r.tf - l.tf) * (r.slope + d2 - d1) / (r.slope - l.slope + 2.0 * d2);
+    if !(x.is_finite() && x > l.tf && x < r.tf) {
+        return None;
+    }
+    // The cubic's value there (Hermite basis on [l, r]).
+    let (h, t) = (r.tf - l.tf, (x - l.tf) / (r.tf - l.tf));
+    let (t2, t3) = (t * t, t * t * t);
+    let value = (2.0 * t3 - 3.0 * t2 + 1.0) * l.fuel
+        + (t3 - 2.0 * t2 + t) * h * l.slope
+        + (3.0 * t2 - 2.0 * t3) * r.fuel
+        + (t3 - t2) * h * r.slope;
+    Some((x, value))
+}
+
 impl Run<'_> {
     /// The final-time correction: from the accepted solution's fuel slope g (duals, no solve),
     /// the saving a step would bring is about g^2 / (2 k) with the curvature prior
@@ -16,11 +58,16 @@ impl Run<'_> {
     /// the fuel, up to `tf_correction_max_solves` reduced solves: a Newton step tf - g / k, then
     /// secant steps with the curvature the last two slopes measure, each capped at
     /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`). Once slopes of both
-    /// signs have been seen, tf* is bracketed and the next tf is where the two sides' tangents
-    /// meet (the fuel curve of the discrete problem has kinks where a thrust arc switches at a
-    /// node, and tf* often sits on one: the slope jumps there instead of passing zero, which
-    /// Newton and secant steps never find and tangents do); it stops when the tangents' lower
-    /// bound on the fuel leaves less than the minimum gain. Violated dropped constraints are
+    /// signs have been seen, tf* is bracketed. Where the bracket end just replaced had about
+    /// the new point's slope, that side is straight and tf* a kink (a thrust arc switching at a
+    /// node: the slope jumps there instead of passing zero, which Newton and secant steps never
+    /// find), and the next tf is where the two sides' tangents meet. Otherwise it is the
+    /// minimum of the cubic through the ends with their slopes (moved toward the tangents'
+    /// meeting point when one end is five times steeper, the feasible edge's wall): stepping to
+    /// the meeting point crept up that wall, a few hundredths of a per cent of fuel a solve.
+    /// It stops when the tangents' lower bound on the fuel leaves less than the minimum gain,
+    /// or, once a side is seen to curve, when the cubic's minimum does. Violated dropped
+    /// constraints are
     /// added and the same tf re-solved; a tf where nothing verified was found (a failed
     /// candidate of the pipeline's, `failed`, or a failed step) is never reached again, the next
     /// step goes halfway toward it. `probe` (the previous plan's time to go, when a re-plan
@@ -46,13 +93,6 @@ impl Run<'_> {
         failed: &[f64],
         mut probe: Option<f64>,
     ) -> Box<Solution> {
-        /// A verified point of the fuel curve: tf, fuel, slope.
-        #[derive(Clone, Copy)]
-        struct Point {
-            tf: f64,
-            fuel: f64,
-            slope: f64,
-        }
         let cfg = &self.problem.config.tpdg;
         let (lo, hi) = self.problem.tf_bounds();
         let t = Instant::now();
@@ -95,9 +135,21 @@ impl Run<'_> {
                 fuel: fuel_a,
                 slope: g,
             };
+            // Whether the bracket end this point replaces had about its slope: that side is a
+            // straight piece, so tf* is a kink where the tangents meet, not a smooth minimum.
+            let mut straight = false;
+            let mut curved = false;
             if g < 0.0 {
+                if let Some(l) = left.filter(|l| tf_a > l.tf) {
+                    straight = g / l.slope > STRAIGHT_SLOPE_RATIO;
+                    curved = !straight;
+                }
                 left = Some(left.map_or(here, |l| if tf_a > l.tf { here } else { l }));
             } else {
+                if let Some(r) = right.filter(|r| tf_a < r.tf) {
+                    straight = g / r.slope > STRAIGHT_SLOPE_RATIO;
+                    curved = !straight;
+                }
                 right = Some(right.map_or(here, |r| if tf_a < r.tf { here } else { r }));
             }
             if self.expired() {
@@ -122,8 +174,30 @@ impl Run<'_> {
                 if !(meet.is_finite() && best.fuel_kg - bound > min_gain) {
                     break;
                 }
+                // The cubic through the two ends with their slopes: where a smooth curve has its
+                // minimum, and how much fuel it leaves there (the tangents' bound is loose on the
+                // steep convex wall at the feasible edge, and stepping to where they meet creeps
+                // up it).
+                let cubic = hermite_min(l, r);
+                if curved && cubic.is_some_and(|(_, v)| best.fuel_kg - v <= min_gain) {
+                    break;
+                }
                 let margin = 0.02 * (r.tf - l.tf);
-                meet.clamp(l.tf + margin, r.tf - margin)
+                let next = match cubic {
+                    // A straight side: tf* is a kink, where the tangents meet.
+                    Some(_) if straight => meet,
+                    // One side much steeper than the other (the feasible edge's wall): the
+                    // cubic lands past the foot of the wall more often than not, the tangents
+                    // short of it; a point between, nearer the cubic's.
+                    Some((x, _))
+                        if -l.slope > STEEP_RATIO * r.slope || r.slope > -STEEP_RATIO * l.slope =>
+                    {
+                        meet + STEEP_CUBIC_WEIGHT * (x - meet)
+                    }
+                    Some((x, _)) => x,
+                    None => meet,
+                };
+                next.clamp(l.tf + margin, r.tf - margin)
             } else {
                 if g * g / (2.0 * k) <= min_gain {
                     break;
@@ -240,5 +314,32 @@ impl Run<'_> {
         self.timings.guard = guard_before;
         self.timings.refine += ms(t);
         best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Point, hermite_min};
+
+    /// The cubic through two points with their slopes is exact on a cubic: its minimum and
+    /// value are the curve's (f(t) = (t - 1)^2 (t + 2) on [0, 2], minimum f(1) = 0), up to
+    /// rounding.
+    #[test]
+    fn the_hermite_step_finds_a_cubics_minimum() {
+        let f = |t: f64| (t - 1.0).powi(2) * (t + 2.0);
+        let g = |t: f64| 2.0 * (t - 1.0) * (t + 2.0) + (t - 1.0).powi(2);
+        let at = |t: f64| Point {
+            tf: t,
+            fuel: f(t),
+            slope: g(t),
+        };
+        let (x, v) = hermite_min(at(0.0), at(2.0)).expect("a minimum inside");
+        assert!((x - 1.0).abs() < 1e-12, "{x}");
+        assert!(v.abs() < 1e-12, "{v}");
+        // Off-centre ends: the same minimum.
+        let (x, _) = hermite_min(at(0.5), at(1.3)).expect("a minimum inside");
+        assert!((x - 1.0).abs() < 1e-12, "{x}");
+        // Slopes that do not bracket a minimum give none.
+        assert!(hermite_min(at(1.2), at(2.0)).is_none());
     }
 }
