@@ -31,9 +31,9 @@ struct Point {
     slope: f64,
 }
 
-/// The minimum of the cubic through `l` and `r` with their slopes (Hermite interpolation; a
-/// slope below zero at `l` and above at `r`, so the minimum is inside): Nocedal and Wright,
-/// Numerical Optimization, eq. 3.59.
+/// Where the cubic through `l` and `r` with their slopes has its minimum, and its value there
+/// (Hermite interpolation; a slope below zero at `l` and above at `r` puts the minimum inside,
+/// and `None` is the answer otherwise): Nocedal and Wright, Numerical Optimization, eq. 3.59.
 fn hermite_min(l: Point, r: Point) -> Option<(f64, f64)> {
     let d1 = l.slope + r.slope - 3.0 * (l.fuel - r.fuel) / (l.tf - r.tf);
     let d2 = (d1 * d1 - l.slope * r.slope).sqrt();
@@ -67,10 +67,9 @@ impl Run<'_> {
     /// the meeting point crept up that wall, a few hundredths of a per cent of fuel a solve.
     /// It stops when the tangents' lower bound on the fuel leaves less than the minimum gain,
     /// or, once a side is seen to curve, when the cubic's minimum does. Violated dropped
-    /// constraints are
-    /// added and the same tf re-solved; a tf where nothing verified was found (a failed
-    /// candidate of the pipeline's, `failed`, or a failed step) is never reached again, the next
-    /// step goes halfway toward it. `probe` (the previous plan's time to go, when a re-plan
+    /// constraints are added and the same tf re-solved; a tf where nothing verified was found
+    /// (a failed candidate of the pipeline's, `failed`, or a failed step) is never reached
+    /// again, the next step goes halfway toward it. `probe` (the previous plan's time to go, when a re-plan
     /// reported one) is the first step when the slope points toward it: a re-plan near
     /// touchdown is first tried a few per cent above its time to go (`tpdg.near_touchdown_tf_rel`),
     /// and the time to go is the best guess of the feasible edge below (when it fails, it is the
