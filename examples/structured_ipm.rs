@@ -60,13 +60,17 @@ fn main() {
         // Warm start: the solution at tf* starts the solve at 1 % and 3 % longer.
         let base = assemble(&p, s.tf_s[r], Some(&keep));
         let first = solve_socp(&base, &settings);
+        // The nearby final times both warm-start measurements solve, assembled once.
+        let nearby: Vec<(f64, _)> = [1.01, 1.03, 0.99]
+            .into_iter()
+            .map(|f| (f, assemble(&p, f * s.tf_s[r], Some(&keep))))
+            .collect();
         if let Some(seed) = clarabel_iterate(&base, &clarabel) {
-            for f in [1.01, 1.03, 0.99] {
-                let next = assemble(&p, f * s.tf_s[r], Some(&keep));
+            for (_, next) in &nearby {
                 let t0 = Instant::now();
-                let warm = solve_socp_from(&next, &settings, Some(&seed));
+                let warm = solve_socp_from(next, &settings, Some(&seed));
                 let t1 = Instant::now();
-                let cl = solve_socp_clarabel(&p, &next, &clarabel, 10.0, t1);
+                let cl = solve_socp_clarabel(&p, next, &clarabel, 10.0, t1);
                 let t2 = Instant::now();
                 if matches!(cl, FixedOutcome::Optimal(_)) {
                     cl_t.push((t2 - t1).as_secs_f64() * 1e3);
@@ -80,12 +84,11 @@ fn main() {
             }
         }
         if first.status == IpmStatus::Solved {
-            for f in [1.01, 1.03] {
-                let next = assemble(&p, f * s.tf_s[r], Some(&keep));
+            for (_, next) in nearby.iter().filter(|(f, _)| *f > 1.0) {
                 let t0 = Instant::now();
-                let cold = solve_socp(&next, &settings);
+                let cold = solve_socp(next, &settings);
                 let t1 = Instant::now();
-                let warm = solve_socp_from(&next, &settings, Some(&first));
+                let warm = solve_socp_from(next, &settings, Some(&first));
                 let t2 = Instant::now();
                 if cold.status == IpmStatus::Solved {
                     cold_it.push(cold.iterations as f64);
@@ -171,17 +174,18 @@ fn clarabel_iterate(
     socp: &tpdg::problem::assemble::Socp,
     sc: &tpdg::config::SolverConfig,
 ) -> Option<tpdg::solve::ipm::IpmSolution> {
-    use clarabel::solver::{DefaultSolver, IPSolver, SolverStatus as Cs};
+    use clarabel::solver::SolverStatus as Cs;
     let settings = tpdg::solve::fixed::clarabel_settings(sc, 10.0);
-    let mut solver =
-        DefaultSolver::new(&socp.p, &socp.q, &socp.a, &socp.b, &socp.cones, settings).ok()?;
-    solver.solve();
-    let sol = &solver.solution;
-    (sol.status == Cs::Solved).then(|| tpdg::solve::ipm::IpmSolution {
-        status: IpmStatus::Solved,
-        x: sol.x.clone(),
-        z: sol.z.clone(),
-        s: sol.s.clone(),
-        iterations: sol.iterations,
+    tpdg::solve::reuse::solve(socp, settings, |solver| {
+        let sol = &solver.solution;
+        (sol.status == Cs::Solved).then(|| tpdg::solve::ipm::IpmSolution {
+            status: IpmStatus::Solved,
+            x: sol.x.clone(),
+            z: sol.z.clone(),
+            s: sol.s.clone(),
+            iterations: sol.iterations,
+        })
     })
+    .ok()
+    .flatten()
 }

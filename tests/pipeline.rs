@@ -21,6 +21,35 @@ fn flight_draws(seed: u64) -> (Config, OnnxPredictor, Drawer) {
     (cfg, onnx, drawer)
 }
 
+/// The full search's optimum of `p`, which must be feasible (`what` names it in the panic).
+fn full_optimum(p: &Problem, what: &str) -> tpdg::solve::Solution {
+    let SearchOutcome::Optimal { solution, .. } = solve_free_tf(p, None).outcome else {
+        panic!("{what}: feasible");
+    };
+    *solution
+}
+
+/// T-PDG's answer to `p`, asserted verified and on the fast path (`reduced` only when
+/// `first_try`, else `reduced` or `repaired`; `what` names it in the messages): its fuel gap to
+/// `fuel` (the full search's), relative, and its solves.
+fn fast_path_gap(
+    p: &Problem,
+    onnx: &OnnxPredictor,
+    fuel: f64,
+    first_try: bool,
+    what: &str,
+) -> (f64, usize) {
+    let r = solve_tpdg(p, onnx, None);
+    if first_try {
+        assert_eq!(r.path, Path::Reduced, "{what}");
+    } else {
+        assert!(matches!(r.path, Path::Reduced | Path::Repaired), "{what}");
+    }
+    let sol = r.solution.as_ref().expect("an answer");
+    assert!(sol.guard.passed, "{what}");
+    ((sol.fuel_kg - fuel) / fuel, r.solves)
+}
+
 /// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
 fn feasible_cases(seed: u64, count: usize) -> Vec<(Problem, f64, Strategy)> {
     let sampler = ThetaSampler::paper(seed);
@@ -296,9 +325,7 @@ fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimu
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
         assert!(hint < cfg.tpdg.near_touchdown_s, "draw {i}: {hint} s to go");
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            panic!("draw {i}: feasible");
-        };
+        let solution = full_optimum(&p, &format!("draw {i}"));
         assert_eq!(
             hint < solution.tf_s,
             short,
@@ -336,9 +363,7 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
     for i in [181, 218] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            panic!("draw {i}: feasible");
-        };
+        let solution = full_optimum(&p, &format!("draw {i}"));
         assert!(
             hint < 0.75 * solution.tf_s,
             "draw {i}: {hint} s to go, tf* {}",
@@ -408,11 +433,7 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
     neither.tpdg.probe_step_rel = 0.99;
     let gap = |c: &Config, i: u64, fuel: f64| {
         let p = drawer.draw(i).problem(c).expect("valid draw");
-        let r = solve_tpdg(&p, &onnx, None);
-        assert!(matches!(r.path, Path::Reduced | Path::Repaired), "draw {i}");
-        let sol = r.solution.as_ref().expect("an answer");
-        assert!(sol.guard.passed, "draw {i}");
-        (sol.fuel_kg - fuel) / fuel
+        fast_path_gap(&p, &onnx, fuel, false, &format!("draw {i}")).0
     };
     // Draw 245 is within 0.1 % without the fix too (0.084 %), and draw 59 now (above): no
     // contrast asserted there.
@@ -424,10 +445,7 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
     ];
     for (i, off) in cases {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            panic!("draw {i}: feasible");
-        };
-        let fuel = solution.fuel_kg;
+        let fuel = full_optimum(&p, &format!("draw {i}")).fuel_kg;
         let on = gap(&cfg, i, fuel);
         assert!(on <= 5e-4, "draw {i}: fuel gap {:.4} %", 100.0 * on);
         if let Some(off) = off {
@@ -459,20 +477,15 @@ fn a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps() {
     for i in [11, 43] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            panic!("draw {i}: feasible");
-        };
+        let solution = full_optimum(&p, &format!("draw {i}"));
         let (tf, fuel) = (solution.tf_s, solution.fuel_kg);
         assert!(
             hint > tf && hint < 1.005 * tf,
             "draw {i}: {hint} s to go, tf* {tf}"
         );
         let answer = |c: &Config| {
-            let r = solve_tpdg(&drawer.draw(i).problem(c).expect("valid"), &onnx, None);
-            assert_eq!(r.path, Path::Reduced, "draw {i}");
-            let sol = r.solution.as_ref().expect("an answer");
-            assert!(sol.guard.passed, "draw {i}");
-            ((sol.fuel_kg - fuel) / fuel, r.solves)
+            let p = drawer.draw(i).problem(c).expect("valid");
+            fast_path_gap(&p, &onnx, fuel, true, &format!("draw {i}"))
         };
         let (gap, solves) = answer(&cfg);
         let (gap_wide, solves_wide) = answer(&wide_steps);
@@ -498,16 +511,11 @@ fn the_correction_finds_the_foot_of_the_feasible_edges_wall_in_few_solves() {
     let (cfg, onnx, drawer) = flight_draws(31337);
     for i in [11, 43, 77, 104] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            panic!("draw {i}: feasible");
-        };
-        let r = solve_tpdg(&p, &onnx, None);
-        assert_eq!(r.path, Path::Reduced, "draw {i}");
-        let sol = r.solution.as_ref().expect("an answer");
-        assert!(sol.guard.passed, "draw {i}");
-        let gap = (sol.fuel_kg - solution.fuel_kg) / solution.fuel_kg;
+        let what = format!("draw {i}");
+        let fuel = full_optimum(&p, &what).fuel_kg;
+        let (gap, solves) = fast_path_gap(&p, &onnx, fuel, true, &what);
         assert!(gap <= 1e-4, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
-        assert!(r.solves <= 4, "draw {i}: {} solves", r.solves);
+        assert!(solves <= 4, "draw {i}: {solves} solves");
     }
 }
 

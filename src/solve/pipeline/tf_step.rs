@@ -134,22 +134,17 @@ impl Run<'_> {
                 fuel: fuel_a,
                 slope: g,
             };
-            // Whether the bracket end this point replaces had about its slope: that side is a
-            // straight piece, so tf* is a kink where the tangents meet, not a smooth minimum.
-            let mut straight = false;
-            let mut curved = false;
-            if g < 0.0 {
-                if let Some(l) = left.filter(|l| tf_a > l.tf) {
-                    straight = g / l.slope > STRAIGHT_SLOPE_RATIO;
-                    curved = !straight;
-                }
-                left = Some(left.map_or(here, |l| if tf_a > l.tf { here } else { l }));
-            } else {
-                if let Some(r) = right.filter(|r| tf_a < r.tf) {
-                    straight = g / r.slope > STRAIGHT_SLOPE_RATIO;
-                    curved = !straight;
-                }
-                right = Some(right.map_or(here, |r| if tf_a < r.tf { here } else { r }));
+            // This point's side of the bracket, and whether it is nearer tf* than that side's end.
+            let end = if g < 0.0 { &mut left } else { &mut right };
+            let nearer = |e: &Point| if g < 0.0 { tf_a > e.tf } else { tf_a < e.tf };
+            // Whether the end this point replaces had about its slope (`Some(true)`: that side is
+            // a straight piece, so tf* is a kink where the tangents meet, not a smooth minimum);
+            // `None` when the side had no end yet.
+            let side_straight = end
+                .filter(nearer)
+                .map(|e| g / e.slope > STRAIGHT_SLOPE_RATIO);
+            if end.is_none_or(|e| nearer(&e)) {
+                *end = Some(here);
             }
             if self.expired() {
                 break;
@@ -177,14 +172,19 @@ impl Run<'_> {
                 // minimum, and how much fuel it leaves there (the tangents' bound is loose on the
                 // steep convex wall at the feasible edge, and stepping to where they meet creeps
                 // up it).
-                let cubic = hermite_min(l, r);
-                if curved && cubic.is_some_and(|(_, v)| best.fuel_kg - v <= min_gain) {
+                // A straight side: tf* is a kink, where the tangents meet (no cubic).
+                let cubic = if side_straight == Some(true) {
+                    None
+                } else {
+                    hermite_min(l, r)
+                };
+                if side_straight == Some(false)
+                    && cubic.is_some_and(|(_, v)| best.fuel_kg - v <= min_gain)
+                {
                     break;
                 }
                 let margin = 0.02 * (r.tf - l.tf);
                 let next = match cubic {
-                    // A straight side: tf* is a kink, where the tangents meet.
-                    Some(_) if straight => meet,
                     // One side much steeper than the other (the feasible edge's wall): the
                     // cubic lands past the foot of the wall more often than not, the tangents
                     // short of it; a point between, nearer the cubic's.
