@@ -5,7 +5,7 @@ use tpdg::dataset::{Distribution, Drawer, ThetaSampler};
 use tpdg::predict::{
     FixedPredictor, NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, Strategy,
 };
-use tpdg::solve::{Path, SearchOutcome, Status, solve_free_tf, solve_tpdg};
+use tpdg::solve::{Path, SearchOutcome, SolveResponse, Status, solve_free_tf, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
 fn problem(theta: &Theta) -> Problem {
@@ -48,6 +48,28 @@ fn fast_path_gap(
     let sol = r.solution.as_ref().expect("an answer");
     assert!(sol.guard.passed, "{what}");
     ((sol.fuel_kg - fuel) / fuel, r.solves)
+}
+
+/// A re-plan far off its plan, `p` (its time to go asserted under 75 % of tf*): the full
+/// search's optimum and T-PDG's answer, asserted repaired (on the fast path, after more than
+/// one final time) and verified (`what` names it in the messages).
+fn far_off_answer(
+    p: &Problem,
+    onnx: &OnnxPredictor,
+    what: &str,
+) -> (tpdg::solve::Solution, SolveResponse) {
+    let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+    let best = full_optimum(p, what);
+    assert!(
+        hint < 0.75 * best.tf_s,
+        "{what}: {hint} s to go, tf* {}",
+        best.tf_s
+    );
+    let r = solve_tpdg(p, onnx, None);
+    assert_eq!(r.path, Path::Repaired, "{what}");
+    let sol = r.solution.as_ref().expect("an answer");
+    assert!(sol.guard.passed, "{what}");
+    (best, r)
 }
 
 /// Feasible draws of the paper's sampler with their full-search optimum (fuel) and strategy.
@@ -363,16 +385,8 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
     for i in [181, 218] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
-        let solution = full_optimum(&p, &format!("draw {i}"));
-        assert!(
-            hint < 0.75 * solution.tf_s,
-            "draw {i}: {hint} s to go, tf* {}",
-            solution.tf_s
-        );
-        let r = solve_tpdg(&p, &onnx, None);
-        assert_eq!(r.path, Path::Repaired, "draw {i}");
+        let (solution, r) = far_off_answer(&p, &onnx, &format!("draw {i}"));
         let sol = r.solution.as_ref().expect("an answer");
-        assert!(sol.guard.passed, "draw {i}");
         let model_tf = sol.strategy.predicted_tf_s.expect("the model's tf");
         let t = &cfg.tpdg;
         let rels = if hint < t.near_touchdown_s {
@@ -418,7 +432,12 @@ fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_pat
 ///   of tf*, which is the feasible edge): once the time to go verified, the steps below it are
 ///   capped at `tpdg.probe_step_rel` of tf (0.5 %); with the old 0.5 s cap (7 and 8 % of tf)
 ///   the first step lands far below the edge and the bisection back never reaches
-///   it within the correction's solves (0.13 % over on draw 154).
+///   it within the correction's solves (0.13 % over on draw 154). Since the correction
+///   bisects toward the full-thrust bound on the feasible edge instead
+///   (`the_full_thrust_bound_keeps_the_correction_near_the_feasible_edge`), draw 154 ends
+///   0.0044 % over with the old cap as well, so no contrast is asserted there; the capped
+///   steps' fewer solves are asserted in
+///   `a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps`.
 ///
 /// The bound: 0.05 %, half the p99 gap (measured with both on: 0.0014, 0.0034, 0.0067,
 /// 0.0061 %; the correction stops once it bounds the remaining gain below 0.01 %).
@@ -427,22 +446,15 @@ fn the_correction_reaches_tf_across_lossy_final_times_and_down_to_the_feasible_e
     let (cfg, onnx, drawer) = flight_draws(777);
     let mut no_rounds = cfg.clone();
     no_rounds.tpdg.reduced_lossless_rounds = 0;
-    let mut wide_steps = cfg.clone();
-    wide_steps.tpdg.probe_step_rel = 0.99;
     let mut neither = no_rounds.clone();
     neither.tpdg.probe_step_rel = 0.99;
     let gap = |c: &Config, i: u64, fuel: f64| {
         let p = drawer.draw(i).problem(c).expect("valid draw");
         fast_path_gap(&p, &onnx, fuel, false, &format!("draw {i}")).0
     };
-    // Draw 245 is within 0.1 % without the fix too (0.084 %), and draw 59 now (above): no
-    // contrast asserted there.
-    let cases = [
-        (59, None),
-        (226, Some(&neither)),
-        (154, Some(&wide_steps)),
-        (245, None),
-    ];
+    // Draw 245 is within 0.1 % without the fix too (0.084 %), and draws 59 and 154 now
+    // (above): no contrast asserted there.
+    let cases = [(59, None), (226, Some(&neither)), (154, None), (245, None)];
     for (i, off) in cases {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let fuel = full_optimum(&p, &format!("draw {i}")).fuel_kg;
@@ -516,6 +528,57 @@ fn the_correction_finds_the_foot_of_the_feasible_edges_wall_in_few_solves() {
         let (gap, solves) = fast_path_gap(&p, &onnx, fuel, true, &what);
         assert!(gap <= 1e-4, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
         assert!(solves <= 4, "draw {i}: {solves} solves");
+    }
+}
+
+/// Re-plans answered at once at their time to go, 0.31 and 0.04 % above tf* (flight draws 290
+/// and 297 of seed 31337, tf* 10.90 and 18.60 s), whose fuel falls along a straight line (1.9
+/// and 1.6 kg/s) down to the feasible edge, tf*. No landing burns more than full thrust all
+/// the way, and the fuel curve lies above its tangent: below where the two lines cross no final
+/// time is feasible, so the correction bisects toward that bound instead of stepping 0.5 % of
+/// tf past the edge and back. 3 solves each (5 and 6 without the bound, `examples/tf_gap.rs`),
+/// within 0.01 % of the full search's fuel (measured 0.0003 and 0.0006 %).
+#[test]
+fn the_full_thrust_bound_keeps_the_correction_near_the_feasible_edge() {
+    let (cfg, onnx, drawer) = flight_draws(31337);
+    for i in [290, 297] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let what = format!("draw {i}");
+        let best = full_optimum(&p, &what);
+        let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        assert!(
+            hint > best.tf_s && hint < 1.005 * best.tf_s,
+            "{what}: {hint} s to go, tf* {}",
+            best.tf_s
+        );
+        let (gap, solves) = fast_path_gap(&p, &onnx, best.fuel_kg, true, &what);
+        assert!(gap <= 1e-4, "{what}: fuel gap {:.4} %", 100.0 * gap);
+        assert!(solves <= 3, "{what}: {solves} solves");
+    }
+}
+
+/// Re-plans far off their plan (flight draws 145, 155, 212 and 237 of seed 31337: the time to
+/// go 30 to 38 % short of tf*, the model's tf 19 to 27 %): after the time to go and its longer
+/// offsets are certified infeasible, the model's final times between them are left for later
+/// and the expansion above the longest goes first. 4, 6, 6 and 7 final times tried (11 each when
+/// every candidate went in order), within 0.01 % of the full search's fuel (measured 0.0006 to
+/// 0.0061 %).
+#[test]
+fn a_replan_far_off_its_plan_tries_longer_final_times_before_those_between_failed_ones() {
+    let (cfg, onnx, drawer) = flight_draws(31337);
+    for i in [145, 155, 212, 237] {
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let what = format!("draw {i}");
+        let (best, r) = far_off_answer(&p, &onnx, &what);
+        let attempts = r
+            .pipeline
+            .as_ref()
+            .expect("the pipeline's report")
+            .tf_attempts;
+        assert!(attempts <= 7, "{what}: {attempts} final times tried");
+        let sol = r.solution.as_ref().expect("an answer");
+        let gap = (sol.fuel_kg - best.fuel_kg) / best.fuel_kg;
+        assert!(gap <= 1e-4, "{what}: fuel gap {:.4} %", 100.0 * gap);
     }
 }
 

@@ -69,7 +69,7 @@ struct Run<'a> {
     timings: Timings,
     solves: usize,
     /// Final times tried whose reduced problem was certified infeasible.
-    infeasible_tfs: usize,
+    infeasible_at: Vec<f64>,
 }
 
 impl Run<'_> {
@@ -166,12 +166,16 @@ impl Run<'_> {
     /// repairs (violated dropped entries added to `keep`, the same tf re-solved): the first
     /// verified answer, or `None`. Final times where no verified answer was found go to
     /// `failed`. A first plan stops after `tpdg.first_plan_max_infeasible_tfs` final times, from
-    /// the first, all certified infeasible.
+    /// the first, all certified infeasible. With `defer`, a candidate that lies between two final
+    /// times already certified infeasible goes there untried: the feasible final times of a
+    /// landing form a window, and it can be feasible only in one narrower than their gap, so the
+    /// caller tries longer final times first and the deferred ones after them.
     fn try_candidates(
         &mut self,
         candidates: &[f64],
         keep: &mut [bool],
         failed: &mut Vec<f64>,
+        mut defer: Option<&mut Vec<f64>>,
         report: &mut PipelineReport,
     ) -> Option<Box<Solution>> {
         let max_rounds = self.problem.config.tpdg.max_repair_rounds;
@@ -181,6 +185,13 @@ impl Run<'_> {
         'tf: for &tf in candidates {
             if self.expired() {
                 break;
+            }
+            if let Some(deferred) = defer.as_deref_mut()
+                && self.infeasible_at.iter().any(|&f| f < tf)
+                && self.infeasible_at.iter().any(|&f| f > tf)
+            {
+                deferred.push(tf);
+                continue;
             }
             report.tf_attempts += 1;
             for round in 0..=max_rounds {
@@ -196,10 +207,13 @@ impl Run<'_> {
                     }
                     // Certified infeasible (so is the full problem at this tf), or no verdict.
                     r @ (Reduced::Infeasible | Reduced::NoSolution) => {
-                        self.infeasible_tfs += usize::from(matches!(r, Reduced::Infeasible));
+                        if matches!(r, Reduced::Infeasible) {
+                            self.infeasible_at.push(tf);
+                        }
                         failed.push(tf);
-                        if stop_after.is_some_and(|most| self.infeasible_tfs >= most)
-                            && self.infeasible_tfs == report.tf_attempts
+                        let infeasible = self.infeasible_at.len();
+                        if stop_after.is_some_and(|most| infeasible >= most)
+                            && infeasible == report.tf_attempts
                         {
                             break 'tf;
                         }
@@ -264,7 +278,7 @@ fn pipeline(
         deadline,
         timings: Timings::default(),
         solves: 0,
-        infeasible_tfs: 0,
+        infeasible_at: Vec::new(),
     };
     let full_size = problem_size(problem.n, None);
     let mut report = PipelineReport {
@@ -343,7 +357,11 @@ fn pipeline(
     // Final times where the reduced problem found no verified answer (the correction stays
     // clear of them).
     let mut failed: Vec<f64> = Vec::new();
-    let mut accepted = run.try_candidates(&candidates, &mut keep, &mut failed, &mut report);
+    // A re-plan's candidates between two certified-infeasible final times wait for the longer
+    // ones (the vehicle fell far behind its plan: time to go and model tf both short of tf*).
+    let mut deferred: Vec<f64> = Vec::new();
+    let defer = hint.is_some().then_some(&mut deferred);
+    let mut accepted = run.try_candidates(&candidates, &mut keep, &mut failed, defer, &mut report);
     // A re-plan far off its plan: every final time tried, the longest included, found no
     // answer, so tf* lies above them all; longer ones before the full search.
     if accepted.is_none() && hint.is_some() {
@@ -355,8 +373,11 @@ fn pipeline(
                 .map(|rel| longest * (1.0 + rel))
                 .filter(|&tf| tf <= hi)
                 .collect();
-            accepted = run.try_candidates(&longer, &mut keep, &mut failed, &mut report);
+            accepted = run.try_candidates(&longer, &mut keep, &mut failed, None, &mut report);
         }
+    }
+    if accepted.is_none() && !deferred.is_empty() {
+        accepted = run.try_candidates(&deferred, &mut keep, &mut failed, None, &mut report);
     }
     report.reduced_size = Some(problem_size(problem.n, Some(&keep)));
 
@@ -408,7 +429,7 @@ fn fallback(
 ) -> SolveResponse {
     // Every final time tried certified infeasible (the reduced problems are relaxations): the
     // target is most likely out of reach, so a divert search skips the fuel probes.
-    let scan = if report.tf_attempts > 0 && run.infeasible_tfs == report.tf_attempts {
+    let scan = if report.tf_attempts > 0 && run.infeasible_at.len() == report.tf_attempts {
         ScanStart::LandingGrid
     } else {
         ScanStart::Fuel

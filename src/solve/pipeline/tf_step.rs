@@ -78,7 +78,12 @@ impl Run<'_> {
     /// `tpdg.probe_step_rel` of tf (tf* is then most often a fraction of a per cent below, at
     /// the foot of the feasible edge's steep fuel wall, and a Newton step from the prior
     /// curvature lands past it and costs a bisection back: `examples/tf_gap.rs`, flight draws
-    /// 11 and 43 of seed 31337).
+    /// 11 and 43 of seed 31337). Below a point whose fuel falls as tf shortens, no final time
+    /// under [`edge_bound`] (full thrust all the way against the tangent there) is feasible:
+    /// that bound is a floor too, so a step past the edge on a straight fuel line goes halfway
+    /// toward it instead, and the correction stops once the fuel the floor leaves is below the
+    /// minimum gain (1.4 to 1.9 % fewer solves a flight answer, the same or a lower gap p99:
+    /// BENCHMARKS.md, "A floor from full thrust and candidates between failed final times").
     /// Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
@@ -116,12 +121,15 @@ impl Run<'_> {
         // The nearest final times on either side where no verified answer was found (the
         // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
         // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
-        // near touchdown sits).
+        // near touchdown sits). The floor also rises to each point's `edge_bound`.
         let mut floor = failed
             .iter()
             .copied()
             .filter(|&f| f < tf_a)
             .reduce(f64::max);
+        // Fuel flow at full thrust (kg/s): no landing burns more, which puts a floor under the
+        // feasible final times below a point whose fuel falls as tf shortens (`edge_bound`).
+        let burn = self.problem.alpha * self.problem.rho_max;
         let mut ceil = failed
             .iter()
             .copied()
@@ -129,6 +137,9 @@ impl Run<'_> {
             .reduce(f64::min);
         for _ in 0..cfg.tf_correction_max_solves {
             let Some(g) = g_a else { break };
+            if let Some(lb) = edge_bound(burn, tf_a, fuel_a, g) {
+                floor = Some(floor.map_or(lb, |f| f.max(lb)));
+            }
             let here = Point {
                 tf: tf_a,
                 fuel: fuel_a,
@@ -316,9 +327,19 @@ impl Run<'_> {
     }
 }
 
+/// The shortest final time that can be feasible, given a verified point `(tf, fuel)` whose
+/// fuel slope `g` is positive (fuel falls as the final time shortens): no landing burns more
+/// than full thrust all the way (`burn` kg/s, so `fuel(t) <= burn t`), and the fuel curve,
+/// convex, lies above its tangent there (`fuel(t) >= fuel + g (t - tf)`). Below where the two
+/// lines cross no final time is feasible. `None` when the slope is not positive or not below
+/// `burn`.
+fn edge_bound(burn: f64, tf: f64, fuel: f64, g: f64) -> Option<f64> {
+    (g > 0.0 && g < burn).then(|| tf - (burn * tf - fuel).max(0.0) / (burn - g))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{Point, hermite_min};
+    use super::{Point, edge_bound, hermite_min};
 
     /// The cubic through two points with their slopes is exact on a cubic: its minimum and
     /// value are the curve's (f(t) = (t - 1)^2 (t + 2) on [0, 2], minimum f(1) = 0), up to
@@ -340,5 +361,25 @@ mod tests {
         assert!((x - 1.0).abs() < 1e-12, "{x}");
         // Slopes that do not bracket a minimum give none.
         assert!(hermite_min(at(1.2), at(2.0)).is_none());
+    }
+
+    /// The edge bound on a convex fuel curve that is straight (slope g) down to a feasible edge
+    /// at 10 s, where the landing burns `residual` kg less than full thrust all the way: exact
+    /// when nothing is left unburnt there, below the edge otherwise, and none without a
+    /// positive slope under the full-thrust flow.
+    #[test]
+    fn the_edge_bound_never_lies_above_the_shortest_feasible_final_time() {
+        let (burn, g, edge) = (6.7434, 1.9, 10.0);
+        for residual in [0.0, 0.05, 0.5] {
+            let fuel = |t: f64| burn * edge - residual + g * (t - edge);
+            for tf in [10.01, 10.5, 12.0] {
+                let lb = edge_bound(burn, tf, fuel(tf), g).expect("a positive slope");
+                assert!(lb <= edge + 1e-12, "residual {residual}, tf {tf}: {lb}");
+                let expected = edge - residual / (burn - g);
+                assert!((lb - expected).abs() < 1e-9, "{lb} vs {expected}");
+            }
+        }
+        assert!(edge_bound(burn, 11.0, 60.0, -0.5).is_none());
+        assert!(edge_bound(burn, 11.0, 60.0, burn).is_none());
     }
 }
