@@ -234,6 +234,21 @@ fn bad_config_names_the_key() {
             "tpdg.reduced_lossless_rounds",
         ),
         (
+            "coarse_edge_nodes = 12",
+            "coarse_edge_nodes = 2",
+            "tpdg.coarse_edge_nodes",
+        ),
+        (
+            "coarse_edge_margin_rel = 0.005",
+            "coarse_edge_margin_rel = -0.1",
+            "tpdg.coarse_edge_margin_rel",
+        ),
+        (
+            "coarse_edge_step_rel = 0.08",
+            "coarse_edge_step_rel = 0.0",
+            "tpdg.coarse_edge_step_rel",
+        ),
+        (
             "probe_step_rel = 0.005",
             "probe_step_rel = 0.0",
             "tpdg.probe_step_rel",

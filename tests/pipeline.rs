@@ -21,6 +21,17 @@ fn flight_draws(seed: u64) -> (Config, OnnxPredictor, Drawer) {
     (cfg, onnx, drawer)
 }
 
+/// [`flight_draws`] with the coarse grid's check of short re-plans off
+/// (`tpdg.coarse_edge_nodes = 0`): for the tests of what answers a re-plan when that check
+/// does not (it gives up, or the coarse grid is feasible where the full one is not), and of the
+/// correction's own solves (the check adds one coarse solve or more to a re-plan under
+/// `tpdg.coarse_edge_below_s`).
+fn flight_draws_without_coarse_check(seed: u64) -> (Config, OnnxPredictor, Drawer) {
+    let (mut cfg, onnx, drawer) = flight_draws(seed);
+    cfg.tpdg.coarse_edge_nodes = 0;
+    (cfg, onnx, drawer)
+}
+
 /// The full search's optimum of `p`, which must be feasible (`what` names it in the panic).
 fn full_optimum(p: &Problem, what: &str) -> tpdg::solve::Solution {
     let SearchOutcome::Optimal { solution, .. } = solve_free_tf(p, None).outcome else {
@@ -376,10 +387,13 @@ fn a_replan_near_touchdown_is_answered_from_its_first_final_time_near_the_optimu
 /// tries longer ones before the full search, and the correction walks the answer back toward
 /// tf* (bounded below by the failed tries): on the fast path (not the full search), above
 /// every first try, within 0.1 % of the full search's fuel (measured 0.0006 and 0.0013 %,
-/// `examples/tf_gap.rs`). Without the expansion both fall back to the full search.
+/// `examples/tf_gap.rs`). Without the expansion both fall back to the full search. With the
+/// coarse grid's check off: with it, the first reduced solve already goes to a feasible final
+/// time (218 answered at the first try, 181 after one repair), and the expansion is what
+/// answers when the check gives up.
 #[test]
 fn a_replan_far_off_its_plan_is_answered_from_longer_final_times_on_the_fast_path() {
-    let (cfg, onnx, drawer) = flight_draws(20261218);
+    let (cfg, onnx, drawer) = flight_draws_without_coarse_check(20261218);
     let mut no_expand = cfg.clone();
     no_expand.tpdg.replan_expand_rel.clear();
     for i in [181, 218] {
@@ -517,10 +531,11 @@ fn a_replan_answered_at_its_time_to_go_steps_below_it_in_small_steps() {
 /// stops when the cubic leaves less than the minimum gain. Stepping to the tangents' meeting
 /// point crept up the wall: draws 11, 43, 77 and 104 of seed 31337 took 6, 5, 5 and 5 solves
 /// (`cargo run --release --example tf_gap -- 31337 300`, before the cubic steps); now at most 4,
-/// each within 0.01 % of the full search's fuel.
+/// each within 0.01 % of the full search's fuel. Counted with the coarse grid's check off (it
+/// adds its own coarse solve to each of these re-plans under 25 s to go).
 #[test]
 fn the_correction_finds_the_foot_of_the_feasible_edges_wall_in_few_solves() {
-    let (cfg, onnx, drawer) = flight_draws(31337);
+    let (cfg, onnx, drawer) = flight_draws_without_coarse_check(31337);
     for i in [11, 43, 77, 104] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let what = format!("draw {i}");
@@ -537,10 +552,11 @@ fn the_correction_finds_the_foot_of_the_feasible_edges_wall_in_few_solves() {
 /// the way, and the fuel curve lies above its tangent: below where the two lines cross no final
 /// time is feasible, so the correction bisects toward that bound instead of stepping 0.5 % of
 /// tf past the edge and back. 3 solves each (5 and 6 without the bound, `examples/tf_gap.rs`),
-/// within 0.01 % of the full search's fuel (measured 0.0003 and 0.0006 %).
+/// within 0.01 % of the full search's fuel (measured 0.0003 and 0.0006 %). Counted with the
+/// coarse grid's check off (it adds its own coarse solves to these re-plans under 25 s to go).
 #[test]
 fn the_full_thrust_bound_keeps_the_correction_near_the_feasible_edge() {
-    let (cfg, onnx, drawer) = flight_draws(31337);
+    let (cfg, onnx, drawer) = flight_draws_without_coarse_check(31337);
     for i in [290, 297] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let what = format!("draw {i}");
@@ -562,10 +578,11 @@ fn the_full_thrust_bound_keeps_the_correction_near_the_feasible_edge() {
 /// offsets are certified infeasible, the model's final times between them are left for later
 /// and the expansion above the longest goes first. 4, 6, 6 and 7 final times tried (11 each when
 /// every candidate went in order), within 0.01 % of the full search's fuel (measured 0.0006 to
-/// 0.0061 %).
+/// 0.0061 %). With the coarse grid's check off, which answers them otherwise (at the first try
+/// on 155 and 237).
 #[test]
 fn a_replan_far_off_its_plan_tries_longer_final_times_before_those_between_failed_ones() {
-    let (cfg, onnx, drawer) = flight_draws(31337);
+    let (cfg, onnx, drawer) = flight_draws_without_coarse_check(31337);
     for i in [145, 155, 212, 237] {
         let p = drawer.draw(i).problem(&cfg).expect("valid draw");
         let what = format!("draw {i}");
@@ -637,4 +654,36 @@ fn an_unreachable_first_plan_stops_after_a_few_certified_infeasible_final_times(
         }
     }
     assert!(stopped >= 3, "only {stopped} first plans stopped early");
+}
+
+/// Re-plans behind their plan (flight draws 80, 94, 174, 240 and 255 of seed 31337: the time to
+/// go 9.5 to 26 % short of tf*, so every final time near it is infeasible): the coarse grid
+/// (`tpdg.coarse_edge_nodes`) is infeasible at the first final time too, steps up to where it
+/// turns feasible, and the first reduced solve there passes, a first try. With the check off
+/// the first try is certified infeasible and the answer comes later (`repaired`). Both answers
+/// within 0.01 % of the full search's fuel (measured with the check: 0.0045, 0.0000, 0.0048,
+/// 0.0013, -0.0009 %).
+#[test]
+fn a_replan_behind_its_plan_is_tried_first_where_a_coarse_grid_turns_feasible() {
+    let (cfg, onnx, drawer) = flight_draws(31337);
+    assert!(cfg.tpdg.coarse_edge_nodes > 0, "the check is on by default");
+    let mut off = cfg.clone();
+    off.tpdg.coarse_edge_nodes = 0;
+    for i in [80, 94, 174, 240, 255] {
+        let what = format!("draw {i}");
+        let p = drawer.draw(i).problem(&cfg).expect("valid draw");
+        let best = full_optimum(&p, &what);
+        let hint = p.tf_hint_s.expect("a re-plan with its previous plan");
+        assert!(
+            hint < 0.91 * best.tf_s && best.tf_s < cfg.tpdg.coarse_edge_below_s,
+            "{what}: {hint} s to go, tf* {}",
+            best.tf_s
+        );
+        let (gap, _) = fast_path_gap(&p, &onnx, best.fuel_kg, true, &what);
+        assert!(gap <= 1e-4, "{what}: fuel gap {:.4} %", 100.0 * gap);
+
+        let q = drawer.draw(i).problem(&off).expect("valid draw");
+        let r = solve_tpdg(&q, &onnx, None);
+        assert_eq!(r.path, Path::Repaired, "{what} without the coarse check");
+    }
 }

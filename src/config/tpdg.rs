@@ -75,6 +75,22 @@ pub struct TpdgConfig {
     /// its plan, with tf* above them all: these offsets of the longest are tried, in order,
     /// before the full search.
     pub replan_expand_rel: Vec<f64>,
+    /// Nodes of the coarse grid a short re-plan's first final time is checked on (0: off):
+    /// where that grid is infeasible at the first final time, the pipeline steps up on it and
+    /// tries the full grid first where it turned feasible (`solve/pipeline/coarse.rs`).
+    pub coarse_edge_nodes: usize,
+    /// Re-plans whose time to go is below this, s, get the coarse check.
+    pub coarse_edge_below_s: f64,
+    /// The coarse grid is checked this fraction above the first final time: its feasible
+    /// final times start above the full grid's, so just past its edge the full grid is most
+    /// often feasible already.
+    pub coarse_edge_margin_rel: f64,
+    /// The coarse steps up, relative to the final time.
+    pub coarse_edge_step_rel: f64,
+    /// Most coarse steps up before the check gives up (the first candidate stays).
+    pub coarse_edge_max_steps: usize,
+    /// Halvings of the last coarse step once it turned feasible.
+    pub coarse_edge_bisections: usize,
     /// Constraint families kept whole in every reduced problem, whatever the strategy says.
     pub keep: FamilySet,
     /// Families also kept whole for in-flight re-plans (initial mass below the wet mass), whose
@@ -187,6 +203,7 @@ impl TpdgConfig {
         for (key, v) in [
             ("tpdg.near_touchdown_s", t.near_touchdown_s),
             ("tpdg.short_replan_s", t.short_replan_s),
+            ("tpdg.coarse_edge_below_s", t.coarse_edge_below_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {
@@ -219,6 +236,31 @@ impl TpdgConfig {
                     "must be within (0, 1) (got {})",
                     t.tf_correction_max_step_rel
                 ),
+            });
+        }
+        if t.coarse_edge_nodes != 0 && !(3..=1000).contains(&t.coarse_edge_nodes) {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.coarse_edge_nodes",
+                rule: format!(
+                    "must be 0 (off) or within [3, 1000] (got {})",
+                    t.coarse_edge_nodes
+                ),
+            });
+        }
+        if !(t.coarse_edge_margin_rel.is_finite() && (0.0..1.0).contains(&t.coarse_edge_margin_rel))
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.coarse_edge_margin_rel",
+                rule: format!("must be within [0, 1) (got {})", t.coarse_edge_margin_rel),
+            });
+        }
+        if !(t.coarse_edge_step_rel.is_finite()
+            && t.coarse_edge_step_rel > 0.0
+            && t.coarse_edge_step_rel <= 1.0)
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.coarse_edge_step_rel",
+                rule: format!("must be within (0, 1] (got {})", t.coarse_edge_step_rel),
             });
         }
         if !(t.probe_step_rel.is_finite() && t.probe_step_rel > 0.0 && t.probe_step_rel < 1.0) {

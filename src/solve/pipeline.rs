@@ -23,6 +23,7 @@
 //! The answer is always either verified by the guard or comes from the full search, which
 //! itself only returns verified trajectories.
 
+mod coarse;
 mod tf_step;
 
 use std::time::Instant;
@@ -354,6 +355,16 @@ fn pipeline(
         }
     }
 
+    // A short re-plan whose first final time the coarse grid finds too short tries first
+    // where that grid turned feasible (`coarse.rs`).
+    if let (Some(h), Some(&first)) = (hint, candidates.first())
+        && problem.is_replan()
+        && h < cfg.coarse_edge_below_s
+        && let Some(tf) = run.coarse_first_tf(first, hi)
+    {
+        candidates.retain(|&c| (c - tf).abs() >= 1e-9);
+        candidates.insert(0, tf);
+    }
     // Final times where the reduced problem found no verified answer (the correction stays
     // clear of them).
     let mut failed: Vec<f64> = Vec::new();
