@@ -12,36 +12,10 @@
 
 use std::time::Instant;
 
+use tpdg::Config;
 use tpdg::dataset::{Distribution, Drawer};
-use tpdg::solve::{FixedOutcome, SearchOutcome, solve_fixed_tf_kept, solve_free_tf};
-use tpdg::{Config, Problem};
 
-/// Shortest feasible final time of `p` in `[lo, hi]` (hi feasible), by `halvings` bisections;
-/// with the solves' total time in ms.
-fn edge(p: &Problem, lo: f64, hi: f64, halvings: usize) -> (f64, f64) {
-    let solver = p.config.reduced_solver();
-    let t = Instant::now();
-    let feasible = |tf: f64| {
-        matches!(
-            solve_fixed_tf_kept(p, tf, None, &solver, 1.0),
-            FixedOutcome::Optimal(_)
-        )
-    };
-    let (mut lo, mut hi) = (lo, hi);
-    if feasible(lo) {
-        hi = lo;
-    } else {
-        for _ in 0..halvings {
-            let mid = 0.5 * (lo + hi);
-            if feasible(mid) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-    }
-    (hi, t.elapsed().as_secs_f64() * 1e3)
-}
+mod common;
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -60,24 +34,11 @@ fn main() {
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); grids.len()];
     let mut covered = vec![vec![0usize; margins.len()]; grids.len()];
     let (mut n, mut ttg_covered) = (0usize, 0usize);
-    for i in 0..count {
-        let draw = drawer.draw(i);
-        let Some(p) = draw.problem(&cfg) else {
-            continue;
-        };
-        let (Some(hint), Some(_)) = (p.tf_hint_s, draw.m0_kg) else {
-            continue;
-        };
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            continue;
-        };
+    for (i, draw, p, hint, solution) in common::short_replans(&drawer, &cfg, count, 25.0) {
         let ts = solution.tf_s;
-        if ts > 25.0 {
-            continue;
-        }
         n += 1;
         let lo = p.tf_bounds().0;
-        let (fine, _) = edge(&p, lo, ts, 14);
+        let fine = common::shortest_feasible(&p, lo, ts, 14);
         let rel = |t: f64| 100.0 * (t - ts) / ts;
         let first = hint * 1.03;
         ttg_covered += usize::from(first >= ts);
@@ -89,12 +50,13 @@ fn main() {
         for (g, &nodes) in grids.iter().enumerate() {
             let mut c = cfg.clone();
             c.discretisation.nodes = nodes;
-            let Some(mut pc) = draw.problem(&c) else {
+            let Some(pc) = draw.problem(&c) else {
                 continue;
             };
-            pc.tf_hint_s = p.tf_hint_s;
             // Bracket above: the longest a coarse edge is looked for (twice tf*, or longer).
-            let (ce, ms) = edge(&pc, lo, (2.0 * ts).max(2.0 * hint), 12);
+            let t = Instant::now();
+            let ce = common::shortest_feasible(&pc, lo, (2.0 * ts).max(2.0 * hint), 12);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
             rel_err[g].push((ce - fine) / fine);
             times[g].push(ms);
             for (k, m) in margins.iter().enumerate() {

@@ -10,9 +10,9 @@
 use tpdg::Config;
 use tpdg::dataset::{Distribution, Drawer};
 use tpdg::predict::OnnxPredictor;
-use tpdg::solve::{
-    FixedOutcome, SearchOutcome, StrategyPredictor, solve_fixed_tf_kept, solve_free_tf,
-};
+use tpdg::solve::{FixedOutcome, StrategyPredictor, solve_fixed_tf_kept};
+
+mod common;
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -22,21 +22,8 @@ fn main() {
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(Distribution::Flight, seed, &cfg);
     let (mut n, mut at_edge) = (0, 0);
-    for i in 0..count {
-        let draw = drawer.draw(i);
-        let Some(p) = draw.problem(&cfg) else {
-            continue;
-        };
-        let (Some(hint), Some(_)) = (p.tf_hint_s, draw.m0_kg) else {
-            continue;
-        };
-        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
-            continue;
-        };
+    for (i, _, p, hint, solution) in common::short_replans(&drawer, &cfg, count, 25.0) {
         let ts = solution.tf_s;
-        if ts > 25.0 {
-            continue;
-        }
         let Ok(Some(pred)) = onnx.predict(&p) else {
             continue;
         };
@@ -45,18 +32,7 @@ fn main() {
             FixedOutcome::Optimal(s) => Some(s.fuel_kg),
             _ => None,
         };
-        let (mut lo, mut hi) = (p.tf_bounds().0, ts);
-        if solve(lo).is_some() {
-            hi = lo;
-        }
-        for _ in 0..14 {
-            let mid = 0.5 * (lo + hi);
-            if solve(mid).is_some() {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
+        let hi = common::shortest_feasible(&p, p.tf_bounds().0, ts, 14);
         let rel = |t: f64| 100.0 * (t - ts) / ts;
         let f0 = solution.fuel_kg;
         let more = |x: f64| solve(x * ts).map_or(f64::NAN, |f| 100.0 * (f - f0) / f0);

@@ -3,7 +3,9 @@
 //! of the paper's sampler (`landing_reduced`, `landing_settings`), and the
 //! `paper|box|flight SEED COUNT [STEP_S]` arguments of the landing-grid checks
 //! (`certificate_check`, `landing_window`), the numeric arguments of the others, and the
-//! `DIVERT_TOL` option of the divert examples, so each example says only what it does with them.
+//! `DIVERT_TOL` option of the divert examples, and the short in-flight re-plans with their
+//! shortest feasible final time (`tf_edge`, `coarse_edge`), so each example says only what it
+//! does with them.
 
 // Each example reads the fields it needs, not all of them.
 #![allow(dead_code)]
@@ -12,7 +14,10 @@ use clap::ValueEnum;
 use tpdg::dataset::{Distribution, Draw, Drawer, ThetaSampler};
 use tpdg::predict::OnnxPredictor;
 use tpdg::problem::OnInfeasible;
-use tpdg::solve::{Divert, SearchOutcome, Solution, Strategy, StrategyPredictor, solve_free_tf};
+use tpdg::solve::{
+    Divert, FixedOutcome, SearchOutcome, Solution, Strategy, StrategyPredictor,
+    solve_fixed_tf_kept, solve_free_tf,
+};
 use tpdg::{Config, Problem};
 
 /// One feasible draw: its number, the draw, its problem, the full search's optimum, the
@@ -52,6 +57,54 @@ pub fn feasible_cases<'a>(
             predicted,
         })
     })
+}
+
+/// The in-flight re-plans among the first `count` flight draws of `drawer` whose tf* (the full
+/// search's, with it) is at most `max_tf_s`: draw number, draw, problem, the previous plan's
+/// time to go, optimum.
+pub fn short_replans<'a>(
+    drawer: &'a Drawer,
+    cfg: &'a Config,
+    count: u64,
+    max_tf_s: f64,
+) -> impl Iterator<Item = (u64, Draw, Problem, f64, Box<Solution>)> + 'a {
+    (0..count).filter_map(move |i| {
+        let draw = drawer.draw(i);
+        let p = draw.problem(cfg)?;
+        let (Some(hint), Some(_)) = (p.tf_hint_s, draw.m0_kg) else {
+            return None;
+        };
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            return None;
+        };
+        (solution.tf_s <= max_tf_s).then_some((i, draw, p, hint, solution))
+    })
+}
+
+/// The shortest feasible final time of the full problem `p` in `[lo, hi]` (`hi` feasible), by
+/// `halvings` bisections on its feasibility at the reduced solver settings (`lo` itself when
+/// that is feasible).
+pub fn shortest_feasible(p: &Problem, lo: f64, hi: f64, halvings: usize) -> f64 {
+    let solver = p.config.reduced_solver();
+    let feasible = |tf: f64| {
+        matches!(
+            solve_fixed_tf_kept(p, tf, None, &solver, 1.0),
+            FixedOutcome::Optimal(_)
+        )
+    };
+    let (mut lo, mut hi) = (lo, hi);
+    if feasible(lo) {
+        return lo;
+    }
+    for _ in 0..halvings {
+        let mid = 0.5 * (lo + hi);
+        if feasible(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
 }
 
 /// Every command-line argument as a number (panics with `usage` on one that is not).
