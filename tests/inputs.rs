@@ -244,6 +244,11 @@ fn bad_config_names_the_key() {
             "tpdg.coarse_edge_margin_rel",
         ),
         (
+            "coarse_edge_min_elapsed_s = 6.0",
+            "coarse_edge_min_elapsed_s = -1.0",
+            "tpdg.coarse_edge_min_elapsed_s",
+        ),
+        (
             "coarse_edge_step_rel = 0.08",
             "coarse_edge_step_rel = 0.0",
             "tpdg.coarse_edge_step_rel",

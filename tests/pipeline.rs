@@ -662,7 +662,8 @@ fn an_unreachable_first_plan_stops_after_a_few_certified_infeasible_final_times(
 /// turns feasible, and the first reduced solve there passes, a first try. With the check off
 /// the first try is certified infeasible and the answer comes later (`repaired`). Both answers
 /// within 0.01 % of the full search's fuel (measured with the check: 0.0045, 0.0000, 0.0048,
-/// 0.0013, -0.0009 %).
+/// 0.0013, -0.0009 %). The same states reported from a plan younger than
+/// `tpdg.coarse_edge_min_elapsed_s` skip the check and get the answer of the check off.
 #[test]
 fn a_replan_behind_its_plan_is_tried_first_where_a_coarse_grid_turns_feasible() {
     let (cfg, onnx, drawer) = flight_draws(31337);
@@ -685,5 +686,15 @@ fn a_replan_behind_its_plan_is_tried_first_where_a_coarse_grid_turns_feasible() 
         let q = drawer.draw(i).problem(&off).expect("valid draw");
         let r = solve_tpdg(&q, &onnx, None);
         assert_eq!(r.path, Path::Repaired, "{what} without the coarse check");
+
+        // The same state from a plan only 2 s old (a closed loop re-planning every 2 s): no
+        // check, the answer of the check off, solve for solve.
+        let age = p.plan_age_s.expect("a re-plan reports its plan's age");
+        assert!(age >= cfg.tpdg.coarse_edge_min_elapsed_s, "{what}: plan {age} s old");
+        let mut young = p.clone();
+        young.plan_age_s = Some(2.0);
+        let y = solve_tpdg(&young, &onnx, None);
+        assert_eq!(y.path, Path::Repaired, "{what} from a young plan");
+        assert_eq!(y.solves, r.solves, "{what} from a young plan");
     }
 }

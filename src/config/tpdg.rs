@@ -81,6 +81,10 @@ pub struct TpdgConfig {
     pub coarse_edge_nodes: usize,
     /// Re-plans whose time to go is below this, s, get the coarse check.
     pub coarse_edge_below_s: f64,
+    /// ... unless their previous plan is younger than this, s (its `elapsed_s`): a vehicle
+    /// that flew its plan only that long is still near it, and a closed loop re-planning that
+    /// often pays more coarse solves than the first tries the check wins (0: check every age).
+    pub coarse_edge_min_elapsed_s: f64,
     /// The coarse grid is checked this fraction above the first final time: its feasible
     /// final times start above the full grid's, so just past its edge the full grid is most
     /// often feasible already.
@@ -204,6 +208,10 @@ impl TpdgConfig {
             ("tpdg.near_touchdown_s", t.near_touchdown_s),
             ("tpdg.short_replan_s", t.short_replan_s),
             ("tpdg.coarse_edge_below_s", t.coarse_edge_below_s),
+            (
+                "tpdg.coarse_edge_min_elapsed_s",
+                t.coarse_edge_min_elapsed_s,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {

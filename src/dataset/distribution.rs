@@ -76,6 +76,7 @@ impl Draw {
             Some(m) => Problem::with_initial_mass(config, &si, m).ok()?,
         };
         p.tf_hint_s = self.previous.and_then(|q| q.time_to_go().ok());
+        p.plan_age_s = p.tf_hint_s.and(self.previous.map(|q| q.elapsed_s));
         Some(p)
     }
 }

@@ -58,6 +58,10 @@ pub struct Problem {
     /// Time to go of the plan the vehicle flew last, s ([`PreviousPlan::time_to_go`]), when
     /// the request reported it: the T-PDG pipeline's first final time. The full search ignores it.
     pub tf_hint_s: Option<f64>,
+    /// Time flown on that plan, s ([`PreviousPlan::elapsed_s`]), when the request reported it:
+    /// how long the vehicle has had to drift off it. The pipeline skips its coarse check of the
+    /// first final time for plans younger than `tpdg.coarse_edge_min_elapsed_s`.
+    pub plan_age_s: Option<f64>,
 }
 
 /// The plan a re-planning vehicle flew last, as its request reports it (the service keeps no
@@ -155,6 +159,7 @@ impl Problem {
             target: Vector3::zeros(),
             on_infeasible: OnInfeasible::Report,
             tf_hint_s: None,
+            plan_age_s: None,
         }
     }
 

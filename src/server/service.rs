@@ -52,6 +52,7 @@ pub async fn solve_one(
             ApiError::invalid_request(&field, format!("`{field}` {rule}"))
         })?;
         problem.tf_hint_s = Some(tf);
+        problem.plan_age_s = Some(prev.elapsed_s);
     }
     problem.on_infeasible = on_infeasible;
     let predictor = match mode {
