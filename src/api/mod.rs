@@ -57,8 +57,10 @@ pub struct SolveRequest {
     pub m0_kg: Option<f64>,
     /// The plan this vehicle was flying when it re-plans: that plan's final time `tf_s` and the
     /// time `elapsed_s` flown on it. The T-PDG pipeline tries its time to go
-    /// (`tf_s - elapsed_s`) as the first final time, before the model's (`tpdg.use_previous_plan`);
-    /// the service keeps no state between requests. `elapsed_s` must lie in [0, tf_s).
+    /// (`tf_s - elapsed_s`) as the first final time, before the model's (`tpdg.use_previous_plan`),
+    /// and checks a short time to go on a coarse grid only when `elapsed_s` is at least
+    /// `tpdg.coarse_edge_min_elapsed_s`; the service keeps no state between requests.
+    /// `elapsed_s` must lie in [0, tf_s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub previous_plan: Option<PreviousPlan>,
     /// When no final time reaches the target: `divert` (default) attaches the closest safe
