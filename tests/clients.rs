@@ -311,13 +311,24 @@ fn sim_batch_flies_fresh_draws_and_tables_the_replans() {
     assert!(replans >= 10 * r.flown, "{r}");
     assert_eq!(r.position_error_m.count, r.flown);
     assert_eq!(r.within_tolerance, r.flown, "{r}");
-    // 98.3 % over `tpdg sim --n 50 --seed 5 --replan-every 2` (BENCHMARKS.md); on these few
+    // 100 % over `tpdg sim --n 50 --seed 5 --replan-every 2` (BENCHMARKS.md); on these few
     // dozen re-plans anything under 80 % is a regression.
     assert!(r.replan_fast_path_fraction >= 0.8, "{r}");
     assert!(
         r.position_error_m.max <= 1.0 && r.velocity_error_mps.max <= 0.3,
         "{r}"
     );
+    // Every descent burns some of its 400 kg of propellant, and about what its first plan
+    // expected: over those 50 descents 0.42 % more at the mean, 6.1 % at most. Twice that
+    // would be re-plans wasting propellant.
+    assert_eq!(r.fuel_used_kg.count, r.flown, "{r}");
+    assert!(
+        r.fuel_used_kg.p50 > 0.0 && r.fuel_used_kg.max <= 400.0,
+        "{r}"
+    );
+    let over = &r.fuel_over_first_plan_pct;
+    assert!(over.mean.abs() <= 12.0 && over.max <= 12.0, "{r}");
     let text = r.to_string();
     assert!(text.contains("re-plan at the service, ms"), "{text}");
+    assert!(text.contains("propellant over the first plan, %"), "{text}");
 }

@@ -690,7 +690,10 @@ fn a_replan_behind_its_plan_is_tried_first_where_a_coarse_grid_turns_feasible() 
         // The same state from a plan only 2 s old (a closed loop re-planning every 2 s): no
         // check, the answer of the check off, solve for solve.
         let age = p.plan_age_s.expect("a re-plan reports its plan's age");
-        assert!(age >= cfg.tpdg.coarse_edge_min_elapsed_s, "{what}: plan {age} s old");
+        assert!(
+            age >= cfg.tpdg.coarse_edge_min_elapsed_s,
+            "{what}: plan {age} s old"
+        );
         let mut young = p.clone();
         young.plan_age_s = Some(2.0);
         let y = solve_tpdg(&young, &onnx, None);

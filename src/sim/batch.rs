@@ -54,6 +54,12 @@ pub struct BatchReport {
     pub position_error_m: crate::summary::Summary,
     /// Touchdown velocity errors, m/s.
     pub velocity_error_mps: crate::summary::Summary,
+    /// Propellant each descent used, kg: what the closed loop costs, to compare variants of the
+    /// service (the same draws and disturbances fly in every run of a seed).
+    pub fuel_used_kg: crate::summary::Summary,
+    /// Propellant used over the first plan's expectation, per cent of it: what the disturbances
+    /// and the re-plans' answers cost on top of the plan the descent started with.
+    pub fuel_over_first_plan_pct: crate::summary::Summary,
     /// Descents that touched down within both tolerances.
     pub within_tolerance: usize,
     /// Lowest glideslope margin over all descents, m (negative: violated).
@@ -80,6 +86,7 @@ pub async fn fly_batch(
     let (mut flown, mut no_plan, mut within) = (0usize, 0usize, 0usize);
     let (mut latency, mut server, mut first, mut pos, mut vel) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut fuel, mut over) = (Vec::new(), Vec::new());
     let mut min_margin = f64::INFINITY;
     let (mut truncated, mut diverted) = (0usize, 0usize);
     for i in 0..batch.n {
@@ -121,6 +128,8 @@ pub async fn fly_batch(
         }
         pos.push(r.position_error_m);
         vel.push(r.velocity_error_mps);
+        fuel.push(r.fuel_used_kg);
+        over.push(100.0 * (r.fuel_used_kg / r.first_plan_fuel_kg - 1.0));
         within += usize::from(
             r.position_error_m <= batch.position_tolerance_m
                 && r.velocity_error_mps <= batch.velocity_tolerance_mps,
@@ -152,6 +161,8 @@ pub async fn fly_batch(
         first_plan_server_ms: Summary::of(&first),
         position_error_m: Summary::of(&pos),
         velocity_error_mps: Summary::of(&vel),
+        fuel_used_kg: Summary::of(&fuel),
+        fuel_over_first_plan_pct: Summary::of(&over),
         within_tolerance: within,
         min_glideslope_margin_m: min_margin,
     })
@@ -185,6 +196,11 @@ impl std::fmt::Display for BatchReport {
             ("first plan at the service, ms", &self.first_plan_server_ms),
             ("touchdown position error, m", &self.position_error_m),
             ("touchdown velocity error, m/s", &self.velocity_error_mps),
+            ("propellant used, kg", &self.fuel_used_kg),
+            (
+                "propellant over the first plan, %",
+                &self.fuel_over_first_plan_pct,
+            ),
         ] {
             writeln!(
                 f,
