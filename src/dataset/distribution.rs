@@ -75,8 +75,10 @@ impl Draw {
             None => Problem::new(config, &si),
             Some(m) => Problem::with_initial_mass(config, &si, m).ok()?,
         };
-        p.tf_hint_s = self.previous.and_then(|q| q.time_to_go().ok());
-        p.plan_age_s = p.tf_hint_s.and(self.previous.map(|q| q.elapsed_s));
+        // A plan without a time to go (never drawn) leaves the problem without a hint.
+        if let Some(plan) = &self.previous {
+            p.set_previous_plan(plan).ok();
+        }
         Some(p)
     }
 }

@@ -179,6 +179,15 @@ impl Problem {
         Ok(p)
     }
 
+    /// Takes in the plan a re-planning vehicle flew last: its time to go becomes
+    /// [`Self::tf_hint_s`] and its age [`Self::plan_age_s`]. Refuses a plan that has no time to
+    /// go, with the field at fault and the rule it breaks ([`PreviousPlan::time_to_go`]).
+    pub fn set_previous_plan(&mut self, plan: &PreviousPlan) -> Result<(), (&'static str, String)> {
+        self.tf_hint_s = Some(plan.time_to_go()?);
+        self.plan_age_s = Some(plan.elapsed_s);
+        Ok(())
+    }
+
     /// Whether this is an in-flight re-plan (initial mass below the configured wet mass) rather
     /// than a first plan: the pipeline keeps more families whole for re-plans and tries their
     /// whole tf schedule.

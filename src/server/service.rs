@@ -47,12 +47,10 @@ pub async fn solve_one(
             .map_err(|rule| ApiError::invalid_request("m0_kg", format!("`m0_kg` {rule}")))?,
     };
     if let Some(prev) = previous_plan {
-        let tf = prev.time_to_go().map_err(|(field, rule)| {
+        problem.set_previous_plan(&prev).map_err(|(field, rule)| {
             let field = format!("previous_plan.{field}");
             ApiError::invalid_request(&field, format!("`{field}` {rule}"))
         })?;
-        problem.tf_hint_s = Some(tf);
-        problem.plan_age_s = Some(prev.elapsed_s);
     }
     problem.on_infeasible = on_infeasible;
     let predictor = match mode {

@@ -356,15 +356,9 @@ fn pipeline(
     }
 
     // A short re-plan whose first final time the coarse grid finds too short tries first
-    // where that grid turned feasible (`coarse.rs`); not one whose plan is too young to have
-    // drifted far from it.
+    // where that grid turned feasible (`coarse.rs`).
     if let (Some(h), Some(&first)) = (hint, candidates.first())
-        && problem.is_replan()
-        && h < cfg.coarse_edge_below_s
-        && problem
-            .plan_age_s
-            .is_none_or(|age| age >= cfg.coarse_edge_min_elapsed_s)
-        && let Some(tf) = run.coarse_first_tf(first, hi)
+        && let Some(tf) = run.coarse_first_tf(h, first, hi)
     {
         candidates.retain(|&c| (c - tf).abs() >= 1e-9);
         candidates.insert(0, tf);

@@ -19,17 +19,24 @@ use crate::problem::Problem;
 use crate::solve::fixed::{FixedOutcome, solve_fixed_tf_kept};
 
 impl Run<'_> {
-    /// A final time to try first instead of `first` (a short re-plan's first candidate), when
-    /// the coarse grid says `first` is too short: the shortest coarse-feasible final time found
-    /// by steps of `tpdg.coarse_edge_step_rel` up from `first` plus `tpdg.coarse_edge_margin_rel`
-    /// (at most `hi`; [`step_up_to_edge`]), narrowed by
-    /// `tpdg.coarse_edge_bisections` halvings. `None` when the coarse grid is off, feasible at
-    /// `first`, or feasible nowhere it looked. Its solves count in the answer's solves and
-    /// its time in the first reduced solve's phase.
-    pub(super) fn coarse_first_tf(&mut self, first: f64, hi: f64) -> Option<f64> {
+    /// A final time to try first instead of `first` (the first candidate of a re-plan whose
+    /// previous plan has `time_to_go` left), when the coarse grid says `first` is too short: the
+    /// shortest coarse-feasible final time found by steps of `tpdg.coarse_edge_step_rel` up from
+    /// `first` plus `tpdg.coarse_edge_margin_rel` (at most `hi`; [`step_up_to_edge`]), narrowed
+    /// by `tpdg.coarse_edge_bisections` halvings. `None` when the coarse grid is off, the time to
+    /// go is not under `tpdg.coarse_edge_below_s`, the plan is younger than
+    /// `tpdg.coarse_edge_min_elapsed_s` (the vehicle has not had time to drift far from it), or
+    /// the coarse grid is feasible at `first` or nowhere it looked. Its solves count in the
+    /// answer's solves and its time in the first reduced solve's phase.
+    pub(super) fn coarse_first_tf(&mut self, time_to_go: f64, first: f64, hi: f64) -> Option<f64> {
         let cfg = &self.problem.config.tpdg;
         let nodes = cfg.coarse_edge_nodes;
-        if nodes == 0 {
+        let young = self
+            .problem
+            .plan_age_s
+            .is_some_and(|age| age < cfg.coarse_edge_min_elapsed_s);
+        if nodes == 0 || !self.problem.is_replan() || time_to_go >= cfg.coarse_edge_below_s || young
+        {
             return None;
         }
         let (step, halvings) = (cfg.coarse_edge_step_rel, cfg.coarse_edge_bisections);
