@@ -143,6 +143,12 @@ pub struct SolverConfig {
     /// `tpdg.reduced_structured` by [`Config::reduced_solver`].
     #[serde(skip)]
     pub structured: bool,
+    /// Start a reduced solve whose pattern was solved earlier in the same request, at a final
+    /// time within 10 %, with the structured method from that solution
+    /// ([`crate::solve::warm`]; Clarabel when it does not converge). Not a `[solver]` key: set
+    /// for reduced solves from `tpdg.reduced_warm_start` by [`Config::reduced_solver`].
+    #[serde(skip)]
+    pub warm_start: bool,
 }
 
 impl SolverConfig {

@@ -138,6 +138,10 @@ pub struct TpdgConfig {
     /// Reduced solves in the condensed formulation go to the structured interior-point method
     /// ([`crate::solve::ipm`]) first; Clarabel solves what it does not converge on.
     pub reduced_structured: bool,
+    /// A reduced solve whose pattern this request solved earlier at a nearby final time starts
+    /// the structured method from that solution ([`crate::solve::warm`]; Clarabel when it does
+    /// not converge).
+    pub reduced_warm_start: bool,
 }
 
 impl Config {
@@ -147,6 +151,7 @@ impl Config {
         SolverConfig {
             equilibrate: self.tpdg.reduced_equilibrate,
             structured: self.tpdg.reduced_structured,
+            warm_start: self.tpdg.reduced_warm_start,
             ..self.solver.with_tol(self.tpdg.reduced_tol)
         }
     }

@@ -380,12 +380,10 @@ fn solve_socp_inner(
     start: Instant,
     slope: bool,
 ) -> FixedOutcome {
-    // The structured method's answer, unless it stopped short of its tolerances and that
-    // point fails the checker: then Clarabel solves the problem as if it had not been tried.
-    let structured = sc
-        .structured
-        .then(|| run_structured(socp, sc))
-        .flatten()
+    // The structured method's answer (cold when configured, warm from this request's last
+    // point of the pattern), unless it stopped short of its tolerances and that point fails the
+    // checker: then Clarabel solves the problem as if it had not been tried.
+    let structured = super::warm::structured_first(socp, sc)
         .map(|raw| {
             let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
             (raw, solution)
@@ -402,6 +400,9 @@ fn solve_socp_inner(
         },
     };
     let status = raw.status;
+    if sc.warm_start && status == SolverStatus::Solved {
+        reuse::keep_warm(socp, &raw.x, &raw.z, &raw.s);
+    }
     if slope && solution.guard.passed {
         solution.fuel_slope_kg_per_s =
             fuel_slope(problem, socp, &raw.x, &raw.z, solution.final_mass_kg);
@@ -426,6 +427,8 @@ pub(crate) struct RawSolution {
     pub x: Vec<f64>,
     /// Dual solution.
     pub z: Vec<f64>,
+    /// Primal slacks (`A x + s = b`).
+    pub s: Vec<f64>,
     /// `Solved` or `AlmostSolved`.
     pub status: SolverStatus,
     /// Interior-point iterations.
@@ -433,28 +436,13 @@ pub(crate) struct RawSolution {
 }
 
 /// Clarabel's time limit in [`solve_socp`]: what the structured method left of `time_limit_s`
-/// when it ran first, else all of it (the default path exactly as without the method).
+/// when it may have run first, else all of it (the default path exactly as without the method).
 fn clarabel_limit(sc: &SolverConfig, time_limit_s: f64, start: Instant) -> f64 {
-    if sc.structured {
+    if sc.structured || sc.warm_start {
         time_limit_s - start.elapsed().as_secs_f64()
     } else {
         time_limit_s
     }
-}
-
-/// The structured interior-point method's answer to `socp` ([`super::ipm::solve_with`]) in
-/// the form Clarabel's takes here, or `None` (then Clarabel decides).
-pub(crate) fn run_structured(socp: &Socp, sc: &SolverConfig) -> Option<RawSolution> {
-    let sol = super::ipm::solve_with(socp, sc)?;
-    Some(RawSolution {
-        status: match sol.status {
-            super::ipm::IpmStatus::Solved => SolverStatus::Solved,
-            _ => SolverStatus::AlmostSolved,
-        },
-        x: sol.x,
-        z: sol.z,
-        iterations: sol.iterations,
-    })
 }
 
 /// Clarabel's settings from a `[solver]`-style section, stopping at `time_limit_s` (at least
@@ -484,9 +472,10 @@ pub(crate) fn run_clarabel(
     let settings = clarabel_settings(sc, time_limit_s);
     let read = |solver: &DefaultSolver<f64>| {
         let sol = &solver.solution;
-        (sol.status, sol.iterations, sol.x.clone(), sol.z.clone())
+        let (x, z, s) = (sol.x.clone(), sol.z.clone(), sol.s.clone());
+        (sol.status, sol.iterations, x, z, s)
     };
-    let (cs, iterations, x, z) = match reuse::solve(socp, settings, read) {
+    let (cs, iterations, x, z, s) = match reuse::solve(socp, settings, read) {
         Ok(out) => out,
         Err(e) => {
             return Err(FixedOutcome::Failed {
@@ -518,6 +507,7 @@ pub(crate) fn run_clarabel(
     Ok(RawSolution {
         x,
         z,
+        s,
         status,
         iterations,
     })

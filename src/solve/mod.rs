@@ -1,5 +1,5 @@
 //! Solving the landing problem: one fixed-final-time SOCP ([`fixed`]; with Clarabel, or the
-//! structured interior-point method of [`ipm`] when configured), the free-final-time search
+//! structured interior-point method of [`ipm`] when configured, cold or [`warm`]-started), the free-final-time search
 //! ([`search`]), the T-PDG online pipeline ([`pipeline`]), the full-problem checker
 //! ([`check`](mod@check)), the closest safe landing when the target is out of reach
 //! ([`divert`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
@@ -20,6 +20,7 @@ pub mod solution;
 pub mod strategy;
 pub mod tightness;
 pub mod trajectory;
+pub mod warm;
 
 pub use check::{CheckReport, MaxViolation, check};
 pub use divert::{Divert, reference_min_miss};

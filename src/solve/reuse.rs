@@ -76,6 +76,64 @@ struct Pool {
     slots: Vec<Slot>,
     /// Solves answered by a cached solver in this scope.
     reused: usize,
+    /// The last solved point of each pattern, for warm starts ([`warm_point`]).
+    warm: Vec<Warm>,
+}
+
+/// A solved problem's primal-dual point (Clarabel's convention: `q + A' z = 0`, `A x + s = b`),
+/// with the pattern and final time it belongs to.
+struct Warm {
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
+    cones: Vec<SupportedConeT<f64>>,
+    tf: f64,
+    x: Vec<f64>,
+    z: Vec<f64>,
+    s: Vec<f64>,
+}
+
+impl Warm {
+    fn same_pattern(&self, a: &CscMatrix<f64>, cones: &[SupportedConeT<f64>]) -> bool {
+        self.a_colptr == a.colptr && self.a_rowval == a.rowval && self.cones == cones
+    }
+}
+
+/// The primal, dual and slack vectors `(x, z, s)` last kept ([`keep_warm`]) in this thread's
+/// scope for a problem with `socp`'s pattern, at a final time within [`REUSE_TF_REL`] of
+/// `socp`'s; `None` outside a scope or when there is none.
+pub fn warm_point(socp: &Socp) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let pool = handle().0?;
+    let pool = pool.lock().ok()?;
+    pool.warm
+        .iter()
+        .find(|w| {
+            w.same_pattern(&socp.a, &socp.cones) && (w.tf - socp.tf).abs() <= REUSE_TF_REL * w.tf
+        })
+        .map(|w| (w.x.clone(), w.z.clone(), w.s.clone()))
+}
+
+/// Keeps a solution `(x, z, s)` of `socp` as its pattern's warm point in this thread's scope,
+/// in place of the pattern's earlier one (nothing outside a scope).
+pub fn keep_warm(socp: &Socp, x: &[f64], z: &[f64], s: &[f64]) {
+    let Some(pool) = handle().0 else {
+        return;
+    };
+    let Ok(mut pool) = pool.lock() else {
+        return;
+    };
+    pool.warm.retain(|w| !w.same_pattern(&socp.a, &socp.cones));
+    if pool.warm.len() == SLOTS {
+        pool.warm.remove(0);
+    }
+    pool.warm.push(Warm {
+        a_colptr: socp.a.colptr.clone(),
+        a_rowval: socp.a.rowval.clone(),
+        cones: socp.cones.clone(),
+        tf: socp.tf,
+        x: x.to_vec(),
+        z: z.to_vec(),
+        s: s.to_vec(),
+    });
 }
 
 /// A scope's cache, to hand to work on another thread ([`within`]).

@@ -167,3 +167,48 @@ fn a_stage_out_of_range_is_refused_not_allocated() {
         IpmStatus::Unstructured
     );
 }
+
+/// A reduced solve warm-started from the same request's solve of its pattern at a final time
+/// 1 % away (`tpdg.reduced_warm_start`) is the structured method's from that point: fewer
+/// iterations than Clarabel's solve of it, the same fuel (both stop at gaps of ~1e-9, the
+/// checker's mass tolerance is coarser) and a verified trajectory. Outside a request's scope
+/// there is no warm point, and the answer is Clarabel's, iteration for iteration.
+#[test]
+fn a_warm_started_follow_up_solve_gives_clarabels_answer_in_fewer_iterations() {
+    let (cfg, p) = nominal();
+    let (solution, keep) = optimum_and_keep(&p);
+    let on = crate::config::SolverConfig {
+        warm_start: true,
+        ..cfg.reduced_solver()
+    };
+    let off = crate::config::SolverConfig {
+        warm_start: false,
+        ..on.clone()
+    };
+    let solve = |sc: &crate::config::SolverConfig, tf: f64| {
+        crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, sc, 10.0)
+            .solution()
+            .cloned()
+            .expect("optimal")
+    };
+    let (tf, next) = (solution.tf_s, 1.01 * solution.tf_s);
+    let clarabel = solve(&off, next);
+    let alone = solve(&on, next);
+    assert_eq!(
+        (alone.iterations, alone.fuel_kg),
+        (clarabel.iterations, clarabel.fuel_kg),
+        "no warm point outside a scope"
+    );
+    let warm = crate::solve::reuse::scoped(|| {
+        solve(&on, tf);
+        solve(&on, next)
+    });
+    assert!(warm.guard.passed, "{:?}", warm.guard.failed);
+    assert!(
+        warm.iterations < clarabel.iterations,
+        "warm {} against Clarabel's {} iterations",
+        warm.iterations,
+        clarabel.iterations
+    );
+    assert!((warm.fuel_kg - clarabel.fuel_kg).abs() <= 1e-6 * clarabel.fuel_kg);
+}
