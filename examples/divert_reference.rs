@@ -64,7 +64,9 @@ fn main() {
         .par_iter()
         .map(|(i, p, d)| (*i, d.clone(), reference_min_miss(p, 0.5)))
         .collect();
-    let (mut within, mut worst_m, mut worst_rel) = (0, 0.0f64, 0.0f64);
+    // The largest excess in metres and the largest in per cent, each with its draw (two
+    // maxima, usually of different draws: a long miss has the larger metres).
+    let (mut within, mut worst_m, mut worst_rel) = (0, (0.0f64, 0), (0.0f64, 0));
     println!("| draw | search min miss m | divert miss m | grid min miss m | excess m | ok |");
     println!("|---|---|---|---|---|---|");
     for (i, d, reference) in &rows {
@@ -80,8 +82,12 @@ fn main() {
         let ok = excess <= (0.01 * r).max(1.0);
         within += usize::from(ok);
         bad += usize::from(!ok);
-        worst_m = worst_m.max(excess);
-        worst_rel = worst_rel.max(excess / r);
+        if excess > worst_m.0 {
+            worst_m = (excess, *i);
+        }
+        if excess / r > worst_rel.0 {
+            worst_rel = (excess / r, *i);
+        }
         println!(
             "| {i} | {:.3} | {:.3} | {r:.3} | {excess:+.3} | {} |",
             d.min_miss_m,
@@ -92,10 +98,14 @@ fn main() {
     println!(
         "\n{drawn} draws (seed {seed}): {feasible} feasible without a divert, {diverted} diverts \
          (all verified unless listed above), {nulls} no safe landing, {bad} failed checks; \
-         {within} of the first {} diverts within max(1 %, 1 m) of the grid (worst {worst_m:+.3} m, \
-         {:+.3} %); search {searched_s:.0} s, reference {:.0} s",
+         {within} of the first {} diverts within max(1 %, 1 m) of the grid (largest excess \
+         {:+.3} m, draw {}; in per cent {:+.3} %, draw {}); search {searched_s:.0} s, reference \
+         {:.0} s",
         rows.len(),
-        100.0 * worst_rel,
+        worst_m.0,
+        worst_m.1,
+        100.0 * worst_rel.0,
+        worst_rel.1,
         t0.elapsed().as_secs_f64() - searched_s
     );
     std::process::exit(i32::from(bad > 0));
