@@ -1,9 +1,9 @@
 //! Solving the landing problem: one fixed-final-time SOCP ([`fixed`]; with Clarabel, or the
-//! structured interior-point method of [`ipm`] when configured, cold or [`warm`]-started), the free-final-time search
-//! ([`search`]), the T-PDG online pipeline ([`pipeline`]), the full-problem checker
-//! ([`check`](mod@check)), the closest safe landing when the target is out of reach
-//! ([`divert`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is told
-//! ([`strategy`]), plus the JSON response they share ([`response`]).
+//! structured interior-point method of [`ipm`] when configured, cold or [`warm`]-started), the
+//! free-final-time search ([`search`]), the T-PDG online pipeline ([`pipeline`]), the
+//! full-problem checker ([`check`](mod@check)), the closest safe landing when the target is out
+//! of reach ([`divert`]) and tightness extraction ([`tightness`]), the strategy a T-PDG solve is
+//! told ([`strategy`]), plus the JSON response they share ([`response`]).
 
 mod brent;
 pub mod check;

@@ -21,7 +21,9 @@
 //! when the outermost scope of a thread is entered and is dropped when it is left. Work that a
 //! scope hands to other threads (the divert search's parallel probes on rayon's pool) carries
 //! the scope's cache with it ([`handle`], [`within`]): a solver is taken out of the cache while
-//! it solves, so two threads never share one.
+//! it solves, so two threads never share one. The scope also keeps each pattern's last solved
+//! point for the structured method's warm starts ([`warm_point`], [`keep_warm`]; used only with
+//! `tpdg.reduced_warm_start`, see [`crate::solve::warm`]).
 
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex};

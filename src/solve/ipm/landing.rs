@@ -1,9 +1,8 @@
 //! The structured method on the landing problem's assembled SOCPs: which columns form a
-//! stage, and the entry point the fixed-tf solve uses ([`solve_with`]: an answer, or `None` so
-//! that Clarabel decides).
+//! stage, and the entry points the fixed-tf solve uses ([`solve_socp_from`], cold or warm,
+//! through [`crate::solve::warm`]).
 
-use super::{ConeProgram, IpmSettings, IpmSolution, IpmStatus, solve_from, unstructured};
-use crate::config::SolverConfig;
+use super::{ConeProgram, IpmSettings, IpmSolution, solve_from, unstructured};
 use crate::problem::assemble::Socp;
 
 /// The stage of every column of a condensed landing problem: node k's log-mass, thrust and
@@ -49,12 +48,4 @@ pub fn solve_socp_from(
         settings,
         warm,
     )
-}
-
-/// Runs the structured method on `socp` with the tolerances of `sc`: its answer when it
-/// converged (`AlmostSolved` only to its reduced tolerances), `None` when it did not or the
-/// problem has no stage structure it uses (then Clarabel decides).
-pub fn solve_with(socp: &Socp, sc: &SolverConfig) -> Option<IpmSolution> {
-    let sol = solve_socp(socp, &IpmSettings::for_solver(sc));
-    matches!(sol.status, IpmStatus::Solved | IpmStatus::AlmostSolved).then_some(sol)
 }

@@ -25,7 +25,7 @@ mod cones;
 mod kkt;
 mod landing;
 
-pub use landing::{solve_socp, solve_socp_from, solve_with, stages_of};
+pub use landing::{solve_socp, solve_socp_from, stages_of};
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
