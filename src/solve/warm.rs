@@ -6,10 +6,12 @@
 //!
 //! Why it exists: Clarabel has no warm start, and each of its reduced solves runs about 16
 //! iterations. From a neighbour's primal-dual point the structured method needs about 13. Why
-//! it is off: the structured method's iterations cost more than Clarabel's on these problems,
-//! so the answers come no sooner (`cargo run --release --example warm_start`, BENCHMARKS.md
-//! "Warm starts for a request's follow-up reduced solves"). It is the lever to switch on once
-//! the structured iteration is cheaper.
+//! it is off: a structured iteration costs about as much as Clarabel's, so the saving is small
+//! and not where the service needs it. On flight draws the answers' summed time drops 3.5 to
+//! 4.5 %, while the p90 rises up to 7 %; in closed loop the re-plans' p50 and p90 are unchanged
+//! and the p99 is a little worse (`cargo run --release --example warm_start`, `tpdg sim`;
+//! BENCHMARKS.md "Warm starts for a request's follow-up reduced solves"). It is the lever to
+//! switch on once the structured iteration is cheaper.
 //!
 //! What it never changes is a verdict. The structured method certifies no infeasibility, so a
 //! warm solve that does not converge within [`WARM_MAX_ITER`] iterations hands the problem to

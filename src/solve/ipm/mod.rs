@@ -72,10 +72,12 @@ impl IpmSettings {
     }
 }
 
-/// Iterative refinement rounds of the predictor's and of the corrector's Newton solves (the
-/// predictor only sets the centring, so it needs less; without any refinement the iterates
-/// stall near the optimum, `examples/structured_ipm.rs`).
-const AFFINE_REFINE: usize = 1;
+/// Iterative refinement rounds of the predictor's and of the corrector's Newton solves. The
+/// predictor only sets the centring, so it needs none: without its round the same problems take
+/// the same iterations, about 10 % sooner, with the same statuses but one (Solved to
+/// AlmostSolved) of 297 (`examples/structured_ipm.rs`, BENCHMARKS.md "Warm starts"). Without the
+/// corrector's round the iterates stall near the optimum (275 of those 297 stalled).
+const AFFINE_REFINE: usize = 0;
 const COMBINED_REFINE: usize = 1;
 
 /// Residuals (relative) of an [`IpmStatus::AlmostSolved`] point.
