@@ -427,7 +427,8 @@ pub(crate) struct RawSolution {
     pub x: Vec<f64>,
     /// Dual solution.
     pub z: Vec<f64>,
-    /// Primal slacks (`A x + s = b`).
+    /// Primal slacks (`A x + s = b`); empty from Clarabel unless the settings warm-start (only
+    /// the warm points use them).
     pub s: Vec<f64>,
     /// `Solved` or `AlmostSolved`.
     pub status: SolverStatus,
@@ -472,8 +473,13 @@ pub(crate) fn run_clarabel(
     let settings = clarabel_settings(sc, time_limit_s);
     let read = |solver: &DefaultSolver<f64>| {
         let sol = &solver.solution;
-        let (x, z, s) = (sol.x.clone(), sol.z.clone(), sol.s.clone());
-        (sol.status, sol.iterations, x, z, s)
+        // The slacks only seed warm starts: not copied on the default path.
+        let s = if sc.warm_start {
+            sol.s.clone()
+        } else {
+            Vec::new()
+        };
+        (sol.status, sol.iterations, sol.x.clone(), sol.z.clone(), s)
     };
     let (cs, iterations, x, z, s) = match reuse::solve(socp, settings, read) {
         Ok(out) => out,

@@ -28,9 +28,9 @@
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex};
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 
+use super::ipm::{IpmSolution, IpmStatus};
 use crate::problem::assemble::Socp;
 
 /// Largest relative distance between the final time a cached solver was built at and one it
@@ -43,32 +43,46 @@ pub const REUSE_TF_REL: f64 = 0.1;
 /// solve, in the full and the condensed form).
 const SLOTS: usize = 6;
 
-/// A cached solver with the pattern it was built for.
-struct Slot {
-    a_colptr: Vec<usize>,
-    a_rowval: Vec<usize>,
+/// The sparsity pattern and cones of a problem: what a cached solver or a warm point belongs
+/// to (the constraint rows depend on the keep mask only, not on the final time).
+struct Pattern {
     p_colptr: Vec<usize>,
     p_rowval: Vec<usize>,
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
     cones: Vec<SupportedConeT<f64>>,
-    tf: f64,
-    solver: DefaultSolver<f64>,
 }
 
-impl Slot {
-    fn fits(
-        &self,
-        p: &CscMatrix<f64>,
-        a: &CscMatrix<f64>,
-        cones: &[SupportedConeT<f64>],
-        tf: f64,
-    ) -> bool {
-        (tf - self.tf).abs() <= REUSE_TF_REL * self.tf
-            && self.a_colptr == a.colptr
-            && self.a_rowval == a.rowval
-            && self.p_colptr == p.colptr
-            && self.p_rowval == p.rowval
-            && self.cones == cones
+impl Pattern {
+    fn of(socp: &Socp) -> Pattern {
+        Pattern {
+            p_colptr: socp.p.colptr.clone(),
+            p_rowval: socp.p.rowval.clone(),
+            a_colptr: socp.a.colptr.clone(),
+            a_rowval: socp.a.rowval.clone(),
+            cones: socp.cones.clone(),
+        }
     }
+
+    fn is_of(&self, socp: &Socp) -> bool {
+        self.a_colptr == socp.a.colptr
+            && self.a_rowval == socp.a.rowval
+            && self.p_colptr == socp.p.colptr
+            && self.p_rowval == socp.p.rowval
+            && self.cones == socp.cones
+    }
+}
+
+/// Whether final time `tf` is within [`REUSE_TF_REL`] of `near`.
+fn near(near: f64, tf: f64) -> bool {
+    (tf - near).abs() <= REUSE_TF_REL * near
+}
+
+/// A cached solver with the pattern and final time it was built for.
+struct Slot {
+    pattern: Pattern,
+    tf: f64,
+    solver: DefaultSolver<f64>,
 }
 
 /// One scope's cache, shared with the threads its work runs on.
@@ -85,33 +99,21 @@ struct Pool {
 /// A solved problem's primal-dual point (Clarabel's convention: `q + A' z = 0`, `A x + s = b`),
 /// with the pattern and final time it belongs to.
 struct Warm {
-    a_colptr: Vec<usize>,
-    a_rowval: Vec<usize>,
-    cones: Vec<SupportedConeT<f64>>,
+    pattern: Pattern,
     tf: f64,
-    x: Vec<f64>,
-    z: Vec<f64>,
-    s: Vec<f64>,
+    point: IpmSolution,
 }
 
-impl Warm {
-    fn same_pattern(&self, a: &CscMatrix<f64>, cones: &[SupportedConeT<f64>]) -> bool {
-        self.a_colptr == a.colptr && self.a_rowval == a.rowval && self.cones == cones
-    }
-}
-
-/// The primal, dual and slack vectors `(x, z, s)` last kept ([`keep_warm`]) in this thread's
-/// scope for a problem with `socp`'s pattern, at a final time within [`REUSE_TF_REL`] of
-/// `socp`'s; `None` outside a scope or when there is none.
-pub fn warm_point(socp: &Socp) -> Option<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+/// The primal-dual point last kept ([`keep_warm`]) in this thread's scope for a problem with
+/// `socp`'s pattern, at a final time within [`REUSE_TF_REL`] of `socp`'s; `None` outside a
+/// scope or when there is none.
+pub fn warm_point(socp: &Socp) -> Option<IpmSolution> {
     let pool = handle().0?;
     let pool = pool.lock().ok()?;
     pool.warm
         .iter()
-        .find(|w| {
-            w.same_pattern(&socp.a, &socp.cones) && (w.tf - socp.tf).abs() <= REUSE_TF_REL * w.tf
-        })
-        .map(|w| (w.x.clone(), w.z.clone(), w.s.clone()))
+        .find(|w| w.pattern.is_of(socp) && near(w.tf, socp.tf))
+        .map(|w| w.point.clone())
 }
 
 /// Keeps a solution `(x, z, s)` of `socp` as its pattern's warm point in this thread's scope,
@@ -123,18 +125,20 @@ pub fn keep_warm(socp: &Socp, x: &[f64], z: &[f64], s: &[f64]) {
     let Ok(mut pool) = pool.lock() else {
         return;
     };
-    pool.warm.retain(|w| !w.same_pattern(&socp.a, &socp.cones));
+    pool.warm.retain(|w| !w.pattern.is_of(socp));
     if pool.warm.len() == SLOTS {
         pool.warm.remove(0);
     }
     pool.warm.push(Warm {
-        a_colptr: socp.a.colptr.clone(),
-        a_rowval: socp.a.rowval.clone(),
-        cones: socp.cones.clone(),
+        pattern: Pattern::of(socp),
         tf: socp.tf,
-        x: x.to_vec(),
-        z: z.to_vec(),
-        s: s.to_vec(),
+        point: IpmSolution {
+            status: IpmStatus::Solved,
+            x: x.to_vec(),
+            z: z.to_vec(),
+            s: s.to_vec(),
+            iterations: 0,
+        },
     });
 }
 
@@ -230,7 +234,7 @@ pub fn solve<R>(
             .slots
             .iter()
             .enumerate()
-            .filter(|(_, s)| s.fits(p, a, cones, tf))
+            .filter(|(_, s)| s.pattern.is_of(socp) && near(s.tf, tf))
             .min_by(|(_, x), (_, y)| (x.tf - tf).abs().total_cmp(&(y.tf - tf).abs()))
             .map(|(i, _)| i)?;
         Some(pool.slots.remove(i))
@@ -266,11 +270,7 @@ pub fn solve<R>(
     let out = read(&solver);
     if let Some(pool) = &pool {
         let slot = Slot {
-            a_colptr: a.colptr.clone(),
-            a_rowval: a.rowval.clone(),
-            p_colptr: p.colptr.clone(),
-            p_rowval: p.rowval.clone(),
-            cones: cones.clone(),
+            pattern: Pattern::of(socp),
             tf,
             solver,
         };

@@ -19,7 +19,7 @@
 //! before. The warm points live in the request's solver-reuse scope ([`super::reuse`]).
 
 use super::fixed::RawSolution;
-use super::ipm::{IpmSettings, IpmSolution, IpmStatus, solve_socp_from};
+use super::ipm::{IpmSettings, IpmStatus, solve_socp_from};
 use super::reuse;
 use super::solution::SolverStatus;
 use crate::config::SolverConfig;
@@ -35,17 +35,7 @@ pub const WARM_MAX_ITER: u32 = 20;
 /// It starts from this request's last solution of the pattern when `sc.warm_start` and there
 /// is one, else from scratch when `sc.structured`.
 pub(crate) fn structured_first(socp: &Socp, sc: &SolverConfig) -> Option<RawSolution> {
-    let warm = sc
-        .warm_start
-        .then(|| reuse::warm_point(socp))
-        .flatten()
-        .map(|(x, z, s)| IpmSolution {
-            status: IpmStatus::Solved,
-            x,
-            z,
-            s,
-            iterations: 0,
-        });
+    let warm = sc.warm_start.then(|| reuse::warm_point(socp)).flatten();
     let mut settings = IpmSettings::for_solver(sc);
     if warm.is_some() {
         settings.max_iter = settings.max_iter.min(WARM_MAX_ITER);
