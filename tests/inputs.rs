@@ -258,6 +258,26 @@ fn bad_config_names_the_key() {
             "probe_step_rel = 0.0",
             "tpdg.probe_step_rel",
         ),
+        (
+            "probe_step_growth = 2.0",
+            "probe_step_growth = 0.5",
+            "tpdg.probe_step_growth",
+        ),
+        (
+            "probe_floor_frac = 0.15",
+            "probe_floor_frac = 0.7",
+            "tpdg.probe_floor_frac",
+        ),
+        (
+            "probe_floor_min_gain_rel = 3e-4",
+            "probe_floor_min_gain_rel = -1.0",
+            "tpdg.probe_floor_min_gain_rel",
+        ),
+        (
+            "probe_floor_max_age_s = 6.0",
+            "probe_floor_max_age_s = nan",
+            "tpdg.probe_floor_max_age_s",
+        ),
         // Looser than 1e-4 is refused: landing errors must stay well inside the divert's own
         // slack (0.25 %).
         (

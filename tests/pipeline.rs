@@ -701,3 +701,91 @@ fn a_replan_behind_its_plan_is_tried_first_where_a_coarse_grid_turns_feasible() 
         assert_eq!(y.solves, r.solves, "{what} from a young plan");
     }
 }
+
+/// Flight draw `i` of `drawer` as a re-plan whose previous plan, flown for `age_s`, has a time
+/// to go of `ttg_rel` times tf* (the full search's optimum, returned with it): the closed
+/// loop's re-plans, whose plans are seconds old, in place of the draw's own older plan.
+fn young_replan(
+    drawer: &Drawer,
+    cfg: &Config,
+    i: u64,
+    ttg_rel: f64,
+    age_s: f64,
+) -> (Problem, tpdg::solve::Solution) {
+    let mut p = drawer.draw(i).problem(cfg).expect("valid draw");
+    let solution = full_optimum(&p, &format!("draw {i}"));
+    p.tf_hint_s = Some(ttg_rel * solution.tf_s);
+    p.plan_age_s = Some(age_s);
+    (p, solution)
+}
+
+/// A long re-plan whose previous plan's time to go is 8 % past tf* (flight draws 35 and 48 of
+/// seed 777, tf* 52.1 and 41.0 s; a plan flown after a divert, or one the vehicle got ahead
+/// of). The time to go verifies at once, and the steps below it start at `tpdg.probe_step_rel`
+/// (0.5 %). Growing by `tpdg.probe_step_growth` (2) after each verified step, they reach tf*:
+/// 5 solves, 0.0004 and 0.0001 % over the full search's fuel (`examples/tf_gap.rs`-style
+/// measurement). Fixed 0.5 % steps run out of the correction's solves 3 % down: 7 solves, 1.02
+/// and 0.39 % over. Bounds: 0.01 % (the correction's minimum gain) and 0.1 % (the p99).
+#[test]
+fn growing_steps_bring_a_long_replan_down_to_tf_from_a_late_time_to_go() {
+    let (cfg, onnx, drawer) = flight_draws(777);
+    let mut fixed = cfg.clone();
+    fixed.tpdg.probe_step_growth = 1.0;
+    for i in [35, 48] {
+        let (p, solution) = young_replan(&drawer, &cfg, i, 1.08, 2.0);
+        assert!(solution.tf_s >= cfg.tpdg.short_replan_s, "draw {i}");
+        let what = format!("draw {i}");
+        let (gap, solves) = fast_path_gap(&p, &onnx, solution.fuel_kg, true, &what);
+        let mut q = p.clone();
+        q.config = fixed.clone();
+        let (gap_fixed, solves_fixed) = fast_path_gap(&q, &onnx, solution.fuel_kg, true, &what);
+        assert!(gap <= 1e-4, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
+        assert!(
+            gap_fixed > 1e-3,
+            "draw {i} with fixed steps: fuel gap {:.4} %",
+            100.0 * gap_fixed
+        );
+        assert!(
+            solves <= solves_fixed,
+            "draw {i}: {solves} solves growing, {solves_fixed} fixed"
+        );
+    }
+}
+
+/// Short re-plans whose 2 s old plan's time to go is 0.03 % short of tf*, so infeasible (tf*
+/// is the foot of the feasible edge's wall there; flight draws 41, 116 and 120 of seed 777, tf*
+/// 3.8, 5.7 and 12.3 s). A step toward that failed time to go goes `tpdg.probe_floor_frac`
+/// (0.15) of the way, where the edge most often is, and stops once slope x distance is under
+/// `tpdg.probe_floor_min_gain_rel` (0.03 %): 4, 5 and 4 solves, gaps 0.0090, 0.0087 and 0.0004 %.
+/// Bisecting to the 0.01 % bound instead took 7, 8 and 7 solves (gaps 0.0153, 0.0148, 0.0000
+/// %). A plan 10 s old keeps the bisection (`tpdg.probe_floor_max_age_s`, 6 s): its time to go
+/// may be short by more. Bound: the 0.03 % the stop rule leaves, as a fuel gap.
+#[test]
+fn a_young_plans_failed_time_to_go_is_approached_from_just_above() {
+    let (cfg, onnx, drawer) = flight_draws(777);
+    let mut bisect = cfg.clone();
+    bisect.tpdg.probe_floor_frac = 0.5;
+    bisect.tpdg.probe_floor_min_gain_rel = cfg.tpdg.tf_correction_min_gain_rel;
+    for i in [41, 116, 120] {
+        let what = format!("draw {i}");
+        let answer = |c: &Config, age_s: f64| {
+            let (p, solution) = young_replan(&drawer, c, i, 1.0 - 3e-4, age_s);
+            fast_path_gap(&p, &onnx, solution.fuel_kg, false, &what)
+        };
+        let (gap, solves) = answer(&cfg, 2.0);
+        let (gap_bisect, solves_bisect) = answer(&bisect, 2.0);
+        assert!(gap <= 3e-4, "draw {i}: fuel gap {:.4} %", 100.0 * gap);
+        assert!(
+            gap_bisect <= 3e-4,
+            "draw {i} bisecting: {:.4} %",
+            100.0 * gap_bisect
+        );
+        assert!(
+            solves < solves_bisect,
+            "draw {i}: {solves} solves from just above, {solves_bisect} bisecting"
+        );
+        let old = answer(&cfg, 10.0);
+        let old_bisect = answer(&bisect, 10.0);
+        assert_eq!(old.1, old_bisect.1, "draw {i}: a 10 s old plan bisects");
+    }
+}

@@ -123,6 +123,20 @@ pub struct TpdgConfig {
     /// re-plan near touchdown tried above it first, or the first try itself), relative to tf:
     /// tf* is most often the feasible edge there, within about 1 % below.
     pub probe_step_rel: f64,
+    /// Factor on that cap after each verified step below the time to go of a re-plan at least
+    /// `short_replan_s` long (1: fixed steps): there tf* is no feasible edge, and a fuel curve
+    /// still falling after a capped step lies several such steps further.
+    pub probe_step_growth: f64,
+    /// Where a correction step that would pass a failed time to go lands instead, as a fraction
+    /// of the way from the verified point to it (0.5: bisection). A time to go found infeasible
+    /// is most often a hair short of the feasible edge that tf* sits on.
+    pub probe_floor_frac: f64,
+    /// The smallest fuel saving, relative to the fuel, that a step toward a failed time to go
+    /// must be able to bring (slope x distance), in place of `tf_correction_min_gain_rel`.
+    pub probe_floor_min_gain_rel: f64,
+    /// The two keys above apply to re-plans whose previous plan is younger than this, s
+    /// (`elapsed_s`): an older plan's time to go may fall short of the edge by more.
+    pub probe_floor_max_age_s: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,
     /// Half-width of the refinement bracket, relative to tf.
@@ -280,6 +294,33 @@ impl TpdgConfig {
             return Err(ConfigError::Invalid {
                 key: "tpdg.probe_step_rel",
                 rule: format!("must be within (0, 1) (got {})", t.probe_step_rel),
+            });
+        }
+        if !(t.probe_step_growth.is_finite() && t.probe_step_growth >= 1.0) {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.probe_step_growth",
+                rule: format!("must be at least 1 (got {})", t.probe_step_growth),
+            });
+        }
+        if !(t.probe_floor_frac.is_finite()
+            && t.probe_floor_frac > 0.0
+            && t.probe_floor_frac <= 0.5)
+        {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.probe_floor_frac",
+                rule: format!("must be within (0, 0.5] (got {})", t.probe_floor_frac),
+            });
+        }
+        if !(t.probe_floor_min_gain_rel.is_finite() && t.probe_floor_min_gain_rel >= 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.probe_floor_min_gain_rel",
+                rule: format!("must be at least 0 (got {})", t.probe_floor_min_gain_rel),
+            });
+        }
+        if !(t.probe_floor_max_age_s.is_finite() && t.probe_floor_max_age_s >= 0.0) {
+            return Err(ConfigError::Invalid {
+                key: "tpdg.probe_floor_max_age_s",
+                rule: format!("must be at least 0 (got {})", t.probe_floor_max_age_s),
             });
         }
         if t.refine && t.refine_max_solves < 2 {

@@ -23,6 +23,11 @@ const STEEP_RATIO: f64 = 5.0;
 /// on 18, at a mean error of 0.13 of the bracket (the cubic 0.13, the meeting point 0.30).
 const STEEP_CUBIC_WEIGHT: f64 = 0.7;
 
+/// How far past `tpdg.tf_correction_max_step_rel` the growing steps below a long re-plan's
+/// verified time to go may reach (`tpdg.probe_step_growth`), as a multiple of that cap: they
+/// follow a fuel curve whose slope the steps so far have measured.
+const GROWN_CAP: f64 = 4.0;
+
 /// A verified point of the fuel curve: tf, fuel, slope.
 #[derive(Clone, Copy)]
 struct Point {
@@ -84,6 +89,13 @@ impl Run<'_> {
     /// toward it instead, and the correction stops once the fuel the floor leaves is below the
     /// minimum gain (1.4 to 1.9 % fewer solves a flight answer, the same or a lower gap p99:
     /// BENCHMARKS.md, "A floor from full thrust and candidates between failed final times").
+    /// On a re-plan `tpdg.short_replan_s` or longer, the cap below a verified probe grows by
+    /// `tpdg.probe_step_growth` after each verified step (up to [`GROWN_CAP`] times the step
+    /// cap): no feasible edge is near, and a time to go several per cent long (a plan flown
+    /// after a divert) took every solve in fixed steps. A young plan's time to go
+    /// (`tpdg.probe_floor_max_age_s`) that found no answer is the floor of the steps toward it
+    /// at `tpdg.probe_floor_frac` of the way, with `tpdg.probe_floor_min_gain_rel` as their
+    /// minimum gain: the edge is most often just above it.
     /// Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
@@ -102,6 +114,7 @@ impl Run<'_> {
         let t = Instant::now();
         let (repair_before, guard_before) = (self.timings.repair, self.timings.guard);
         let min_gain = cfg.tf_correction_min_gain_rel * best.fuel_kg;
+        let probe_floor_gain = cfg.probe_floor_min_gain_rel * best.fuel_kg;
         let (mut tf_a, mut g_a) = (best.tf_s, best.fuel_slope_kg_per_s);
         let mut k = cfg.tf_curvature * best.fuel_kg / (tf_a * tf_a);
         let cap = (cfg.tf_correction_max_step_rel * best.tf_s).max(cfg.tf_correction_max_step_s);
@@ -118,6 +131,21 @@ impl Run<'_> {
         // the accepted tf itself when that is the probe (a re-plan answered at its time to go),
         // else once stepped to.
         let mut probed: Option<f64> = probe.filter(|&p| (p - tf_a).abs() <= 1e-9 * tf_a);
+        // The cap below a verified probe, relative to tf: it grows by `tpdg.probe_step_growth`
+        // after each verified step below the probe of a re-plan `tpdg.short_replan_s` or longer.
+        let mut probe_cap_rel = cfg.probe_step_rel;
+        let grow = best.tf_s >= cfg.short_replan_s;
+        // The time to go when it was found infeasible (a failed candidate of the pipeline's, or
+        // the probe step below): while it is the floor, a step toward it goes
+        // `tpdg.probe_floor_frac` of the way (the feasible edge is most often just above it).
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        // Only for a young plan: an older one's time to go may be short of the edge by more.
+        let young = self
+            .problem
+            .plan_age_s
+            .is_some_and(|age| age < cfg.probe_floor_max_age_s);
+        let mut failed_probe: Option<f64> =
+            probe.filter(|&p| young && p < tf_a && failed.iter().any(|&f| same(f, p)));
         // The nearest final times on either side where no verified answer was found (the
         // pipeline's failed candidates, then this loop's): a step never reaches one, it goes
         // halfway instead (bisection toward the shortest feasible tf, where tf* of a re-plan
@@ -208,6 +236,13 @@ impl Run<'_> {
                     None => meet,
                 };
                 next.clamp(l.tf + margin, r.tf - margin)
+            } else if let Some(f) =
+                floor.filter(|&f| g > 0.0 && failed_probe.is_some_and(|p| same(p, f)))
+            {
+                // Toward a failed time to go, whatever the curvature prior says: the fuel falls
+                // straight to the feasible edge near touchdown, and the edge is most often just
+                // above the time to go (the floor rule below places the step).
+                f
             } else {
                 if g * g / (2.0 * k) <= min_gain {
                     break;
@@ -215,7 +250,9 @@ impl Run<'_> {
                 // At or below a time to go that verified, the feasible edge (tf*) is close:
                 // small steps.
                 let step_cap = match probed {
-                    Some(p) if tf_a <= p => (cfg.probe_step_rel * tf_a).min(cap),
+                    Some(p) if tf_a <= p => {
+                        (probe_cap_rel * tf_a).min(if grow { GROWN_CAP * cap } else { cap })
+                    }
                     _ => cap,
                 };
                 tf_a - (g / k).clamp(-step_cap, step_cap)
@@ -223,10 +260,16 @@ impl Run<'_> {
             let mut tf = tf.clamp(lo, hi);
             // Toward a failed tf, the fuel can fall by at most slope x distance (convexity).
             if let Some(f) = floor.filter(|&f| tf <= f) {
-                if g * (tf_a - f) <= min_gain {
+                let to_probe = failed_probe.is_some_and(|p| same(p, f));
+                let (gain, frac) = if to_probe {
+                    (probe_floor_gain, cfg.probe_floor_frac)
+                } else {
+                    (min_gain, 0.5)
+                };
+                if g * (tf_a - f) <= gain {
                     break;
                 }
-                tf = 0.5 * (f + tf_a);
+                tf = f + frac * (tf_a - f);
             }
             if let Some(c) = ceil.filter(|&c| tf >= c) {
                 if -g * (c - tf_a) <= min_gain {
@@ -247,6 +290,9 @@ impl Run<'_> {
                     continue;
                 }
                 _ => {
+                    if young && probed.is_some_and(|p| same(p, tf)) {
+                        failed_probe = Some(tf);
+                    }
                     if tf < tf_a {
                         floor = Some(floor.map_or(tf, |f| f.max(tf)));
                     } else {
@@ -261,6 +307,9 @@ impl Run<'_> {
                 if measured.is_finite() && measured > 0.0 {
                     k = measured;
                 }
+            }
+            if grow && probed.is_some_and(|p| tf < tf_a && tf_a <= p) {
+                probe_cap_rel *= cfg.probe_step_growth;
             }
             (tf_a, g_a, fuel_a) = (sol.tf_s, sol.fuel_slope_kg_per_s, sol.fuel_kg);
             if sol.fuel_kg < best.fuel_kg {
