@@ -59,7 +59,9 @@ pub struct SolveRequest {
     /// time `elapsed_s` flown on it. The T-PDG pipeline tries its time to go
     /// (`tf_s - elapsed_s`) as the first final time, before the model's (`tpdg.use_previous_plan`),
     /// and checks a short time to go on a coarse grid only when `elapsed_s` is at least
-    /// `tpdg.coarse_edge_min_elapsed_s`; the service keeps no state between requests.
+    /// `tpdg.coarse_edge_min_elapsed_s`, and approaches a failed time to go from just above it
+    /// when `elapsed_s` is under `tpdg.probe_floor_max_age_s`; the service keeps no state
+    /// between requests.
     /// `elapsed_s` must lie in [0, tf_s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub previous_plan: Option<PreviousPlan>,

@@ -60,7 +60,9 @@ pub struct Problem {
     pub tf_hint_s: Option<f64>,
     /// Time flown on that plan, s ([`PreviousPlan::elapsed_s`]), when the request reported it:
     /// how long the vehicle has had to drift off it. The pipeline skips its coarse check of the
-    /// first final time for plans younger than `tpdg.coarse_edge_min_elapsed_s`.
+    /// first final time for plans younger than `tpdg.coarse_edge_min_elapsed_s`, and steps
+    /// toward a failed time to go from just above it for plans younger than
+    /// `tpdg.probe_floor_max_age_s`.
     pub plan_age_s: Option<f64>,
 }
 
