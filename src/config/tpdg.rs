@@ -231,6 +231,8 @@ impl TpdgConfig {
                 "tpdg.coarse_edge_min_elapsed_s",
                 t.coarse_edge_min_elapsed_s,
             ),
+            ("tpdg.probe_floor_min_gain_rel", t.probe_floor_min_gain_rel),
+            ("tpdg.probe_floor_max_age_s", t.probe_floor_max_age_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {
@@ -309,18 +311,6 @@ impl TpdgConfig {
             return Err(ConfigError::Invalid {
                 key: "tpdg.probe_floor_frac",
                 rule: format!("must be within (0, 0.5] (got {})", t.probe_floor_frac),
-            });
-        }
-        if !(t.probe_floor_min_gain_rel.is_finite() && t.probe_floor_min_gain_rel >= 0.0) {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.probe_floor_min_gain_rel",
-                rule: format!("must be at least 0 (got {})", t.probe_floor_min_gain_rel),
-            });
-        }
-        if !(t.probe_floor_max_age_s.is_finite() && t.probe_floor_max_age_s >= 0.0) {
-            return Err(ConfigError::Invalid {
-                key: "tpdg.probe_floor_max_age_s",
-                rule: format!("must be at least 0 (got {})", t.probe_floor_max_age_s),
             });
         }
         if t.refine && t.refine_max_solves < 2 {

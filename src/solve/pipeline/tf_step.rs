@@ -188,6 +188,8 @@ impl Run<'_> {
             if self.expired() {
                 break;
             }
+            // The floor when it is the failed young time to go (`tpdg.probe_floor_frac`).
+            let probe_floor = floor.filter(|&f| failed_probe.is_some_and(|p| same(p, f)));
             let probe_here = probe
                 .take()
                 .filter(|&p| g > 0.0 && p < tf_a && floor.is_none_or(|f| p > f))
@@ -236,9 +238,7 @@ impl Run<'_> {
                     None => meet,
                 };
                 next.clamp(l.tf + margin, r.tf - margin)
-            } else if let Some(f) =
-                floor.filter(|&f| g > 0.0 && failed_probe.is_some_and(|p| same(p, f)))
-            {
+            } else if let Some(f) = probe_floor.filter(|_| g > 0.0) {
                 // Toward a failed time to go, whatever the curvature prior says: the fuel falls
                 // straight to the feasible edge near touchdown, and the edge is most often just
                 // above the time to go (the floor rule below places the step).
@@ -260,8 +260,7 @@ impl Run<'_> {
             let mut tf = tf.clamp(lo, hi);
             // Toward a failed tf, the fuel can fall by at most slope x distance (convexity).
             if let Some(f) = floor.filter(|&f| tf <= f) {
-                let to_probe = failed_probe.is_some_and(|p| same(p, f));
-                let (gain, frac) = if to_probe {
+                let (gain, frac) = if probe_floor == Some(f) {
                     (probe_floor_gain, cfg.probe_floor_frac)
                 } else {
                     (min_gain, 0.5)
