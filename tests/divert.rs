@@ -119,8 +119,13 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 /// shallower than a smooth minimum at the propellant's end of the window (201.4 m); and one the
 /// kink search got wrong while it knew the glideslope only (seed 20261227): 156, whose minimum
 /// (46.2 m at 128.5 s) is where the propellant starts to bind, 4 s past the probe the search
-/// stopped at (48.4 m). The divert (within its stated slack of the search's minimum) must be
-/// within 1 % or 1 m of the dense grid, the acceptance's check, and the search within
+/// stopped at (48.4 m). And three the walk along the dips and the arms' slope near the bottoms
+/// brought within the bound: draw 136 of seed 20261233 (the deepest dip, 146.1 m at 53.75 s,
+/// one dip beside the search's 147.6 m, behind a bracket at the landing window's wall), 620 of
+/// the same seed (483 m: dip bottoms falling a metre each toward 115 s, where Brent from the
+/// grid's minima never looked) and 78 of seed 20261232 (a smooth valley at 159.96 m the budget
+/// never reached). The divert (within its stated slack of the search's minimum) must be within
+/// 1 % or 1 m of the dense grid, the acceptance's check, and the search within
 /// `search.max_solves`.
 #[test]
 fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
@@ -129,6 +134,9 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
         (20261224, 638),
         (20261224, 653),
         (20261227, 156),
+        (20261233, 136),
+        (20261233, 620),
+        (20261232, 78),
     ] {
         let sampler = tpdg::dataset::ThetaSampler::paper(seed);
         let p = problem(&sampler.draw(draw), OnInfeasible::Divert);
@@ -330,10 +338,13 @@ fn relaxed_landing_solves_give_the_full_problems_answers() {
 /// fuel probes), it makes the same probes less those two and the same divert; a
 /// reachable target still gets the fuel optimum, found from the first landing probe that
 /// reaches it (a different bracket, so tf* agrees to the search's tolerance, and the fuel,
-/// flat there, to 1e-6 of itself).
+/// flat there, to 1e-6 of itself). The draw's kink search (a 601 m landing) fills the shipped
+/// `search.max_solves`, where the grid start spends the two solves it saved on two more
+/// landing probes; the budget is raised so that the two searches are compared, not the cut.
 #[test]
 fn a_landing_grid_start_skips_only_the_fuel_probes() {
-    let cfg = Config::default();
+    let mut cfg = Config::default();
+    cfg.search.max_solves = 200;
     let theta = tpdg::dataset::ThetaSampler::paper(20261216)
         .draw(78)
         .validate(&cfg.limits)

@@ -24,7 +24,11 @@
 //! below the best landing error (the first round also every bracket near the best, and takes s =
 //! 6 m/s; later rounds take s from the slopes the probes show), so the brackets narrow around
 //! the dips that may be deepest until their bounds reach the best; the bottom is the landing
-//! error of the probe at the kink. A bracket with one binding set at both ends that the probes
+//! error of the probe at the kink. Before those, each round probes the two dips beside the best
+//! landing's own where the contact's geometry puts them ([`neighbour_dips`]): the bottoms lie
+//! on a slowly varying envelope, so the walk goes down it dip by dip, where the bound of a wide
+//! bracket beside the landing window's wall did not call for a probe (draw 136 of seed
+//! 20261233: 147.6 m at 57.0 s, the grid's 146.1 m at 53.75 s, one dip away). A bracket with one binding set at both ends that the probes
 //! fall into from both sides is a smooth valley of one piece, probed at its parabola's vertex
 //! ([`basin_of`]). The dry mass counts as a node: the propellant running out
 //! changes the piece as a joining node does. The ends of the landing window (the last landing
@@ -41,9 +45,15 @@ use crate::problem::{Family, Problem};
 
 /// Closest landings up to this far from the target get the kink search instead of Brent, m:
 /// the dips' depths (1 to 17 m on the paper's sampler) matter most against the 1 % accuracy
-/// below a few hundred metres; above it, kinks every second or two (draw 501 of seed 20261225,
-/// 661 m) are left to Brent, since about half of all diverts land over 800 m away.
-pub(super) const KINK_MISS_M: f64 = 400.0;
+/// below a few hundred metres. Up to 700 m the dips' bottoms can still fall a metre or more
+/// each across tens of seconds toward a minimum no grid probe is near, which Brent from the
+/// grid's minima never reaches (draw 620 of seed 20261233: bottoms 483.9, 483.2, 482.3 and
+/// 479.9 m at 74, 84, 97 and 115 s, Brent stopping at 483.3 m; draw 138 of seed 20261232,
+/// 500 m; draw 501 of seed 20261225, 661 m). It costs those diverts about 15 solves more
+/// (`examples/divert_list`, seed 20261228: four between 400 and 700 m, 32 to 43 solves before,
+/// 49 to 64 after). Above it, where about half of all diverts land, 1 % is 7 m or more, and
+/// Brent stays.
+pub(super) const KINK_MISS_M: f64 = 700.0;
 
 /// The first round probes the kink of every bracket with an end within this fraction of the
 /// best landing error (plus [`REGION_M`]), and of every other whose V bound (below) with
@@ -53,6 +63,15 @@ const REGION_REL: f64 = 0.6;
 
 /// See [`REGION_REL`], m.
 const REGION_M: f64 = 2.0;
+
+/// Later rounds take the arms' slope from neighbouring probes whose landing errors are both
+/// within this fraction of the best (plus [`REGION_M`]): the dips' arms near the bottoms (8 to
+/// 10 m/s on draw 136 of seed 20261233). The first round's wider region also holds the landing
+/// window's walls, 20 to 40 m/s where the landing error climbs toward the window's ends; taken
+/// as arms they made every wide bracket far from the best look as if it could hold a deeper dip,
+/// and its probes took the budget before the bracket that held it (draws 136 of seed 20261233
+/// and 78 of seed 20261232: slopes of 28 and 30 m/s, 64 and 61 solves, both over the bound).
+const SLOPE_REGION_REL: f64 = 0.15;
 
 /// The arm slope of the first round's V bound, m/s: a bracket of width w whose ends have
 /// landing errors L_a and L_b can hold a dip no deeper than (L_a + L_b - slope w) / 2, the V of
@@ -98,6 +117,37 @@ const FUEL_RESERVE: usize = 12;
 /// A kink placed from two probes on one side is done once a probe lies this close to it, s (the
 /// slack lines place it within about 0.02 s; on a 5 m/s arm that is 0.1 m).
 const PLACED_S: f64 = 0.03;
+
+/// A neighbouring dip ([`neighbour_dips`]) counts as explored once a miss probe lies within
+/// this of its predicted final time, s. The prediction keeps the contact's time fixed while tf
+/// moves; on draw 136 of seed 20261233 it falls 0.1 s (53.67 against 53.75 s) and 0.6 s (50.69
+/// against 51.25 s) from the dense grid's bottoms.
+const WALK_NEAR_S: f64 = 0.5;
+
+/// Where the V dips beside a dip bottom `c` lie: at a bottom two neighbouring interior nodes k
+/// and k + 1 bind, the trajectory's contact with the cone lying between them, at about
+/// k tf / (N - 1) into the descent. That contact moves little with tf, so the next dip toward
+/// a shorter tf is where node k + 1 reaches it, at tf k / (k + 1), and the next toward a longer
+/// one where node k - 1 does, at tf k / (k - 1) (draw 136 of seed 20261233, `miss_curve`:
+/// bottoms at 51.25, 53.75, 57.0 and 60.75 s, nodes 18 to 15 with 19 to 16, against 50.69,
+/// 53.67 and 60.82 s predicted from 57.02 s). Empty when no two neighbouring interior nodes
+/// bind.
+fn neighbour_dips(c: &Contact) -> Vec<f64> {
+    let n = c.gs.len() - 1;
+    let Some(k) = c
+        .set
+        .windows(2)
+        .find(|w| w[1] == w[0] + 1 && w[1] + 1 < n)
+        .map(|w| w[0] as f64)
+    else {
+        return Vec::new();
+    };
+    let mut out = vec![c.tf * k / (k + 1.0)];
+    if k > 1.0 {
+        out.push(c.tf * k / (k - 1.0));
+    }
+    out
+}
 
 /// The interior glideslope contact of a closest landing (see the module doc).
 #[derive(Debug, Clone)]
@@ -344,11 +394,13 @@ impl Searcher<'_> {
     pub(super) fn divert_kinks(&mut self, probed: &mut Vec<f64>) -> bool {
         let tol = self.problem.config.divert.tf_tol_s;
         for round in 0..KINK_ROUNDS {
-            let Some(best) = self.divert.closest.as_ref().map(|c| c.miss_m) else {
+            let Some((best, best_tf)) = self.divert.closest.as_ref().map(|c| (c.miss_m, c.tf))
+            else {
                 return false;
             };
             let limit = best - MARGIN_FRAC * (0.01 * best).max(1.0);
             let region = best * (1.0 + REGION_REL) + REGION_M;
+            let slope_region = best * (1.0 + SLOPE_REGION_REL) + REGION_M;
             let c = self.contacts_by_tf();
             let slope = if round == 0 {
                 SLOPE
@@ -356,7 +408,7 @@ impl Searcher<'_> {
                 let steepest = c
                     .windows(2)
                     .filter(|w| w[1].tf - w[0].tf >= tol)
-                    .filter(|w| w[0].miss.max(w[1].miss) <= region)
+                    .filter(|w| w[0].miss.max(w[1].miss) <= slope_region)
                     .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
                     .fold(0.0, f64::max);
                 (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE_MAX)
@@ -390,8 +442,27 @@ impl Searcher<'_> {
                 })
                 .collect();
             wanted.sort_by(|x, y| x.0.total_cmp(&y.0));
+            // The walk along the dips: the unexplored neighbours of the best landing's dip first
+            // (see [`neighbour_dips`]), inside the landing probes' span.
+            let (lo, hi) = (
+                c.first().map_or(0.0, |x| x.tf),
+                c.last().map_or(0.0, |x| x.tf),
+            );
+            let walk: Vec<f64> = c
+                .iter()
+                .filter(|x| x.tf == best_tf)
+                .take(1)
+                .flat_map(|x| neighbour_dips(x))
+                .filter(|&x| x > lo && x < hi && !self.miss_probed_near(x, WALK_NEAR_S))
+                .collect();
+            wanted.retain(|w| walk.iter().all(|x| (x - w.1).abs() >= tol));
             let room = self.solves_left().saturating_sub(FUEL_RESERVE);
-            let tfs: Vec<f64> = wanted.iter().take(room).map(|w| w.1).collect();
+            let tfs: Vec<f64> = walk
+                .iter()
+                .copied()
+                .chain(wanted.iter().map(|w| w.1))
+                .take(room)
+                .collect();
             if tfs.is_empty() || self.out_of_budget() {
                 return false;
             }
@@ -437,7 +508,7 @@ impl Searcher<'_> {
 
 #[cfg(test)]
 mod tests {
-    use super::{Contact, basin_of, kink_of, window_end_kink};
+    use super::{Contact, basin_of, kink_of, neighbour_dips, window_end_kink};
 
     /// A contact at `tf` of 20 nodes and the dry mass (index 20) whose slacks `slacks` (index,
     /// slack) are as given, every other one at 0.01, binding where the slack is under 1e-6.
@@ -471,6 +542,33 @@ mod tests {
         assert!(!placed && x > 105.0 && x < 105.75, "{x}");
         // The same sets: no kink.
         assert!(kink_of(None, &a, &before, None).is_none());
+    }
+
+    #[test]
+    fn the_dips_beside_a_bottom_lie_where_the_next_nodes_reach_its_contact() {
+        // Draw 136 of seed 20261233 (`miss_curve`, 50 nodes): nodes 16 and 17 bind at the
+        // bottom at 57.02 s; the dense grid's neighbouring bottoms are at 53.75 s (nodes 17 and
+        // 18) and 60.75 s (15 and 16).
+        let mut c = contact(57.02, &[]);
+        c.gs = vec![0.01; 51];
+        c.gs[16] = 0.0;
+        c.gs[17] = 0.0;
+        c.gs[49] = 0.0;
+        c.set = vec![16, 17];
+        let dips = neighbour_dips(&c);
+        assert_eq!(dips.len(), 2);
+        assert!((dips[0] - 57.02 * 16.0 / 17.0).abs() < 1e-9 && (dips[0] - 53.75).abs() < 0.1);
+        assert!((dips[1] - 57.02 * 16.0 / 15.0).abs() < 1e-9 && (dips[1] - 60.75).abs() < 0.1);
+        // One interior node, or two apart, or a node with the dry mass: no bottom, no walk.
+        c.set = vec![17];
+        assert!(neighbour_dips(&c).is_empty());
+        c.set = vec![15, 17];
+        assert!(neighbour_dips(&c).is_empty());
+        c.set = vec![48, 50];
+        assert!(neighbour_dips(&c).is_empty());
+        // Node 1 with node 2: only the shorter side (node 0 is the start, never a contact).
+        c.set = vec![1, 2];
+        assert_eq!(neighbour_dips(&c), vec![57.02 * 0.5]);
     }
 
     #[test]
