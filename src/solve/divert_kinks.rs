@@ -71,6 +71,10 @@ const REGION_M: f64 = 2.0;
 /// as arms they made every wide bracket far from the best look as if it could hold a deeper dip,
 /// and its probes took the budget before the bracket that held it (draws 136 of seed 20261233
 /// and 78 of seed 20261232: slopes of 28 and 30 m/s, 64 and 61 solves, both over the bound).
+/// Where no two neighbouring probes are that close to the best, the wider region's pairs give
+/// the slope (draw 426 of seed 20261234: a narrow basin, 159.4 m between 232.6 and 220.6 m
+/// probes 3 to 6 s away; from no pair at all the slope would be [`SLOPE_MIN`] and no bracket
+/// beside the best would be searched, a divert 3.7 % over the dense grid's 154.3 m).
 const SLOPE_REGION_REL: f64 = 0.15;
 
 /// The arm slope of the first round's V bound, m/s: a bracket of width w whose ends have
@@ -110,9 +114,14 @@ const MARGIN_FRAC: f64 = 0.3;
 /// 20261228 (`examples/divert_list`, 43 diverts).
 const KINK_ROUNDS: usize = 6;
 
-/// Solves kept for the fuel minimisation that follows (its first fuel solves and about five
-/// two-point Brent rounds).
-const FUEL_RESERVE: usize = 12;
+/// Solves kept for the fuel minimisation that follows (its first fuel solves and a few
+/// two-point Brent rounds). It takes 5 to 7 on the diverts `examples/divert_probes` lists
+/// (draws 136 and 620 of seed 20261233, 699 of 20261225); with 12 kept, the last kink round
+/// of draws 699 of seed 20261225 and 142 of 20261229 had no room for the probe at the deepest
+/// dip. With 8 the fuel minimisation is cut by `search.max_solves` a little more often: on
+/// the 43 diverts of `divert_list -- 20261228 400`, 0.33 solves more on average and fuels
+/// higher by at most 0.2 kg.
+const FUEL_RESERVE: usize = 8;
 
 /// A kink placed from two probes on one side is done once a probe lies this close to it, s (the
 /// slack lines place it within about 0.02 s; on a 5 m/s arm that is 0.1 m).
@@ -405,13 +414,16 @@ impl Searcher<'_> {
             let slope = if round == 0 {
                 SLOPE
             } else {
-                let steepest = c
-                    .windows(2)
-                    .filter(|w| w[1].tf - w[0].tf >= tol)
-                    .filter(|w| w[0].miss.max(w[1].miss) <= slope_region)
-                    .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
-                    .fold(0.0, f64::max);
-                (SLOPE_SAFETY * steepest).clamp(SLOPE_MIN, SLOPE_MAX)
+                // The steepest pair within `within` of the landing error, None without one.
+                let steepest = |within: f64| {
+                    c.windows(2)
+                        .filter(|w| w[1].tf - w[0].tf >= tol)
+                        .filter(|w| w[0].miss.max(w[1].miss) <= within)
+                        .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
+                        .reduce(f64::max)
+                };
+                let steepest = steepest(slope_region).or_else(|| steepest(region));
+                (SLOPE_SAFETY * steepest.unwrap_or(0.0)).clamp(SLOPE_MIN, SLOPE_MAX)
             };
             // The slope of the arm falling from `x` into the bracket end `y` on the same piece
             // (0 when it does not).
