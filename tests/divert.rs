@@ -127,8 +127,9 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 /// never reached); two the fuel minimisation's smaller reserve gave the room for the deepest
 /// dip, 699 of seed 20261225 (2.76 m at 109.5 s) and 142 of 20261229 (100.28 m at 106.3 s,
 /// among dips within 1.5 % of it); and 426 of seed 20261234, a narrow basin whose neighbouring
-/// probes are all far above its best (154.3 m between 232.6 and 220.6 m). The divert (within its stated slack of the search's minimum) must be within
-/// 1 % or 1 m of the dense grid, the acceptance's check, and the search within
+/// probes are all far above its best (154.3 m between 232.6 and 220.6 m). The divert (within
+/// its stated slack of the search's minimum) must be within 1 % or 1 m of the dense grid, the
+/// acceptance's check, and the search within
 /// `search.max_solves` but for its last batch: the budget is checked before each batch (at most
 /// two points at once, each solved again in full when a relaxation's dropped rows fail), so a
 /// search under the cap by one may end up to three past it (draw 136: 66 of 64).

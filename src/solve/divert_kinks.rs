@@ -28,7 +28,8 @@
 //! landing's own where the contact's geometry puts them ([`neighbour_dips`]): the bottoms lie
 //! on a slowly varying envelope, so the walk goes down it dip by dip, where the bound of a wide
 //! bracket beside the landing window's wall did not call for a probe (draw 136 of seed
-//! 20261233: 147.6 m at 57.0 s, the grid's 146.1 m at 53.75 s, one dip away). A bracket with one binding set at both ends that the probes
+//! 20261233: 147.6 m at 57.0 s, the grid's 146.1 m at 53.75 s, one dip away). A bracket with
+//! one binding set at both ends that the probes
 //! fall into from both sides is a smooth valley of one piece, probed at its parabola's vertex
 //! ([`basin_of`]). The dry mass counts as a node: the propellant running out
 //! changes the piece as a joining node does. The ends of the landing window (the last landing
@@ -80,14 +81,14 @@ const SLOPE_REGION_REL: f64 = 0.15;
 /// The arm slope of the first round's V bound, m/s: a bracket of width w whose ends have
 /// landing errors L_a and L_b can hold a dip no deeper than (L_a + L_b - slope w) / 2, the V of
 /// this slope through both. Later rounds take [`SLOPE_SAFETY`] times the steepest slope between
-/// neighbouring probes in the first round's region (the first round's probes sit near kinks, so
-/// those are the arms' slopes), within [[`SLOPE_MIN`], [`SLOPE_MAX`]]: 2 to 15 m/s on the draws `miss_curve`
-/// showed (1.5 m/s on the flat landing error of draw 314 of seed 20261224, 12 to 15 m/s on draw
-/// 531 of seed 20261226), or [`SLOPE_SAFETY`] times the slope of an arm falling into the
-/// bracket from its neighbour on the same piece (the same binding set) when that is steeper (up
-/// to [`SLOPE_MAX`]): the V beside the window's end on draw 446 of seed 20261227 falls 25 m/s a
-/// side, between two probes only a metre apart, 8.8 and 10.0 m, with none steeper in the
-/// region yet. An arm from another piece is no slope of this one: draw 69 of seed 20261228 took
+/// neighbouring probes near the best ([`SLOPE_REGION_REL`]; the first round's probes sit near
+/// kinks, so those are the arms' slopes), within [[`SLOPE_MIN`], [`SLOPE_MAX`]]: 2 to 15 m/s on
+/// the draws `miss_curve` showed (1.5 m/s on the flat landing error of draw 314 of seed
+/// 20261224, 12 to 15 m/s on draw 531 of seed 20261226), or [`SLOPE_SAFETY`] times the slope of
+/// an arm falling into the bracket from its neighbour on the same piece (the same binding set)
+/// when that is steeper (up to [`SLOPE_MAX`]): the V beside the window's end on draw 446 of
+/// seed 20261227 falls 25 m/s a side, between two probes only a metre apart, 8.8 and 10.0 m,
+/// with none steeper in the region yet. An arm from another piece is no slope of this one: draw 69 of seed 20261228 took
 /// 60 solves instead of 40 with those counted.
 const SLOPE: f64 = 6.0;
 
@@ -120,7 +121,7 @@ const KINK_ROUNDS: usize = 6;
 /// of draws 699 of seed 20261225 and 142 of 20261229 had no room for the probe at the deepest
 /// dip. With 8 the fuel minimisation is cut by `search.max_solves` a little more often: on
 /// the 43 diverts of `divert_list -- 20261228 400`, 0.33 solves more on average and fuels
-/// higher by at most 0.2 kg.
+/// higher by at most 0.21 kg.
 const FUEL_RESERVE: usize = 8;
 
 /// A kink placed from two probes on one side is done once a probe lies this close to it, s (the
