@@ -463,9 +463,9 @@ impl Searcher<'_> {
             );
             let walk: Vec<f64> = c
                 .iter()
-                .filter(|x| x.tf == best_tf)
-                .take(1)
-                .flat_map(|x| neighbour_dips(x))
+                .find(|x| x.tf == best_tf)
+                .map_or_else(Vec::new, |x| neighbour_dips(x))
+                .into_iter()
                 .filter(|&x| x > lo && x < hi && !self.miss_probed_near(x, WALK_NEAR_S))
                 .collect();
             wanted.retain(|w| walk.iter().all(|x| (x - w.1).abs() >= tol));
