@@ -127,7 +127,10 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 /// never reached); two the fuel minimisation's smaller reserve gave the room for the deepest
 /// dip, 699 of seed 20261225 (2.76 m at 109.5 s) and 142 of 20261229 (100.28 m at 106.3 s,
 /// among dips within 1.5 % of it); and 426 of seed 20261234, a narrow basin whose neighbouring
-/// probes are all far above its best (154.3 m between 232.6 and 220.6 m). The divert (within
+/// probes are all far above its best (154.3 m between 232.6 and 220.6 m); and 250 of seed
+/// 20261235, whose flat landing error (175 to 185 m over 44 to 120 s) put the landing window's
+/// wall (14 m/s) inside the slope's region, so that the budget went to wide brackets far from
+/// the best (171.1 against 168.7 m) until the walls' pairs stopped counting. The divert (within
 /// its stated slack of the search's minimum) must be within 1 % or 1 m of the dense grid, the
 /// acceptance's check, and the search within
 /// `search.max_solves` but for its last batch: the budget is checked before each batch (at most
@@ -146,6 +149,7 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
         (20261225, 699),
         (20261229, 142),
         (20261234, 426),
+        (20261235, 250),
     ] {
         let sampler = tpdg::dataset::ThetaSampler::paper(seed);
         let p = problem(&sampler.draw(draw), OnInfeasible::Divert);

@@ -75,7 +75,9 @@ const REGION_M: f64 = 2.0;
 /// Where no two neighbouring probes are that close to the best, the wider region's pairs give
 /// the slope (draw 426 of seed 20261234: a narrow basin, 159.4 m between 232.6 and 220.6 m
 /// probes 3 to 6 s away; from no pair at all the slope would be [`SLOPE_MIN`] and no bracket
-/// beside the best would be searched, a divert 3.7 % over the dense grid's 154.3 m).
+/// beside the best would be searched, a divert 3.7 % over the dense grid's 154.3 m). Pairs on
+/// a wall of the window ([`window_walls`]) count only where no other pair does: on a flat landing
+/// error the 15 % region reaches the walls too.
 const SLOPE_REGION_REL: f64 = 0.15;
 
 /// The arm slope of the first round's V bound, m/s: a bracket of width w whose ends have
@@ -353,6 +355,35 @@ fn window_end_kink(c: &[&Contact], beyond: f64, upper: bool, tol: f64) -> Option
         .min_by(|x, y| (x - a.tf).abs().total_cmp(&(y - a.tf).abs()))
 }
 
+/// Which pairs of neighbouring contacts `c` (in tf order; pair i is c[i], c[i + 1]) lie on a
+/// wall of the landing window: the landing error falling all the way from the window's first
+/// landing, or rising all the way to its last, to a low that is not the best landing's (at
+/// `best_tf`; a run down to the best is the best's own basin, its arms the slope that counts).
+/// A wall climbs 10 to 30 m/s toward the window's end, far steeper than the dips' arms; taken
+/// as an arm it makes every wide bracket look as if it could hold a deeper dip (draw 250 of seed
+/// 20261235: 14.3 m/s between 43.6 and 44.5 s, 194.8 and 182.9 m, within 15 % of the best 170.4
+/// m, on a landing error that varies 2 to 4 m/s across 44 to 120 s).
+fn window_walls(c: &[&Contact], best_tf: f64) -> Vec<bool> {
+    let pairs = c.len().saturating_sub(1);
+    let mut wall = vec![false; pairs];
+    // The left run: c[0] down to c[j].
+    let j = (0..pairs)
+        .find(|&i| c[i + 1].miss >= c[i].miss)
+        .unwrap_or(pairs);
+    if c.get(j).is_some_and(|x| x.tf != best_tf) {
+        wall[..j].iter_mut().for_each(|w| *w = true);
+    }
+    // The right run: c[k] up to the last.
+    let k = (0..pairs)
+        .rev()
+        .find(|&i| c[i].miss >= c[i + 1].miss)
+        .map_or(0, |i| i + 1);
+    if c.get(k).is_some_and(|x| x.tf != best_tf) {
+        wall[k.min(pairs)..].iter_mut().for_each(|w| *w = true);
+    }
+    wall
+}
+
 impl Searcher<'_> {
     /// Whether the closest landing so far calls for the kink search (see the module doc): under
     /// [`KINK_MISS_M`], with an interior glideslope node binding.
@@ -415,15 +446,23 @@ impl Searcher<'_> {
             let slope = if round == 0 {
                 SLOPE
             } else {
-                // The steepest pair within `within` of the landing error, None without one.
-                let steepest = |within: f64| {
+                let walls = window_walls(&c, best_tf);
+                // The steepest pair within `within` of the landing error (the walls' pairs only
+                // with `walls`), None without one.
+                let steepest = |within: f64, with_walls: bool| {
                     c.windows(2)
+                        .zip(&walls)
+                        .filter(|(_, wall)| with_walls || !**wall)
+                        .map(|(w, _)| w)
                         .filter(|w| w[1].tf - w[0].tf >= tol)
                         .filter(|w| w[0].miss.max(w[1].miss) <= within)
                         .map(|w| (w[1].miss - w[0].miss).abs() / (w[1].tf - w[0].tf))
                         .reduce(f64::max)
                 };
-                let steepest = steepest(slope_region).or_else(|| steepest(region));
+                let steepest = steepest(slope_region, false)
+                    .or_else(|| steepest(region, false))
+                    .or_else(|| steepest(slope_region, true))
+                    .or_else(|| steepest(region, true));
                 (SLOPE_SAFETY * steepest.unwrap_or(0.0)).clamp(SLOPE_MIN, SLOPE_MAX)
             };
             // The slope of the arm falling from `x` into the bracket end `y` on the same piece

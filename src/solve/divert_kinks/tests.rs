@@ -1,6 +1,6 @@
 //! Unit tests of the kink search's placement rules, on contacts taken from `miss_curve`.
 
-use super::{Contact, basin_of, kink_of, neighbour_dips, window_end_kink};
+use super::{Contact, basin_of, kink_of, neighbour_dips, window_end_kink, window_walls};
 
 /// A contact at `tf` of 20 nodes and the dry mass (index 20) whose slacks `slacks` (index,
 /// slack) are as given, every other one at 0.01, binding where the slack is under 1e-6.
@@ -132,4 +132,50 @@ fn a_windows_end_is_probed_where_a_falling_slack_reaches_zero() {
     let p = contact(108.0, &[(6, 1.0e-3), (20, 0.005)]);
     let a = contact(111.0, &[(6, 2.0e-3), (20, 0.006)]);
     assert!(window_end_kink(&[&p, &a], 120.5, true, 0.01).is_none());
+}
+
+#[test]
+fn the_runs_down_from_the_windows_ends_are_walls_unless_they_reach_the_best() {
+    // Draw 250 of seed 20261235 (`divert_probes`): the landing error falls from 1606.6 m at
+    // 24.3 s to 176.6 m at 53.2 s, varies 2 to 4 m/s between 175 and 185 m up to 110.5 s (the
+    // best, 170.4 m), and rises from there to 191.9 m at 119.8 s, the window's last landing.
+    let at = |tf: f64, miss: f64| {
+        let mut c = contact(tf, &[]);
+        c.miss = miss;
+        c
+    };
+    let probes = [
+        at(24.336, 1606.576),
+        at(34.102, 834.632),
+        at(43.646, 194.758),
+        at(44.480, 182.852),
+        at(53.191, 176.581),
+        at(54.989, 180.952),
+        at(72.279, 176.953),
+        at(91.368, 180.457),
+        at(110.456, 170.403),
+        at(114.032, 179.115),
+        at(119.772, 191.856),
+    ];
+    let c: Vec<&Contact> = probes.iter().collect();
+    // The left run (pairs 0 to 3, down to 53.2 s, not the best) is a wall; the right run from
+    // the best (pairs 8 and 9) is the best's own basin.
+    let walls = window_walls(&c, 110.456);
+    assert_eq!(
+        walls,
+        [
+            true, true, true, true, false, false, false, false, false, false
+        ]
+    );
+    // With the best at 53.2 s instead, the left run is its basin and the right one, rising from
+    // 110.5 s, a wall.
+    let walls = window_walls(&c, 53.191);
+    assert_eq!(
+        walls,
+        [
+            false, false, false, false, false, false, false, false, true, true
+        ]
+    );
+    // One contact: no pair, no wall.
+    assert!(window_walls(&c[..1], 24.336).is_empty());
 }
