@@ -359,10 +359,11 @@ fn window_end_kink(c: &[&Contact], beyond: f64, upper: bool, tol: f64) -> Option
 /// wall of the landing window: the landing error falling all the way from the window's first
 /// landing, or rising all the way to its last, to a low that is not the best landing's (at
 /// `best_tf`; a run down to the best is the best's own basin, its arms the slope that counts).
-/// A wall climbs 10 to 30 m/s toward the window's end, far steeper than the dips' arms; taken
-/// as an arm it makes every wide bracket look as if it could hold a deeper dip (draw 250 of seed
-/// 20261235: 14.3 m/s between 43.6 and 44.5 s, 194.8 and 182.9 m, within 15 % of the best 170.4
-/// m, on a landing error that varies 2 to 4 m/s across 44 to 120 s).
+/// A wall climbs steeper than the dips' arms near the best (14 to 40 m/s on the draws here and at
+/// [`SLOPE_REGION_REL`]); taken as an arm it makes every wide bracket look as if it could hold a
+/// deeper dip (draw 250 of seed 20261235: 14.3 m/s between 43.6 and 44.5 s, 194.8 and 182.9 m,
+/// within 15 % of the best 170.4 m, on a landing error that varies 2 to 4 m/s across 44 to 120
+/// s). A bracket on a wall still gets its own arm's slope (the V bound's local term).
 fn window_walls(c: &[&Contact], best_tf: f64) -> Vec<bool> {
     let pairs = c.len().saturating_sub(1);
     let mut wall = vec![false; pairs];
