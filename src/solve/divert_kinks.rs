@@ -29,13 +29,12 @@
 //! on a slowly varying envelope, so the walk goes down it dip by dip, where the bound of a wide
 //! bracket beside the landing window's wall did not call for a probe (draw 136 of seed
 //! 20261233: 147.6 m at 57.0 s, the grid's 146.1 m at 53.75 s, one dip away). A bracket with
-//! one binding set at both ends that the probes
-//! fall into from both sides is a smooth valley of one piece, probed at its parabola's vertex
-//! ([`basin_of`]). The dry mass counts as a node: the propellant running out
-//! changes the piece as a joining node does. The ends of the landing window (the last landing
-//! before a probe without one) are no brackets, so before all this each gets one probe where a
-//! free node's slack line reaches zero inside it ([`window_end_kink`]; this runs on every
-//! divert search, a target reachable there changing the verdict). Where the minimum is no kink
+//! one binding set at both ends that the probes fall into from both sides is a smooth valley of
+//! one piece, probed at its parabola's vertex ([`basin_of`]). The dry mass counts as a node: the
+//! propellant running out changes the piece as a joining node does. The ends of the landing
+//! window (the last landing before a probe without one) are no brackets, so before all this each
+//! gets one probe where a free node's slack line reaches zero inside it ([`window_end_kink`];
+//! this runs on every divert search, a target reachable there changing the verdict). Where the minimum is no kink
 //! but a smooth basin (the propellant's end of the window, draw 653 of seed 20261224), Brent
 //! refines the best such basin afterwards ([`Searcher::smooth_start`]).
 
@@ -90,8 +89,8 @@ const SLOPE_REGION_REL: f64 = 0.15;
 /// an arm falling into the bracket from its neighbour on the same piece (the same binding set)
 /// when that is steeper (up to [`SLOPE_MAX`]): the V beside the window's end on draw 446 of
 /// seed 20261227 falls 25 m/s a side, between two probes only a metre apart, 8.8 and 10.0 m,
-/// with none steeper in the region yet. An arm from another piece is no slope of this one: draw 69 of seed 20261228 took
-/// 60 solves instead of 40 with those counted.
+/// with none steeper in the region yet. An arm from another piece is no slope of this one: draw
+/// 69 of seed 20261228 took 60 solves instead of 40 with those counted.
 const SLOPE: f64 = 6.0;
 
 /// See [`SLOPE`].
@@ -380,7 +379,7 @@ fn window_walls(c: &[&Contact], best_tf: f64) -> Vec<bool> {
         .find(|&i| c[i].miss >= c[i + 1].miss)
         .map_or(0, |i| i + 1);
     if c.get(k).is_some_and(|x| x.tf != best_tf) {
-        wall[k.min(pairs)..].iter_mut().for_each(|w| *w = true);
+        wall[k..].iter_mut().for_each(|w| *w = true);
     }
     wall
 }
@@ -504,8 +503,8 @@ impl Searcher<'_> {
             let walk: Vec<f64> = c
                 .iter()
                 .find(|x| x.tf == best_tf)
-                .map_or_else(Vec::new, |x| neighbour_dips(x))
                 .into_iter()
+                .flat_map(|x| neighbour_dips(x))
                 .filter(|&x| x > lo && x < hi && !self.miss_probed_near(x, WALK_NEAR_S))
                 .collect();
             wanted.retain(|w| walk.iter().all(|x| (x - w.1).abs() >= tol));
