@@ -9,6 +9,12 @@
 //! of it. Prints one line per divert and a summary; exits 1 when any check fails.
 //! `DIVERT_TOL=T` in the environment sets `divert.solver_tol` for the search (the dense grid
 //! keeps the `[solver]` tolerances, see `reference_min_miss`).
+//!
+//! A third argument, `divert_reference COUNT SEED GRID_FROM`, names an earlier run's output of the
+//! same seed: the grid minima of the draws it lists are read from its table instead of computed
+//! again (the grid depends on the draw and the `[solver]` settings only, not on the divert
+//! search), which makes checking a change of the search about three times faster. Draws it does
+//! not list get their grid as without it.
 
 use rayon::prelude::*;
 use tpdg::dataset::ThetaSampler;
@@ -20,6 +26,16 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let count: usize = args.next().map_or(50, |a| a.parse().expect("COUNT"));
     let seed: u64 = args.next().map_or(20261216, |a| a.parse().expect("SEED"));
+    let earlier: std::collections::HashMap<u64, f64> =
+        args.next().map_or_else(Default::default, |f| {
+            let text = std::fs::read_to_string(&f).expect("GRID_FROM: an earlier run's output");
+            text.lines()
+                .filter_map(|l| {
+                    let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+                    Some((cells.get(1)?.parse().ok()?, cells.get(4)?.parse().ok()?))
+                })
+                .collect()
+        });
     let cfg = common::divert_config();
     let sampler = ThetaSampler::paper(seed);
     let t0 = std::time::Instant::now();
@@ -62,7 +78,13 @@ fn main() {
     let searched_s = t0.elapsed().as_secs_f64();
     let rows: Vec<_> = diverts
         .par_iter()
-        .map(|(i, p, d)| (*i, d.clone(), reference_min_miss(p, 0.5)))
+        .map(|(i, p, d)| {
+            let reference = match earlier.get(i) {
+                Some(&r) => Some((f64::NAN, r)),
+                None => reference_min_miss(p, 0.5),
+            };
+            (*i, d.clone(), reference)
+        })
         .collect();
     // The largest excess in metres and the largest in per cent, each with its draw (two
     // maxima, usually of different draws: a long miss has the larger metres).
