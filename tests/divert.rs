@@ -130,10 +130,13 @@ fn an_unreachable_target_diverts_toward_it_on_the_near_side() {
 /// probes are all far above its best (154.3 m between 232.6 and 220.6 m); and 250 of seed
 /// 20261235, whose flat landing error (175 to 185 m over 44 to 120 s) put the landing window's
 /// wall (14 m/s) inside the slope's region, so that the budget went to wide brackets far from
-/// the best (171.1 against 168.7 m) until the walls' pairs stopped counting. The divert (within
+/// the best (171.1 against 168.7 m) until the walls' pairs stopped counting; and 346 of seed
+/// 20261236, deep V dips (bottoms of 12.6 to 25 m between bumps of 40 to 90 m) where the budget
+/// stopped the search one bracket short of the deepest (13.79 against 11.36 m) until a search
+/// closing in on deeper dips was granted `divert.extend_solves` more. The divert (within
 /// its stated slack of the search's minimum) must be within 1 % or 1 m of the dense grid, the
-/// acceptance's check, and the search within
-/// `search.max_solves` but for its last batch: the budget is checked before each batch (at most
+/// acceptance's check, and the search within `search.max_solves` and `divert.extend_solves`
+/// but for its last batch: the budget is checked before each batch (at most
 /// two points at once, each solved again in full when a relaxation's dropped rows fail), so a
 /// search under the cap by one may end up to three past it (draw 136: 66 of 64).
 #[test]
@@ -150,6 +153,7 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
         (20261229, 142),
         (20261234, 426),
         (20261235, 250),
+        (20261236, 346),
     ] {
         let sampler = tpdg::dataset::ThetaSampler::paper(seed);
         let p = problem(&sampler.draw(draw), OnInfeasible::Divert);
@@ -163,8 +167,46 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
             d.miss_m,
             d.min_miss_m
         );
-        assert!(r.solves <= p.config.search.max_solves + 3, "{}", r.solves);
+        let cap = p.config.search.max_solves + p.config.divert.extend_solves;
+        assert!(r.solves <= cap + 3, "{}", r.solves);
     }
+}
+
+/// `divert.extend_solves` bounds what a divert's kink search may spend past `search.max_solves`:
+/// on draw 346 of seed 20261236 (deep V dips, the search closing in on them when the budget
+/// binds) the shipped 16 let it reach the deepest dip, within 1 % or 1 m of the dense grid's
+/// 11.36 m, and with 0 the search stops within `search.max_solves` (but for its last batch,
+/// up to three past) at a shallower one, more than a metre over the grid: the key is the whole
+/// of the extra cost.
+#[test]
+fn extend_solves_bounds_a_divert_past_max_solves() {
+    let sampler = tpdg::dataset::ThetaSampler::paper(20261236);
+    let mut p = problem(&sampler.draw(346), OnInfeasible::Divert);
+    let (_, reference) = reference_min_miss(&p, 0.5).expect("a landing on the grid");
+    let max = p.config.search.max_solves;
+    let r = solve_full(&p, None);
+    let d = divert_of(&r);
+    assert_verified_divert(&p, d);
+    assert!(
+        d.miss_m - reference <= 1.0,
+        "{} m, grid {reference} m",
+        d.miss_m
+    );
+    assert!(
+        r.solves > max && r.solves <= max + p.config.divert.extend_solves + 3,
+        "{}",
+        r.solves
+    );
+    p.config.divert.extend_solves = 0;
+    let r = solve_full(&p, None);
+    let d = divert_of(&r);
+    assert_verified_divert(&p, d);
+    assert!(
+        d.miss_m - reference > 1.0,
+        "{} m, grid {reference} m",
+        d.miss_m
+    );
+    assert!(r.solves <= max + 3, "{}", r.solves);
 }
 
 /// A target reachable only in a window about 0.3 s wide is found: draw 446 of the paper's

@@ -172,7 +172,8 @@ pub struct SearchConfig {
     pub tf_tol_s: f64,
     /// Probes spent looking for a first feasible final time.
     pub max_scan_solves: usize,
-    /// Cap on fixed-tf solves in one search.
+    /// Cap on fixed-tf solves in one search; a divert's kink search may be granted
+    /// `divert.extend_solves` more.
     pub max_solves: usize,
 }
 
@@ -220,6 +221,13 @@ pub struct DivertConfig {
     /// probes: about a fifth of a closest-landing solve's time here (`cargo run --release
     /// --example landing_reuse`). Labels never divert, so the datasets do not depend on it.
     pub equilibrate: bool,
+    /// Solves beyond `search.max_solves` that a divert's kink search may be granted, 8 at a
+    /// time, while it is closing in on V dips deeper than where it began and wants more probes
+    /// than the room left (`solve::divert_kinks`); 0 keeps `search.max_solves` the cap of a
+    /// divert too. Why: on a landing error of deep dips the budget stops the search one bracket
+    /// short of the deepest (draw 346 of seed 20261236), and such curves are rare (4 of 114
+    /// diverts), so the tail pays and the median does not.
+    pub extend_solves: usize,
 }
 
 impl Config {

@@ -116,6 +116,19 @@ const MARGIN_FRAC: f64 = 0.3;
 /// 20261228 (`examples/divert_list`, 43 diverts).
 const KINK_ROUNDS: usize = 6;
 
+/// Solves granted beyond `search.max_solves` at a kink round that wants more probes than the
+/// room left, once the rounds have found a landing closer than the one they began from by more
+/// than the accuracy the divert is held to (max(1 %, 1 m), issue 15), up to `divert.extend_solves`:
+/// a landing error with V dips that deep has more of them, and the search is closing in on
+/// them. Draw 346 of seed 20261236 (bottoms of 12.6 to 25 m between bumps of 40 to 90 m, the
+/// arms' slope at its cap from the third round on): 25.59 m at the first round, 13.50 m in 60
+/// solves where the budget stopped it, 11.29 m with 16 more (the dense grid's 11.36 m; the
+/// divert 11.57 m in 76 solves). On the
+/// 114 diverts of `examples/divert_list` on seeds 20261228, 20261233 and 20261236 (400 draws
+/// each) it fires on four: draw 346, and three that find no landing closer by more than 0.03 m
+/// (0.36 to 1.0 solves more a divert on each seed).
+const KINK_EXTEND: usize = 8;
+
 /// Solves kept for the fuel minimisation that follows (its first fuel solves and a few
 /// two-point Brent rounds). It takes 5 to 7 on the diverts `examples/divert_probes` lists
 /// (draws 136 and 620 of seed 20261233, 699 of 20261225); with 12 kept, the last kink round
@@ -434,6 +447,8 @@ impl Searcher<'_> {
     /// takes over). The final times it probed are appended to `probed`.
     pub(super) fn divert_kinks(&mut self, probed: &mut Vec<f64>) -> bool {
         let tol = self.problem.config.divert.tf_tol_s;
+        // The best landing error when the kink search began.
+        let start = self.divert.closest.as_ref().map(|c| c.miss_m);
         for round in 0..KINK_ROUNDS {
             let Some((best, best_tf)) = self.divert.closest.as_ref().map(|c| (c.miss_m, c.tf))
             else {
@@ -508,6 +523,15 @@ impl Searcher<'_> {
                 .filter(|&x| x > lo && x < hi && !self.miss_probed_near(x, WALK_NEAR_S))
                 .collect();
             wanted.retain(|w| walk.iter().all(|x| (x - w.1).abs() >= tol));
+            // A search that has closed in on a dip deeper than its start's by more than the
+            // accuracy held to, with more brackets wanted than room: more solves (`KINK_EXTEND`).
+            let closing_in = start.is_some_and(|s| s - best > (0.01 * best).max(1.0));
+            if closing_in
+                && walk.len() + wanted.len() > self.solves_left().saturating_sub(FUEL_RESERVE)
+            {
+                let max = self.problem.config.divert.extend_solves;
+                self.granted = (self.granted + KINK_EXTEND).min(max);
+            }
             let room = self.solves_left().saturating_sub(FUEL_RESERVE);
             let tfs: Vec<f64> = walk
                 .iter()

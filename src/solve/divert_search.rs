@@ -107,7 +107,7 @@ impl Searcher<'_> {
     /// search's stop): their landing errors, fewer than `tfs` when it stopped early.
     pub(super) fn eval_misses(&mut self, tfs: &[f64], stop_at: usize) -> Vec<f64> {
         let solved = self.solve_batch(tfs, Landing::Nearest);
-        let stop_at = stop_at.min(self.problem.config.search.max_solves);
+        let stop_at = stop_at.min(self.max_solves());
         let mut out = Vec::with_capacity(tfs.len());
         for (&tf, s) in tfs.iter().zip(solved) {
             if self.divert.reachable_at.is_some()
@@ -133,7 +133,7 @@ impl Searcher<'_> {
     /// Solves left before `search.max_solves`.
     pub(super) fn solves_left(&self) -> usize {
         let used = self.probes.len() + self.extra_solves;
-        self.problem.config.search.max_solves.saturating_sub(used)
+        self.max_solves().saturating_sub(used)
     }
 
     /// Records the miss probe at `tf` (problem (1)) from its solve: the landing error,

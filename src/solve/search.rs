@@ -145,6 +145,9 @@ pub(super) struct Searcher<'a> {
     lossless: bool,
     /// Solves beyond one per probe (lossless rounds).
     pub(super) extra_solves: usize,
+    /// Solves granted beyond `search.max_solves` to a divert's kink search that is still
+    /// closing in on a deeper dip when the budget binds (`divert_kinks`' `KINK_EXTEND`).
+    pub(super) granted: usize,
     /// What the divert phases found (see [`super::divert`]).
     pub(super) divert: DivertState,
 }
@@ -164,8 +167,13 @@ impl Searcher<'_> {
         self.deadline.is_some_and(|d| Instant::now() >= d)
     }
 
+    /// `search.max_solves`, plus what a divert's kink search was granted.
+    pub(super) fn max_solves(&self) -> usize {
+        self.problem.config.search.max_solves + self.granted
+    }
+
     pub(super) fn out_of_budget(&mut self) -> bool {
-        if self.probes.len() + self.extra_solves >= self.problem.config.search.max_solves {
+        if self.probes.len() + self.extra_solves >= self.max_solves() {
             self.stop = Some(SearchStop::MaxSolves);
         }
         if self.past_deadline() {
@@ -362,6 +370,7 @@ fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> Sea
         stop: None,
         lossless: false,
         extra_solves: 0,
+        granted: 0,
         divert: DivertState::default(),
     };
     let divert = problem.on_infeasible == OnInfeasible::Divert;
