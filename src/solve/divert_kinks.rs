@@ -118,15 +118,16 @@ const KINK_ROUNDS: usize = 6;
 
 /// Solves granted beyond `search.max_solves` at a kink round that wants more probes than the
 /// room left, once the rounds have found a landing closer than the one they began from by more
-/// than the accuracy the divert is held to (max(1 %, 1 m), issue 15), up to `divert.extend_solves`:
-/// a landing error with V dips that deep has more of them, and the search is closing in on
-/// them. Draw 346 of seed 20261236 (bottoms of 12.6 to 25 m between bumps of 40 to 90 m, the
-/// arms' slope at its cap from the third round on): 25.59 m at the first round, 13.50 m in 60
-/// solves where the budget stopped it, 11.29 m with 16 more (the dense grid's 11.36 m; the
-/// divert 11.57 m in 76 solves). On the
-/// 114 diverts of `examples/divert_list` on seeds 20261228, 20261233 and 20261236 (400 draws
-/// each) it fires on four: draw 346, and three that find no landing closer by more than 0.03 m
-/// (0.36 to 1.0 solves more a divert on each seed).
+/// than the accuracy the divert is held to (max(1 %, 1 m), issue 15), up to
+/// `divert.extend_solves` in all: a landing error with V dips that deep has more of them, and
+/// the search is closing in on them. The fuel minimisation after it keeps its reserve
+/// ([`FUEL_RESERVE`]) within the extended budget. Draw 346 of seed 20261236 (bottoms of 12.6 to
+/// 25 m between bumps of 40 to 90 m, the arms' slope at its cap from the third round on):
+/// 25.59 m when the rounds began, 13.50 m in 60 solves where the budget stopped them, 11.29 m
+/// with 16 more (the dense grid's 11.36 m; the divert 11.57 m in 76 solves). On the 114
+/// diverts of `examples/divert_list` on seeds 20261228, 20261233 and 20261236 (400 draws each)
+/// it fires on four: draw 346, and three that find no landing closer by more than 0.03 m (0.36
+/// to 1.0 solves more a divert on each seed).
 const KINK_EXTEND: usize = 8;
 
 /// Solves kept for the fuel minimisation that follows (its first fuel solves and a few

@@ -130,7 +130,7 @@ impl Searcher<'_> {
         (0.01 * self.problem.config.divert.miss_tol_m).max(MISS_FLAT_REL * fx)
     }
 
-    /// Solves left before `search.max_solves`.
+    /// Solves left before `search.max_solves` and what the kink search was granted past it.
     pub(super) fn solves_left(&self) -> usize {
         let used = self.probes.len() + self.extra_solves;
         self.max_solves().saturating_sub(used)
