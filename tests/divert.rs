@@ -177,7 +177,7 @@ fn a_small_landing_error_finds_the_kinks_and_the_smooth_basin() {
 /// binds) the shipped 16 let it reach the deepest dip, within 1 % or 1 m of the dense grid's
 /// 11.36 m, and with 0 the search stops within `search.max_solves` (but for its last batch,
 /// up to three past) at a shallower one, more than a metre over the grid: the key is the whole
-/// of the extra cost.
+/// of the extra cost. A divert cut at the extended cap says so in its reason.
 #[test]
 fn extend_solves_bounds_a_divert_past_max_solves() {
     let sampler = tpdg::dataset::ThetaSampler::paper(20261236);
@@ -196,6 +196,19 @@ fn extend_solves_bounds_a_divert_past_max_solves() {
         r.solves > max && r.solves <= max + p.config.divert.extend_solves + 3,
         "{}",
         r.solves
+    );
+    // A divert that the extended cap cuts says which cap (draw 393 of seed 20261228: a kink
+    // search granted all 16, then cut in its fuel minimisation).
+    let q = problem(
+        &tpdg::dataset::ThetaSampler::paper(20261228).draw(393),
+        OnInfeasible::Divert,
+    );
+    let cut = solve_full(&q, None);
+    assert_verified_divert(&q, divert_of(&cut));
+    let why = cut.reason.as_deref().unwrap_or_default();
+    assert!(
+        why.contains("search.max_solves and 16 of divert.extend_solves"),
+        "{why}"
     );
     p.config.divert.extend_solves = 0;
     let r = solve_full(&p, None);

@@ -519,6 +519,15 @@ impl Searcher<'_> {
     ) -> SearchOutcome {
         let n = self.probes.len() + self.extra_solves;
         let stop = self.stop.unwrap_or(SearchStop::Converged);
+        // The cap that cut it: `search.max_solves`, plus what the kink search was granted.
+        let limit = if self.granted > 0 {
+            format!(
+                "solve limit (search.max_solves and {} of divert.extend_solves)",
+                self.granted
+            )
+        } else {
+            "solve limit (search.max_solves)".to_string()
+        };
         let reason = match &divert {
             Ok(d) if stop == SearchStop::Converged => format!(
                 "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest safe landing \
@@ -531,7 +540,7 @@ impl Searcher<'_> {
                  known to be the closest; divert attached",
                 match stop {
                     SearchStop::Deadline => "deadline",
-                    _ => "solve limit (search.max_solves)",
+                    _ => &limit,
                 },
                 d.min_miss_m
             ),
