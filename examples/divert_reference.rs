@@ -79,10 +79,10 @@ fn main() {
     let rows: Vec<_> = diverts
         .par_iter()
         .map(|(i, p, d)| {
-            let reference = match earlier.get(i) {
-                Some(&r) => Some((f64::NAN, r)),
-                None => reference_min_miss(p, 0.5),
-            };
+            let reference = earlier
+                .get(i)
+                .copied()
+                .or_else(|| reference_min_miss(p, 0.5).map(|(_, r)| r));
             (*i, d.clone(), reference)
         })
         .collect();
@@ -92,7 +92,7 @@ fn main() {
     println!("| draw | search min miss m | divert miss m | grid min miss m | excess m | ok |");
     println!("|---|---|---|---|---|---|");
     for (i, d, reference) in &rows {
-        let Some((_, r)) = reference else {
+        let Some(r) = reference else {
             bad += 1;
             println!(
                 "| {i} | {:.3} | {:.3} | none | | NO |",

@@ -34,9 +34,9 @@
 //! propellant running out changes the piece as a joining node does. The ends of the landing
 //! window (the last landing before a probe without one) are no brackets, so before all this each
 //! gets one probe where a free node's slack line reaches zero inside it ([`window_end_kink`];
-//! this runs on every divert search, a target reachable there changing the verdict). Where the minimum is no kink
-//! but a smooth basin (the propellant's end of the window, draw 653 of seed 20261224), Brent
-//! refines the best such basin afterwards ([`Searcher::smooth_start`]).
+//! this runs on every divert search, a target reachable there changing the verdict). Where the
+//! minimum is no kink but a smooth basin (the propellant's end of the window, draw 653 of seed
+//! 20261224), Brent refines the best such basin afterwards ([`Searcher::smooth_start`]).
 
 use super::divert::{landing_slack_tol, landing_window};
 use super::search::Searcher;
@@ -455,7 +455,9 @@ impl Searcher<'_> {
             else {
                 return false;
             };
-            let limit = best - MARGIN_FRAC * (0.01 * best).max(1.0);
+            // The accuracy the divert is held to (max(1 %, 1 m) of the landing error, issue 15).
+            let accuracy = (0.01 * best).max(1.0);
+            let limit = best - MARGIN_FRAC * accuracy;
             let region = best * (1.0 + REGION_REL) + REGION_M;
             let slope_region = best * (1.0 + SLOPE_REGION_REL) + REGION_M;
             let c = self.contacts_by_tf();
@@ -526,14 +528,12 @@ impl Searcher<'_> {
             wanted.retain(|w| walk.iter().all(|x| (x - w.1).abs() >= tol));
             // A search that has closed in on a dip deeper than its start's by more than the
             // accuracy held to, with more brackets wanted than room: more solves (`KINK_EXTEND`).
-            let closing_in = start.is_some_and(|s| s - best > (0.01 * best).max(1.0));
-            if closing_in
-                && walk.len() + wanted.len() > self.solves_left().saturating_sub(FUEL_RESERVE)
-            {
+            let mut room = self.solves_left().saturating_sub(FUEL_RESERVE);
+            if start.is_some_and(|s| s - best > accuracy) && walk.len() + wanted.len() > room {
                 let max = self.problem.config.divert.extend_solves;
                 self.granted = (self.granted + KINK_EXTEND).min(max);
+                room = self.solves_left().saturating_sub(FUEL_RESERVE);
             }
-            let room = self.solves_left().saturating_sub(FUEL_RESERVE);
             let tfs: Vec<f64> = walk
                 .iter()
                 .copied()

@@ -519,15 +519,6 @@ impl Searcher<'_> {
     ) -> SearchOutcome {
         let n = self.probes.len() + self.extra_solves;
         let stop = self.stop.unwrap_or(SearchStop::Converged);
-        // The cap that cut it: `search.max_solves`, plus what the kink search was granted.
-        let limit = if self.granted > 0 {
-            format!(
-                "solve limit (search.max_solves and {} of divert.extend_solves)",
-                self.granted
-            )
-        } else {
-            "solve limit (search.max_solves)".to_string()
-        };
         let reason = match &divert {
             Ok(d) if stop == SearchStop::Converged => format!(
                 "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest safe landing \
@@ -539,8 +530,13 @@ impl Searcher<'_> {
                  search after {n} solves: the closest safe landing found is {:.2} m away, not \
                  known to be the closest; divert attached",
                 match stop {
-                    SearchStop::Deadline => "deadline",
-                    _ => &limit,
+                    SearchStop::Deadline => "deadline".to_string(),
+                    // The cap: `search.max_solves`, plus what the kink search was granted.
+                    _ if self.granted > 0 => format!(
+                        "solve limit (search.max_solves and {} of divert.extend_solves)",
+                        self.granted
+                    ),
+                    _ => "solve limit (search.max_solves)".to_string(),
                 },
                 d.min_miss_m
             ),
