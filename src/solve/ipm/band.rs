@@ -20,6 +20,8 @@ pub(super) struct Band {
     sign: Vec<f64>,
     /// Scratch row for the factorisation.
     tmp: Vec<f64>,
+    /// Inverse pivots (set by [`Band::factor`]).
+    dinv: Vec<f64>,
 }
 
 /// A pivot whose signed value falls below this is replaced by [`DYN_DELTA`] of its sign.
@@ -37,6 +39,7 @@ impl Band {
             data: vec![0.0; n * (bw + 1)],
             sign,
             tmp: vec![0.0; bw + 1],
+            dinv: vec![0.0; n],
         }
     }
 
@@ -72,52 +75,63 @@ impl Band {
     }
 
     /// Factorises in place: L unit lower (strict lower band), D on the diagonal.
+    ///
+    /// Row by row: `L[i][j] = (A[i][j] - sum_k L[i][k] D[k] L[j][k]) / D[j]`, with the row's
+    /// `L[i][k] D[k]` kept in `tmp` and each pivot's inverse in `dinv` (one division a row
+    /// instead of one an entry).
     pub fn factor(&mut self) {
-        let (n, w) = (self.n, self.bw + 1);
+        let (n, bw, w) = (self.n, self.bw, self.bw + 1);
         for i in 0..n {
-            let j0 = i.saturating_sub(self.bw);
-            // Row i of L times D, column by column: L[i][j] = (A[i][j] - sum_k L[i][k] D[k] L[j][k]) / D[j].
-            for j in j0..i {
-                let mut acc = self.data[i * w + (i - j)];
-                let k0 = j0.max(j.saturating_sub(self.bw));
-                for k in k0..j {
-                    acc -= self.tmp[k - j0] * self.data[j * w + (j - k)];
+            let j0 = i.saturating_sub(bw);
+            let width = i - j0;
+            let (head, row) = self.data.split_at_mut(i * w);
+            let row = &mut row[..w];
+            let tmp = &mut self.tmp[..width];
+            for t in 0..width {
+                let j = j0 + t;
+                // Row j's stored band: L[j][k] at j - k, for k = j0 .. j.
+                let rj = &head[j * w..j * w + w];
+                let mut acc = row[i - j];
+                for (u, tk) in tmp[..t].iter().enumerate() {
+                    acc -= tk * rj[t - u];
                 }
-                // tmp holds L[i][k] D[k]; store L[i][j].
-                let dj = self.data[j * w];
-                self.tmp[j - j0] = acc;
-                self.data[i * w + (i - j)] = acc / dj;
+                tmp[t] = acc;
+                row[i - j] = acc * self.dinv[j];
             }
-            let mut d = self.data[i * w];
-            for j in j0..i {
-                d -= self.tmp[j - j0] * self.data[i * w + (i - j)];
+            let mut d = row[0];
+            for (t, tk) in tmp.iter().enumerate() {
+                d -= tk * row[width - t];
             }
             if self.sign[i] * d < DYN_EPS {
                 d = self.sign[i] * DYN_DELTA;
             }
-            self.data[i * w] = d;
+            row[0] = d;
+            self.dinv[i] = 1.0 / d;
         }
     }
 
     /// Solves (L D L') x = b in place (after [`Band::factor`]).
     pub fn solve(&self, x: &mut [f64]) {
-        let (n, w) = (self.n, self.bw + 1);
+        let (n, bw, w) = (self.n, self.bw, self.bw + 1);
+        let x = &mut x[..n];
         for i in 0..n {
-            let j0 = i.saturating_sub(self.bw);
+            let j0 = i.saturating_sub(bw);
+            let row = &self.data[i * w..i * w + w];
             let mut acc = x[i];
-            for j in j0..i {
-                acc -= self.data[i * w + (i - j)] * x[j];
+            for (xj, l) in x[j0..i].iter().zip(row[1..=i - j0].iter().rev()) {
+                acc -= l * xj;
             }
             x[i] = acc;
         }
-        for i in 0..n {
-            x[i] /= self.data[i * w];
+        for (xi, d) in x.iter_mut().zip(&self.dinv) {
+            *xi *= d;
         }
         for i in (0..n).rev() {
             let xi = x[i];
-            let j0 = i.saturating_sub(self.bw);
-            for j in j0..i {
-                x[j] -= self.data[i * w + (i - j)] * xi;
+            let j0 = i.saturating_sub(bw);
+            let row = &self.data[i * w..i * w + w];
+            for (xj, l) in x[j0..i].iter_mut().zip(row[1..=i - j0].iter().rev()) {
+                *xj -= l * xi;
             }
         }
     }
@@ -128,8 +142,63 @@ impl Band {
     /// (`x[i * k + c]`): the columns advance together, so the inner loop has no dependency
     /// chain (the border's `K^-1 C'`, one call instead of `k`).
     pub fn solve_many(&self, x: &mut [f64], k: usize) {
+        match k {
+            8 => self.solve_many_fixed::<8>(x),
+            16 => self.solve_many_fixed::<16>(x),
+            _ => self.solve_many_any(x, k),
+        }
+    }
+
+    /// [`Band::solve_many`] for a width known at compile time: the columns' loops unroll into
+    /// vector operations (the border, padded to 8 or 16 columns).
+    fn solve_many_fixed<const K: usize>(&self, x: &mut [f64]) {
+        let (n, bw, w) = (self.n, self.bw, self.bw + 1);
+        let x = &mut x[..n * K];
+        let block = |x: &[f64], i: usize| -> [f64; K] {
+            x[i * K..(i + 1) * K].try_into().expect("K columns")
+        };
+        // Forward, L y = b: row i gathers the rows above it, in registers.
+        for i in 0..n {
+            let j0 = i.saturating_sub(bw);
+            let row = &self.data[i * w..i * w + w];
+            let mut acc = block(x, i);
+            for j in j0..i {
+                let (l, xj) = (row[i - j], block(x, j));
+                for c in 0..K {
+                    acc[c] -= l * xj[c];
+                }
+            }
+            x[i * K..(i + 1) * K].copy_from_slice(&acc);
+        }
+        for i in 0..n {
+            let d = self.dinv[i];
+            x[i * K..(i + 1) * K].iter_mut().for_each(|v| *v *= d);
+        }
+        // Backward, L' x = y: row j gathers the rows below it (L[i][j], i = j + 1 .. j + bw).
+        for j in (0..n).rev() {
+            let mut acc = block(x, j);
+            for i in j + 1..n.min(j + bw + 1) {
+                let (l, xi) = (self.data[i * w + (i - j)], block(x, i));
+                for c in 0..K {
+                    acc[c] -= l * xi[c];
+                }
+            }
+            x[j * K..(j + 1) * K].copy_from_slice(&acc);
+        }
+    }
+
+    /// [`Band::solve_many`] for any width.
+    fn solve_many_any(&self, x: &mut [f64], k: usize) {
         let (n, w) = (self.n, self.bw + 1);
-        let mut acc = vec![0.0; k];
+        // The border is a few rows (at most 64): its accumulator lives on the stack.
+        let mut store = [0.0; 64];
+        let mut heap = Vec::new();
+        let acc: &mut [f64] = if k <= store.len() {
+            &mut store[..k]
+        } else {
+            heap.resize(k, 0.0);
+            &mut heap
+        };
         for i in 0..n {
             let j0 = i.saturating_sub(self.bw);
             acc.copy_from_slice(&x[i * k..(i + 1) * k]);
@@ -139,18 +208,18 @@ impl Band {
                     *a -= l * xj;
                 }
             }
-            x[i * k..(i + 1) * k].copy_from_slice(&acc);
+            x[i * k..(i + 1) * k].copy_from_slice(acc);
         }
         for i in 0..n {
-            let d = self.data[i * w];
-            x[i * k..(i + 1) * k].iter_mut().for_each(|v| *v /= d);
+            let d = self.dinv[i];
+            x[i * k..(i + 1) * k].iter_mut().for_each(|v| *v *= d);
         }
         for i in (0..n).rev() {
             acc.copy_from_slice(&x[i * k..(i + 1) * k]);
             let j0 = i.saturating_sub(self.bw);
             for j in j0..i {
                 let l = self.data[i * w + (i - j)];
-                for (xj, a) in x[j * k..(j + 1) * k].iter_mut().zip(&acc) {
+                for (xj, a) in x[j * k..(j + 1) * k].iter_mut().zip(acc.iter()) {
                     *xj -= l * a;
                 }
             }

@@ -20,100 +20,12 @@
 
 use super::band::{Band, cholesky, cholesky_solve};
 use super::cones::{Cone, MAX_SOC, Scaling};
+use super::split::Split;
 
 /// Static regularisation of the primal diagonal and of the equality multipliers.
 const REG: f64 = 1e-8;
 /// The residual (relative to the right-hand side) below which refinement stops.
 const REFINE_TOL: f64 = 1e-11;
-
-/// The constraint rows in row-major form and what the solver needs of them.
-#[derive(Debug, Clone)]
-pub(super) struct Rows {
-    /// Row pointers into `col`/`val`.
-    pub ptr: Vec<usize>,
-    /// Column of each entry.
-    pub col: Vec<usize>,
-    /// Value of each entry.
-    pub val: Vec<f64>,
-}
-
-impl Rows {
-    /// Row-major copy of `a`.
-    pub fn from_csc(a: &clarabel::algebra::CscMatrix<f64>) -> Rows {
-        let mut count = vec![0usize; a.m + 1];
-        for &r in &a.rowval {
-            count[r + 1] += 1;
-        }
-        for r in 0..a.m {
-            count[r + 1] += count[r];
-        }
-        let mut next = count.clone();
-        let nnz = a.rowval.len();
-        let (mut col, mut val) = (vec![0; nnz], vec![0.0; nnz]);
-        for j in 0..a.n {
-            for p in a.colptr[j]..a.colptr[j + 1] {
-                let r = a.rowval[p];
-                col[next[r]] = j;
-                val[next[r]] = a.nzval[p];
-                next[r] += 1;
-            }
-        }
-        Rows {
-            ptr: count,
-            col,
-            val,
-        }
-    }
-
-    /// The entries of row `r`.
-    #[inline]
-    pub fn row(&self, r: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
-        (self.ptr[r]..self.ptr[r + 1]).map(|p| (self.col[p], self.val[p]))
-    }
-}
-
-/// The problem's fixed data in the solver's split form, shared by the iteration and the
-/// Newton system: the rows, which of them are equalities and which belong to cones.
-#[derive(Debug, Clone)]
-pub(super) struct Split<'a> {
-    /// Constraint rows.
-    pub rows: Rows,
-    /// Global row of each equality.
-    pub eq_rows: Vec<usize>,
-    /// Global row of each cone row (the inequality block, in cone order).
-    pub ineq_rows: Vec<usize>,
-    /// Cones over the inequality block.
-    pub cones: Vec<Cone>,
-    /// Linear cost.
-    pub q: &'a [f64],
-    /// Right-hand side of the equalities.
-    pub be: Vec<f64>,
-    /// Right-hand side of the cone rows.
-    pub h: Vec<f64>,
-}
-
-impl Split<'_> {
-    /// `out = A_which x` for the given global rows.
-    pub fn times(&self, which: &[usize], x: &[f64], out: &mut [f64]) {
-        for (o, &r) in out.iter_mut().zip(which) {
-            *o = self.rows.row(r).map(|(c, v)| v * x[c]).sum();
-        }
-    }
-
-    /// `out += sign (Ae' y + G' z)`.
-    pub fn add_times_t(&self, sign: f64, y: &[f64], z: &[f64], out: &mut [f64]) {
-        for (&r, &yv) in self.eq_rows.iter().zip(y) {
-            for (c, v) in self.rows.row(r) {
-                out[c] += sign * v * yv;
-            }
-        }
-        for (&r, &zv) in self.ineq_rows.iter().zip(z) {
-            for (c, v) in self.rows.row(r) {
-                out[c] += sign * v * zv;
-            }
-        }
-    }
-}
 
 /// Where the solver keeps each block of the system.
 #[derive(Debug, Clone)]
@@ -135,13 +47,22 @@ pub(super) struct Kkt {
     band: Band,
     /// The band's constant part (regularisation, equality rows), set before each factorisation.
     base: Vec<f64>,
-    /// The eliminated cones' contributions `G' W^-2 G`: stored entry, cone (index into
-    /// `local`), entry of that cone's `W^-2` (a * 4 + b), coefficient; merged per triple.
-    h_terms: Vec<(usize, usize, usize, f64)>,
-    /// Scratch: each local cone's `W^-2`.
-    m: Vec<[[f64; MAX_SOC]; MAX_SOC]>,
-    /// `Y = K^-1 C'`, row-major over band positions (`y[p * d + r]`).
+    /// The eliminated cones' contributions `G' W^-2 G`: stored entry, entry of [`Kkt::m`]
+    /// (local cone li's `W^-2` entry (a, b) at `li * 16 + a * 4 + b`), coefficient; merged per
+    /// pair.
+    h_terms: Vec<(usize, usize, f64)>,
+    /// Scratch: each local cone's `W^-2`, flat (see `h_terms`).
+    m: Vec<f64>,
+    /// Each local cone's rows in band positions: entries `(row within the cone, band
+    /// position, value)`, cone `li`'s at `g_ptr[li]..g_ptr[li + 1]` (the Newton solves'
+    /// `G' W^-2 r` and `G dx` without a column-to-position lookup).
+    g_local: Vec<(usize, usize, f64)>,
+    g_ptr: Vec<usize>,
+    /// `Y = K^-1 C'`, row-major over band positions (`y[p * dp + r]`, columns `d..dp` zero).
     y: Vec<f64>,
+    /// `Y`'s row stride: the border's size rounded up to 8 or 16 (fixed-width kernels of
+    /// [`Band::solve_many`]), else the size itself.
+    dp: usize,
     s: Vec<f64>,
     /// Scratch.
     fb: Vec<f64>,
@@ -273,6 +194,11 @@ impl Kkt {
             return None;
         }
         let nb = sign.len();
+        let dp = match d {
+            0..=8 => 8,
+            9..=16 => 16,
+            _ => d,
+        };
         let mut band = Band::new(sign, bw);
         for c in 0..n {
             band.add(pos_col[c], pos_col[c], REG);
@@ -288,7 +214,9 @@ impl Kkt {
         let base = band.entries().to_vec();
         // H += sum over ordered row pairs (a, b) of M_ab g_a g_b'; each mirrored pair of
         // entries lands on one stored (lower) entry, so only pi >= pj is recorded.
-        let mut terms = std::collections::BTreeMap::new();
+        // Collected, then merged per (stored entry, W^-2 entry): a stable sort keeps each
+        // pair's products in the order they were generated.
+        let mut terms: Vec<((usize, usize), f64)> = Vec::new();
         for (li, &ci) in local.iter().enumerate() {
             let cone = &cones[ci];
             for (a, i) in cone.rows().enumerate() {
@@ -297,20 +225,30 @@ impl Kkt {
                         for (cj, vj) in rows.row(ineq_rows[j]) {
                             let (pi, pj) = (pos_col[ci_], pos_col[cj]);
                             if pi >= pj {
-                                *terms
-                                    .entry((band.index(pi, pj), li, a * MAX_SOC + b))
-                                    .or_insert(0.0) += vi * vj;
+                                let mi = li * MAX_SOC * MAX_SOC + a * MAX_SOC + b;
+                                terms.push(((band.index(pi, pj), mi), vi * vj));
                             }
                         }
                     }
                 }
             }
         }
-        let h_terms = terms
-            .into_iter()
-            .map(|((p, l, ab), v)| (p, l, ab, v))
-            .collect();
-        let m = vec![[[0.0; MAX_SOC]; MAX_SOC]; local.len()];
+        terms.sort_by_key(|&(key, _)| key);
+        let mut h_terms: Vec<(usize, usize, f64)> = Vec::with_capacity(terms.len());
+        for ((p, mi), v) in terms {
+            match h_terms.last_mut() {
+                Some(last) if (last.0, last.1) == (p, mi) => last.2 += v,
+                _ => h_terms.push((p, mi, v)),
+            }
+        }
+        let m = vec![0.0; local.len() * MAX_SOC * MAX_SOC];
+        let (mut g_local, mut g_ptr) = (Vec::new(), vec![0]);
+        for &ci in &local {
+            for (a, i) in cones[ci].rows().enumerate() {
+                g_local.extend(rows.row(ineq_rows[i]).map(|(c, v)| (a, pos_col[c], v)));
+            }
+            g_ptr.push(g_local.len());
+        }
         Some(Kkt {
             n,
             pos_col,
@@ -323,7 +261,10 @@ impl Kkt {
             base,
             h_terms,
             m,
-            y: vec![0.0; nb * d],
+            g_local,
+            g_ptr,
+            y: vec![0.0; nb * dp],
+            dp,
             s: vec![0.0; d * d],
             fb: vec![0.0; nb],
             g: vec![0.0; d],
@@ -333,12 +274,16 @@ impl Kkt {
     /// Forms and factorises the system at the cones' current scalings (`w`, one per cone).
     pub fn factor(&mut self, cones: &[Cone], w: &[Scaling]) {
         for (li, &ci) in self.local.iter().enumerate() {
-            self.m[li] = w[ci].square(&cones[ci], true);
+            let sq = w[ci].square(&cones[ci], true);
+            let block = &mut self.m[li * MAX_SOC * MAX_SOC..(li + 1) * MAX_SOC * MAX_SOC];
+            for (a, row) in sq.iter().enumerate() {
+                block[a * MAX_SOC..(a + 1) * MAX_SOC].copy_from_slice(row);
+            }
         }
         let band = &mut self.band;
         band.set_entries(&self.base);
-        for &(p, li, ab, v) in &self.h_terms {
-            band.add_at(p, v * self.m[li][ab / MAX_SOC][ab % MAX_SOC]);
+        for &(p, mi, v) in &self.h_terms {
+            band.add_at(p, v * self.m[mi]);
         }
         band.factor();
         // The border's Schur complement S = Q + C K^-1 C'.
@@ -346,14 +291,15 @@ impl Kkt {
         if d == 0 {
             return;
         }
-        // Y = K^-1 C', row-major (y[p * d + r]): all border rows in one solve.
+        // Y = K^-1 C', row-major (y[p * dp + r]): all border rows in one solve.
+        let dp = self.dp;
         self.y.iter_mut().for_each(|v| *v = 0.0);
         for r in 0..d {
             for &(p, v) in &self.border_rows[r] {
-                self.y[p * d + r] += v;
+                self.y[p * dp + r] += v;
             }
         }
-        band.solve_many(&mut self.y, d);
+        band.solve_many(&mut self.y, dp);
         self.s.iter_mut().for_each(|v| *v = 0.0);
         for &(_, off) in &self.border_eq {
             self.s[off * d + off] = REG;
@@ -368,10 +314,17 @@ impl Kkt {
             }
         }
         for r in 0..d {
-            for &(p, v) in &self.border_rows[r] {
-                let y = &self.y[p * d..(p + 1) * d];
-                for (sv, yv) in self.s[r * d..(r + 1) * d].iter_mut().zip(y) {
-                    *sv += v * yv;
+            let srow = &mut self.s[r * d..(r + 1) * d];
+            match dp {
+                8 => add_rows::<8>(&self.border_rows[r], &self.y, srow),
+                16 => add_rows::<16>(&self.border_rows[r], &self.y, srow),
+                _ => {
+                    for &(p, v) in &self.border_rows[r] {
+                        let y = &self.y[p * dp..p * dp + d];
+                        for (sv, yv) in srow.iter_mut().zip(y) {
+                            *sv += v * yv;
+                        }
+                    }
                 }
             }
         }
@@ -389,7 +342,7 @@ impl Kkt {
         dy: &mut [f64],
         dz: &mut [f64],
     ) {
-        let (rows, cones) = (&split.rows, &split.cones);
+        let cones = &split.cones;
         let d = self.border_rows.len();
         let fb = &mut self.fb;
         for c in 0..self.n {
@@ -401,13 +354,16 @@ impl Kkt {
             }
         }
         let mut t = [0.0; MAX_SOC];
-        for &ci in &self.local {
+        for (li, &ci) in self.local.iter().enumerate() {
             let cone = &cones[ci];
-            w[ci].apply2(cone, &rz[cone.rows()], &mut t[..cone.dim], true);
-            for (a, i) in cone.rows().enumerate() {
-                for (c, v) in rows.row(split.ineq_rows[i]) {
-                    fb[self.pos_col[c]] += v * t[a];
-                }
+            if cone.dim == 1 {
+                // A ray's W^-2 is the scalar factor() stored.
+                t[0] = self.m[li * MAX_SOC * MAX_SOC] * rz[cone.start];
+            } else {
+                w[ci].apply2(cone, &rz[cone.rows()], &mut t[..cone.dim], true);
+            }
+            for &(a, p, v) in &self.g_local[self.g_ptr[li]..self.g_ptr[li + 1]] {
+                fb[p] += v * t[a];
             }
         }
         self.band.solve(fb);
@@ -427,9 +383,15 @@ impl Kkt {
                 g[r] = cu - g[r];
             }
             cholesky_solve(&self.s, d, g);
-            for (p, u) in fb.iter_mut().enumerate() {
-                let y = &self.y[p * d..(p + 1) * d];
-                *u -= y.iter().zip(g.iter()).map(|(a, b)| a * b).sum::<f64>();
+            match self.dp {
+                8 => sub_products::<8>(&self.y, g, fb),
+                16 => sub_products::<16>(&self.y, g, fb),
+                dp => {
+                    for (p, u) in fb.iter_mut().enumerate() {
+                        let y = &self.y[p * dp..p * dp + d];
+                        *u -= y.iter().zip(g.iter()).map(|(a, b)| a * b).sum::<f64>();
+                    }
+                }
             }
             for &(e, off) in &self.border_eq {
                 dy[e] = g[off];
@@ -450,13 +412,20 @@ impl Kkt {
         }
         // The eliminated cones: dz = W^-2 (G dx - rz).
         let mut gx = [0.0; MAX_SOC];
-        for &ci in &self.local {
+        for (li, &ci) in self.local.iter().enumerate() {
             let cone = &cones[ci];
-            for (a, i) in cone.rows().enumerate() {
-                let v: f64 = rows.row(split.ineq_rows[i]).map(|(c, v)| v * dx[c]).sum();
-                gx[a] = v - rz[i];
+            gx[..cone.dim]
+                .iter_mut()
+                .zip(&rz[cone.rows()])
+                .for_each(|(g, r)| *g = -r);
+            for &(a, p, v) in &self.g_local[self.g_ptr[li]..self.g_ptr[li + 1]] {
+                gx[a] += v * fb[p];
             }
-            w[ci].apply2(cone, &gx[..cone.dim], &mut dz[cone.rows()], true);
+            if cone.dim == 1 {
+                dz[cone.start] = self.m[li * MAX_SOC * MAX_SOC] * gx[0];
+            } else {
+                w[ci].apply2(cone, &gx[..cone.dim], &mut dz[cone.rows()], true);
+            }
         }
     }
 
@@ -510,6 +479,35 @@ impl Kkt {
             dy.iter_mut().zip(cy.iter()).for_each(|(a, b)| *a += b);
             dz.iter_mut().zip(cz.iter()).for_each(|(a, b)| *a += b);
         }
+    }
+}
+
+/// `out += sum over (p, v) of v Y[p]` for one border row, `Y` padded to `K` columns (the
+/// Schur complement's row; `out` holds its first `out.len()` columns).
+fn add_rows<const K: usize>(row: &[(usize, f64)], y: &[f64], out: &mut [f64]) {
+    let mut acc = [0.0; K];
+    for &(p, v) in row {
+        let yp: &[f64; K] = y[p * K..(p + 1) * K].try_into().expect("K columns");
+        for c in 0..K {
+            acc[c] += v * yp[c];
+        }
+    }
+    for (o, a) in out.iter_mut().zip(acc) {
+        *o += a;
+    }
+}
+
+/// `u[p] -= Y[p] . g` for every band position, `Y` padded to `K` columns (zero beyond `g`).
+fn sub_products<const K: usize>(y: &[f64], g: &[f64], u: &mut [f64]) {
+    let mut gk = [0.0; K];
+    gk[..g.len()].copy_from_slice(g);
+    for (p, u) in u.iter_mut().enumerate() {
+        let yp: &[f64; K] = y[p * K..(p + 1) * K].try_into().expect("K columns");
+        let mut dot = [0.0; K];
+        for c in 0..K {
+            dot[c] = yp[c] * gk[c];
+        }
+        *u -= dot.iter().sum::<f64>();
     }
 }
 

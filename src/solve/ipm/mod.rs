@@ -6,8 +6,11 @@
 //! machine (`examples/structured_ipm.rs`), in the general machinery (KKT assembly over the
 //! expanded cone blocks, sparse factorisation, cone bookkeeping) of a problem whose Newton
 //! system is banded once ordered node by node. Issue 19 asks for the answer in about a
-//! millisecond. Measured, this method is not faster yet (BENCHMARKS.md, "A structured
-//! interior-point method"): both are bound by per-row work, not by the factorisation.
+//! millisecond. Measured, a cold solve is a little faster than Clarabel's and one warm-started
+//! from a nearby final time's solution about half as long (BENCHMARKS.md, "A structured
+//! interior-point method", "A cheaper structured iteration"): both are bound by per-row work
+//! more than by the factorisation, so the kernels here are written for the problem's sizes (a
+//! band 6 wide, a border of 6 rows, most cones single rows).
 //!
 //! What it is not: a replacement for Clarabel. It runs the infeasible-start Mehrotra
 //! predictor-corrector method of CVXOPT's `coneqp` (Vandenberghe 2010) with Nesterov-Todd
@@ -24,6 +27,7 @@ mod band;
 mod cones;
 mod kkt;
 mod landing;
+mod split;
 
 pub use landing::{solve_socp, solve_socp_from, stages_of};
 
@@ -31,7 +35,8 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
 
 use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step, min_eig};
-use self::kkt::{Kkt, Rows, Split, Work};
+use self::kkt::{Kkt, Work};
+use self::split::{Rows, Split};
 
 /// Stopping rules of [`solve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -227,6 +232,9 @@ pub fn solve_from(
 /// The iterates over the problem's split data.
 struct Ipm<'a> {
     p: &'a Split<'a>,
+    /// The leading cones that are nonnegative rays (one row each, cone i on row i): their
+    /// arithmetic runs as flat loops, without the per-cone dispatch.
+    rays: usize,
     x: Vec<f64>,
     y: Vec<f64>,
     z: Vec<f64>,
@@ -236,8 +244,15 @@ struct Ipm<'a> {
 impl<'a> Ipm<'a> {
     fn new(p: &'a Split<'a>) -> Ipm<'a> {
         let (me, mi) = (p.eq_rows.len(), p.ineq_rows.len());
+        let rays = p
+            .cones
+            .iter()
+            .enumerate()
+            .take_while(|(i, c)| !c.soc && c.start == *i)
+            .count();
         Ipm {
             p,
+            rays,
             x: vec![0.0; p.q.len()],
             y: vec![0.0; me],
             z: vec![0.0; mi],
@@ -262,7 +277,16 @@ impl<'a> Ipm<'a> {
 
     fn step_to_boundary(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
         let mut a = 1.0f64;
-        for c in &self.p.cones {
+        let nr = self.rays;
+        for (((s, ds), z), dz) in s[..nr].iter().zip(&ds[..nr]).zip(&z[..nr]).zip(&dz[..nr]) {
+            if *ds < 0.0 {
+                a = a.min(-s / ds);
+            }
+            if *dz < 0.0 {
+                a = a.min(-z / dz);
+            }
+        }
+        for c in &self.p.cones[nr..] {
             let r = c.rows();
             a = max_step(c, &s[r.clone()], &ds[r.clone()], a);
             a = max_step(c, &z[r.clone()], &dz[r], a);
@@ -339,6 +363,7 @@ impl<'a> Ipm<'a> {
         let (mut rhs_y, mut rhs_z) = (vec![0.0; me], vec![0.0; mi]);
         let mut t1 = vec![0.0; mi];
         let mut t2 = vec![0.0; mi];
+        let nr = self.rays;
         let mut iter = 0;
         loop {
             // Residuals and the stopping test.
@@ -384,7 +409,16 @@ impl<'a> Ipm<'a> {
             }
             let mu = gap / degree;
             // Scaling at the current point.
-            for (ci, c) in cones.iter().enumerate() {
+            for i in 0..nr {
+                let (s, z) = (self.s[i], self.z[i]);
+                if !(s > 0.0 && z > 0.0) {
+                    return self.answer(stop, iter);
+                }
+                let eta = (s / z).sqrt();
+                w[i].eta = eta;
+                lambda[i] = eta * z;
+            }
+            for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 let Some(sc) = Scaling::new(c, &self.s[r.clone()], &self.z[r.clone()]) else {
                     return self.answer(stop, iter);
@@ -415,7 +449,11 @@ impl<'a> Ipm<'a> {
                 AFFINE_REFINE,
             );
             // ds = -s - W^2 dz.
-            for (ci, c) in cones.iter().enumerate() {
+            for i in 0..nr {
+                let e = w[i].eta;
+                dsa[i] = -self.s[i] - e * e * dz[i];
+            }
+            for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 w[ci].apply2(c, &dz[r.clone()], &mut dsa[r.clone()], false);
                 for i in r {
@@ -427,7 +465,15 @@ impl<'a> Ipm<'a> {
 
             // Combined step: d_s = -lambda o lambda - (W^-1 ds_a) o (W dz_a) + sigma mu e,
             // with W^-1 ds_a = -lambda - W dz_a.
-            for (ci, c) in cones.iter().enumerate() {
+            for i in 0..nr {
+                let (e, l) = (w[i].eta, lambda[i]);
+                let wdz = e * dz[i];
+                let dsv = -l * l - (-l - wdz) * wdz + sigma * mu;
+                let u = dsv / l;
+                t1[i] = u;
+                rhs_z[i] = -(1.0 - sigma) * rz[i] - e * u;
+            }
+            for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 // t1 = W dz_a; t2 = W^-1 ds_a.
                 w[ci].apply(c, &dz[r.clone()], &mut t1[r.clone()], false);
@@ -471,7 +517,11 @@ impl<'a> Ipm<'a> {
                 COMBINED_REFINE,
             );
             // ds = W (lambda \ d_s) - W^2 dz.
-            for (ci, c) in cones.iter().enumerate() {
+            for i in 0..nr {
+                let e = w[i].eta;
+                ds[i] = e * t1[i] - e * e * dz[i];
+            }
+            for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 let mut a1 = [0.0; cones::MAX_SOC];
                 let mut a2 = [0.0; cones::MAX_SOC];
