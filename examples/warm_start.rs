@@ -1,6 +1,7 @@
 //! Warm starts for a request's follow-up reduced solves (`tpdg.reduced_warm_start`,
 //! [`tpdg::solve::warm`]) against the shipped path, on the same flight draws:
-//! `cargo run --release --example warm_start -- SEED COUNT`. Each draw the pipeline answers on
+//! `cargo run --release --example warm_start -- SEED COUNT [paper|box|flight]` (flight by
+//! default). Each draw the pipeline answers on
 //! its fast path is answered with the option off and on, alternately, three times each; the
 //! fastest of each is kept, so that the machine's drift falls on both alike. Prints one line
 //! per draw, then the quantiles and sums of both, and whether any path, solve count or fuel
@@ -17,15 +18,18 @@ fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let seed: u64 = a.first().map_or(777, |s| s.parse().expect("SEED"));
     let count: u64 = a.get(1).map_or(100, |s| s.parse().expect("COUNT"));
-    let off = Config::load_layered(None).expect("config");
-    let mut on = off.clone();
-    on.tpdg.reduced_warm_start = true;
+    let on = Config::load_layered(None).expect("config");
     assert!(
-        !off.tpdg.reduced_warm_start,
-        "the shipped config has warm starts off"
+        on.tpdg.reduced_warm_start,
+        "the shipped config has warm starts on"
     );
+    let mut off = on.clone();
+    off.tpdg.reduced_warm_start = false;
     let onnx = OnnxPredictor::embedded(&off).expect("shipped models");
-    let drawer = Drawer::new(Distribution::Flight, seed, &off);
+    let distribution = a.get(2).map_or(Distribution::Flight, |d| {
+        clap::ValueEnum::from_str(d, true).expect("DIST: paper, box or flight")
+    });
+    let drawer = Drawer::new(distribution, seed, &off);
     let (mut t_off, mut t_on) = (Vec::new(), Vec::new());
     let (mut differ, mut worst) = (0usize, 0.0f64);
     let time = |p: &tpdg::problem::Problem| {
@@ -70,11 +74,12 @@ fn main() {
         v[((v.len() - 1) as f64 * f).round() as usize]
     };
     println!(
-        "{} fast-path draws (flight, seed {seed}); paths or solve counts differ on {differ}; \
+        "{} fast-path draws ({}, seed {seed}); paths or solve counts differ on {differ}; \
          largest relative fuel difference {worst:.2e}",
-        t_off.len()
+        t_off.len(),
+        distribution.as_str()
     );
-    for (name, v) in [("off (shipped)", &t_off), ("warm starts on", &t_on)] {
+    for (name, v) in [("off            ", &t_off), ("on (shipped)   ", &t_on)] {
         println!(
             "{name:15} p50 {:7.2}  p90 {:7.2}  p99 {:7.2}  sum {:8.1} ms",
             q(v, 0.5),

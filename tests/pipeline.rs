@@ -789,3 +789,57 @@ fn a_young_plans_failed_time_to_go_is_approached_from_just_above() {
         assert_eq!(old.1, old_bisect.1, "draw {i}: a 10 s old plan bisects");
     }
 }
+
+/// Warm-started follow-up solves (`tpdg.reduced_warm_start`, on by default) are an
+/// implementation detail: on flight draws whose answers take follow-up solves, the answer with
+/// them is the answer without them (same path, same solve count, fuel to 1e-6 relative: both
+/// solvers stop at the 1e-9 tolerances), verified against the full problem, and on some draw the
+/// accepted solve is the structured method's (its iteration count differs from Clarabel's).
+#[test]
+fn warm_started_follow_up_solves_give_the_answers_of_clarabel_alone() {
+    let (cfg, onnx, drawer) = flight_draws(777);
+    assert!(cfg.tpdg.reduced_warm_start, "warm starts are on by default");
+    let mut off = cfg.clone();
+    off.tpdg.reduced_warm_start = false;
+    let (mut follow_ups, mut warm_answers) = (0, 0);
+    for i in 0..24 {
+        let what = format!("draw {i}");
+        let Some(p) = drawer.draw(i).problem(&cfg) else {
+            continue;
+        };
+        let on = solve_tpdg(&p, &onnx, None);
+        let q = drawer.draw(i).problem(&off).expect("the same draw");
+        let without = solve_tpdg(&q, &onnx, None);
+        assert_eq!(on.status, without.status, "{what}");
+        assert_eq!(on.path, without.path, "{what}");
+        assert_eq!(on.solves, without.solves, "{what}");
+        let (Some(a), Some(b)) = (&on.solution, &without.solution) else {
+            assert!(
+                on.solution.is_none() && without.solution.is_none(),
+                "{what}"
+            );
+            continue;
+        };
+        assert!(a.guard.passed, "{what}: the warm answer is verified");
+        let rel = (a.fuel_kg - b.fuel_kg).abs() / b.fuel_kg;
+        assert!(
+            rel <= 1e-6,
+            "{what}: fuel {} against {}",
+            a.fuel_kg,
+            b.fuel_kg
+        );
+        if matches!(on.path, Path::Reduced | Path::Repaired) && on.solves > 1 {
+            follow_ups += 1;
+            warm_answers += usize::from(a.iterations != b.iterations);
+        }
+    }
+    // 14 answers take follow-up solves on these draws, and 9 of them end on a warm one.
+    assert!(
+        follow_ups >= 10,
+        "{follow_ups} answers with follow-up solves"
+    );
+    assert!(
+        warm_answers >= 5,
+        "{warm_answers} answers came from a warm-started solve"
+    );
+}

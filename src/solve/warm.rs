@@ -1,17 +1,16 @@
 //! Warm starts for a request's follow-up reduced solves: a reduced problem whose pattern was
 //! solved earlier in the same request at a nearby final time (the final-time correction's
 //! steps, the tries around a re-plan's time to go) starts the structured interior-point method
-//! ([`super::ipm`]) from that solution instead of from scratch. Off by default
+//! ([`super::ipm`]) from that solution instead of from scratch. On by default
 //! (`tpdg.reduced_warm_start`).
 //!
 //! Why it exists: Clarabel has no warm start, and each of its reduced solves runs about 16
-//! iterations. From a neighbour's primal-dual point the structured method needs about 13. Why
-//! it is off: a structured iteration costs about as much as Clarabel's, so the saving is small
-//! and not where the service needs it. On flight draws the answers' summed time drops 3.5 to
-//! 4.5 %, while the p90 rises up to 7 %; in closed loop the re-plans' p50 and p90 are unchanged
-//! and the p99 is a little worse (`cargo run --release --example warm_start`, `tpdg sim`;
-//! BENCHMARKS.md "Warm starts for a request's follow-up reduced solves"). It is the lever to
-//! switch on once the structured iteration is cheaper.
+//! iterations. From a neighbour's primal-dual point the structured method needs about 13, each
+//! cheaper than Clarabel's since its kernels were written for these sizes: a warm follow-up
+//! takes about half of a Clarabel solve, and flight answers' summed time falls 7 to 10 % with
+//! the same paths and solve counts (`cargo run --release --example warm_start`; BENCHMARKS.md
+//! "A cheaper structured iteration"). The first solve of a request stays Clarabel's, since an
+//! infeasible first try must be certified.
 //!
 //! What it never changes is a verdict. The structured method certifies no infeasibility, so a
 //! warm solve that does not converge within [`WARM_MAX_ITER`] iterations hands the problem to
