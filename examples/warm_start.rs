@@ -1,11 +1,11 @@
 //! Warm starts for a request's follow-up reduced solves (`tpdg.reduced_warm_start`,
-//! [`tpdg::solve::warm`]) against the shipped path, on the same flight draws:
+//! [`tpdg::solve::warm`]) on and off, on the same draws:
 //! `cargo run --release --example warm_start -- SEED COUNT [paper|box|flight]` (flight by
-//! default). Each draw the pipeline answers on
-//! its fast path is answered with the option off and on, alternately, three times each; the
-//! fastest of each is kept, so that the machine's drift falls on both alike. Prints one line
-//! per draw, then the quantiles and sums of both, and whether any path, solve count or fuel
-//! differs (the answers must not, beyond the tolerances).
+//! default). Each draw the pipeline answers on its fast path is answered with the option off
+//! and on, alternately, three times each; the fastest of each is kept, so that the machine's
+//! drift falls on both alike. Prints one line per draw, then the quantiles and sums of both,
+//! and whether any path, solve count or fuel differs (the answers must not, beyond the
+//! tolerances).
 
 use std::time::Instant;
 
@@ -79,7 +79,7 @@ fn main() {
         t_off.len(),
         distribution.as_str()
     );
-    for (name, v) in [("off            ", &t_off), ("on (shipped)   ", &t_on)] {
+    for (name, v) in [("off", &t_off), ("on (shipped)", &t_on)] {
         println!(
             "{name:15} p50 {:7.2}  p90 {:7.2}  p99 {:7.2}  sum {:8.1} ms",
             q(v, 0.5),

@@ -190,15 +190,7 @@ impl Band {
     /// [`Band::solve_many`] for any width.
     fn solve_many_any(&self, x: &mut [f64], k: usize) {
         let (n, w) = (self.n, self.bw + 1);
-        // The border is a few rows (at most 64): its accumulator lives on the stack.
-        let mut store = [0.0; 64];
-        let mut heap = Vec::new();
-        let acc: &mut [f64] = if k <= store.len() {
-            &mut store[..k]
-        } else {
-            heap.resize(k, 0.0);
-            &mut heap
-        };
+        let mut acc = vec![0.0; k];
         for i in 0..n {
             let j0 = i.saturating_sub(self.bw);
             acc.copy_from_slice(&x[i * k..(i + 1) * k]);
@@ -208,7 +200,7 @@ impl Band {
                     *a -= l * xj;
                 }
             }
-            x[i * k..(i + 1) * k].copy_from_slice(acc);
+            x[i * k..(i + 1) * k].copy_from_slice(&acc);
         }
         for i in 0..n {
             let d = self.dinv[i];
@@ -219,7 +211,7 @@ impl Band {
             let j0 = i.saturating_sub(self.bw);
             for j in j0..i {
                 let l = self.data[i * w + (i - j)];
-                for (xj, a) in x[j * k..(j + 1) * k].iter_mut().zip(acc.iter()) {
+                for (xj, a) in x[j * k..(j + 1) * k].iter_mut().zip(&acc) {
                     *xj -= l * a;
                 }
             }
