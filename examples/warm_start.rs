@@ -1,11 +1,12 @@
 //! Warm starts for a request's follow-up reduced solves (`tpdg.reduced_warm_start`,
 //! [`tpdg::solve::warm`]) on and off, on the same draws:
-//! `cargo run --release --example warm_start -- SEED COUNT [paper|box|flight]` (flight by
-//! default). Each draw the pipeline answers on its fast path is answered with the option off
-//! and on, alternately, three times each; the fastest of each is kept, so that the machine's
-//! drift falls on both alike. Prints one line per draw, then the quantiles and sums of both,
-//! and whether any path, solve count or fuel differs (the answers must not, beyond the
-//! tolerances).
+//! `cargo run --release --example warm_start -- SEED COUNT [paper|box|flight] [structured]`
+//! (flight by default). Each draw the pipeline answers on its fast path is answered with the
+//! option off and on, alternately, three times each; the fastest of each is kept, so that the
+//! machine's drift falls on both alike. Prints one line per draw, then the quantiles and sums
+//! of both, and whether any path, solve count or fuel differs (the answers must not, beyond
+//! the tolerances). With `structured` the option is `tpdg.reduced_structured` instead (cold
+//! reduced solves by the structured method first), against the shipped configuration.
 
 use std::time::Instant;
 
@@ -18,13 +19,21 @@ fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let seed: u64 = a.first().map_or(777, |s| s.parse().expect("SEED"));
     let count: u64 = a.get(1).map_or(100, |s| s.parse().expect("COUNT"));
-    let on = Config::load_layered(None).expect("config");
+    let shipped = Config::load_layered(None).expect("config");
     assert!(
-        on.tpdg.reduced_warm_start,
+        shipped.tpdg.reduced_warm_start,
         "the shipped config has warm starts on"
     );
-    let mut off = on.clone();
-    off.tpdg.reduced_warm_start = false;
+    let structured = a.get(3).is_some_and(|o| o == "structured");
+    let (off, on, label) = if structured {
+        let mut on = shipped.clone();
+        on.tpdg.reduced_structured = true;
+        (shipped, on, ["shipped", "structured on"])
+    } else {
+        let mut off = shipped.clone();
+        off.tpdg.reduced_warm_start = false;
+        (off, shipped, ["off", "on (shipped)"])
+    };
     let onnx = OnnxPredictor::embedded(&off).expect("shipped models");
     let distribution = a.get(2).map_or(Distribution::Flight, |d| {
         clap::ValueEnum::from_str(d, true).expect("DIST: paper, box or flight")
@@ -79,7 +88,7 @@ fn main() {
         t_off.len(),
         distribution.as_str()
     );
-    for (name, v) in [("off", &t_off), ("on (shipped)", &t_on)] {
+    for (name, v) in [(label[0], &t_off), (label[1], &t_on)] {
         println!(
             "{name:15} p50 {:7.2}  p90 {:7.2}  p99 {:7.2}  sum {:8.1} ms",
             q(v, 0.5),

@@ -150,7 +150,8 @@ pub struct TpdgConfig {
     /// Clarabel's Ruiz equilibration for reduced solves.
     pub reduced_equilibrate: bool,
     /// Reduced solves in the condensed formulation go to the structured interior-point method
-    /// ([`crate::solve::ipm`]) first; Clarabel solves what it does not converge on.
+    /// ([`crate::solve::ipm`]) first; its certified infeasibility is a verdict, and Clarabel
+    /// solves what it neither converges on nor certifies.
     pub reduced_structured: bool,
     /// A reduced solve whose pattern this request solved earlier at a nearby final time starts
     /// the structured method from that solution ([`crate::solve::warm`]; Clarabel when it does

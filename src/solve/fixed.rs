@@ -358,8 +358,9 @@ fn csc_times(a: &clarabel::algebra::CscMatrix<f64>, x: &[f64], rows: usize) -> V
 }
 
 /// Solves an assembled problem and interprets its status: with the structured method first
-/// when `sc.structured` (see [`super::ipm`]; Clarabel when it does not converge, within what is
-/// left of `time_limit_s`; the iterations reported are then Clarabel's), else with Clarabel.
+/// when `sc.structured` (see [`super::ipm`]; its certified infeasibility is the verdict;
+/// Clarabel when it neither converges nor certifies, within what is left of `time_limit_s`, and
+/// the iterations reported are then Clarabel's), else with Clarabel.
 /// `start` is when the caller began (so setup counts in the reported solve time).
 pub fn solve_socp(
     problem: &Problem,
@@ -383,12 +384,16 @@ fn solve_socp_inner(
     // The structured method's answer (cold when configured, warm from this request's last
     // point of the pattern), unless it stopped short of its tolerances and that point fails the
     // checker: then Clarabel solves the problem as if it had not been tried.
-    let structured = super::warm::structured_first(socp, sc)
-        .map(|raw| {
-            let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
-            (raw, solution)
-        })
-        .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
+    let structured = match super::warm::structured_first(socp, sc) {
+        Some(Err(verdict)) => return verdict,
+        Some(Ok(raw)) => Some(raw),
+        None => None,
+    }
+    .map(|raw| {
+        let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
+        (raw, solution)
+    })
+    .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
     let (raw, mut solution) = match structured {
         Some(answer) => answer,
         None => match run_clarabel(socp, sc, clarabel_limit(sc, time_limit_s, start)) {

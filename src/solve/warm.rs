@@ -9,15 +9,17 @@
 //! cheaper than Clarabel's since its kernels were written for these sizes: a warm follow-up
 //! takes about half of a Clarabel solve, and flight answers' summed time falls 7 to 10 % with
 //! the same paths and solve counts (`cargo run --release --example warm_start`; BENCHMARKS.md
-//! "A cheaper structured iteration"). The first solve of a request stays Clarabel's, since an
-//! infeasible first try must be certified.
+//! "A cheaper structured iteration"). A request's first solve of a pattern runs the method cold
+//! (`tpdg.reduced_structured`, on by default) or Clarabel.
 //!
-//! What it never changes is a verdict. The structured method certifies no infeasibility, so a
-//! warm solve that does not converge within [`WARM_MAX_ITER`] iterations hands the problem to
-//! Clarabel, whose verdict stands, and every answer is checked against the full problem as
-//! before. The warm points live in the request's solver-reuse scope ([`super::reuse`]).
+//! Verdicts: the structured method's infeasibility verdict is a certificate checked on its
+//! iterate (a dual ray, [`super::ipm::INFEASIBLE_RATIO`]), the kind Clarabel's
+//! `PrimalInfeasible` rests on. Any other end short of a solution (the iteration cap, here
+//! [`WARM_MAX_ITER`] for a warm start, or a stall) hands the problem to Clarabel, whose verdict
+//! stands, and every answer is checked against the full problem as before. The warm points
+//! live in the request's solver-reuse scope ([`super::reuse`]).
 
-use super::fixed::RawSolution;
+use super::fixed::{FixedOutcome, RawSolution};
 use super::ipm::{IpmSettings, IpmStatus, solve_socp_from};
 use super::reuse;
 use super::solution::SolverStatus;
@@ -30,10 +32,14 @@ use crate::problem::assemble::Socp;
 /// what it wastes.
 pub const WARM_MAX_ITER: u32 = 20;
 
-/// The structured method's answer to `socp` before Clarabel's, or `None` (Clarabel decides).
+/// The structured method's answer to `socp` before Clarabel's: its solution, its certified
+/// infeasibility verdict (`Err`, a [`FixedOutcome::Infeasible`]), or `None` (Clarabel decides).
 /// It starts from this request's last solution of the pattern when `sc.warm_start` and there
 /// is one, else from scratch when `sc.structured`.
-pub(crate) fn structured_first(socp: &Socp, sc: &SolverConfig) -> Option<RawSolution> {
+pub(crate) fn structured_first(
+    socp: &Socp,
+    sc: &SolverConfig,
+) -> Option<Result<RawSolution, FixedOutcome>> {
     let warm = sc.warm_start.then(|| reuse::warm_point(socp)).flatten();
     let mut settings = IpmSettings::for_solver(sc);
     if warm.is_some() {
@@ -45,13 +51,23 @@ pub(crate) fn structured_first(socp: &Socp, sc: &SolverConfig) -> Option<RawSolu
     let status = match sol.status {
         IpmStatus::Solved => SolverStatus::Solved,
         IpmStatus::AlmostSolved => SolverStatus::AlmostSolved,
+        IpmStatus::Infeasible => {
+            return Some(Err(FixedOutcome::Infeasible {
+                reason: format!(
+                    "fixed-tf problem at tf = {:.3} s is primal infeasible (structured \
+                     method's certificate)",
+                    socp.tf
+                ),
+                iterations: sol.iterations,
+            }));
+        }
         _ => return None,
     };
-    Some(RawSolution {
+    Some(Ok(RawSolution {
         status,
         x: sol.x,
         z: sol.z,
         s: sol.s,
         iterations: sol.iterations,
-    })
+    }))
 }

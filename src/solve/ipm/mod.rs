@@ -14,11 +14,13 @@
 //!
 //! What it is not: a replacement for Clarabel. It runs the infeasible-start Mehrotra
 //! predictor-corrector method of CVXOPT's `coneqp` (Vandenberghe 2010) with Nesterov-Todd
-//! scaling, without a homogeneous embedding, so it certifies nothing when a problem is
-//! infeasible: it reports [`IpmStatus::MaxIterations`] or a stall, and the caller
-//! ([`crate::solve::fixed`]) hands the problem to Clarabel, whose verdict stands. Every answer
-//! it gives is still checked against the full problem like any other. The tests cross-check
-//! its optima against Clarabel's on the reduced problems of the shipped fixtures.
+//! scaling, without a homogeneous embedding. An infeasible problem's duals grow along a ray,
+//! and an iterate whose duals prove infeasibility ([`INFEASIBLE_RATIO`]) ends the solve as
+//! [`IpmStatus::Infeasible`]; any other end short of a solution (the iteration limit, a stall)
+//! makes the caller ([`crate::solve::fixed`]) hand the problem to Clarabel, whose verdict
+//! stands. Every answer it gives is still checked against the full problem like any other.
+//! The tests cross-check its optima and verdicts against Clarabel's on the reduced problems of
+//! the shipped fixtures, and its certificate from its duals alone.
 
 // Dense and banded linear algebra reads as the formulas do when it indexes.
 #![allow(clippy::needless_range_loop)]
@@ -27,9 +29,11 @@ mod band;
 mod cones;
 mod kkt;
 mod landing;
+mod settings;
 mod split;
 
 pub use landing::{solve_socp, solve_socp_from, stages_of};
+pub use settings::IpmSettings;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
@@ -37,45 +41,6 @@ use clarabel::solver::SupportedConeT;
 use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step, min_eig};
 use self::kkt::{Kkt, Work};
 use self::split::{Rows, Split};
-
-/// Stopping rules of [`solve`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct IpmSettings {
-    /// Iterations at most.
-    pub max_iter: u32,
-    /// Primal and dual residuals, relative to 1 + the data's norm.
-    pub tol_feas: f64,
-    /// Duality gap, absolute.
-    pub tol_gap_abs: f64,
-    /// Duality gap, relative to the objective.
-    pub tol_gap_rel: f64,
-}
-
-impl Default for IpmSettings {
-    /// Clarabel's default tolerances (1e-8), 40 iterations: the reduced problems converge in
-    /// 10 to 20.
-    fn default() -> Self {
-        IpmSettings {
-            max_iter: 40,
-            tol_feas: 1e-8,
-            tol_gap_abs: 1e-8,
-            tol_gap_rel: 1e-8,
-        }
-    }
-}
-
-impl IpmSettings {
-    /// The tolerances of Clarabel settings `sc` (the reduced solves'), at most the default's
-    /// iterations.
-    pub fn for_solver(sc: &crate::config::SolverConfig) -> Self {
-        IpmSettings {
-            max_iter: sc.max_iter.min(IpmSettings::default().max_iter),
-            tol_feas: sc.tol_feas,
-            tol_gap_abs: sc.tol_gap_abs,
-            tol_gap_rel: sc.tol_gap_rel,
-        }
-    }
-}
 
 /// Iterative refinement rounds of the predictor's and of the corrector's Newton solves. The
 /// predictor only sets the centring, so it needs none: without its round the same problems take
@@ -90,6 +55,21 @@ pub const ALMOST_FEAS: f64 = 1e-7;
 /// Relative duality gap of an [`IpmStatus::AlmostSolved`] point (fuel to a millionth).
 pub const ALMOST_GAP_REL: f64 = 1e-6;
 
+/// The largest `|A'y + G'z|_inf / -(b'y + h'z)` of an iterate that [`solve`] takes as a
+/// certificate of primal infeasibility ([`IpmStatus::Infeasible`]).
+///
+/// Why it is one: for any feasible x (A x = b, h - G x in the cone) and any iterate's duals
+/// (z strictly inside the dual cone), 0 <= z'(h - G x) = h'z + b'y - x'(A'y + G'z), so
+/// -(b'y + h'z) <= |x|_1 |A'y + G'z|_inf: an iterate with a ratio r proves that every feasible
+/// point has |x|_1 >= 1 / r. The assembled problems' unknowns are scaled to O(1) (a few hundred
+/// columns, each bounded by the thrust, mass and boundary rows), so at 1e-6 no feasible point
+/// exists. On an infeasible problem the infeasible-start iterates' duals grow along such a ray
+/// and the ratio falls below 1e-6 in 8 to 18 iterations; on feasible ones it stays above 1 /
+/// |x*|_1 (at least 0.02 on 128 flight reduced problems; `examples/structured_ipm.rs`). It
+/// is the kind of certificate behind Clarabel's `PrimalInfeasible`, found without its
+/// homogeneous embedding.
+pub const INFEASIBLE_RATIO: f64 = 1e-6;
+
 /// How [`solve`] ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum IpmStatus {
@@ -99,7 +79,9 @@ pub enum IpmStatus {
     /// tolerances ([`ALMOST_FEAS`], [`ALMOST_GAP_REL`]); callers accept it only when the
     /// full-problem checker passes, as they do Clarabel's `AlmostSolved`.
     AlmostSolved,
-    /// The iteration limit was reached (an infeasible problem ends here too).
+    /// Primal infeasible: an iterate's duals are a certificate ([`INFEASIBLE_RATIO`]).
+    Infeasible,
+    /// The iteration limit was reached.
     MaxIterations,
     /// The step collapsed or the iterates left the cones (numerics or infeasibility).
     Stalled,
@@ -365,6 +347,7 @@ impl<'a> Ipm<'a> {
         let mut t2 = vec![0.0; mi];
         let nr = self.rays;
         let mut iter = 0;
+        let mut last_almost: Option<IpmSolution> = None;
         loop {
             // Residuals and the stopping test.
             rx.iter_mut().for_each(|r| *r = 0.0);
@@ -380,6 +363,17 @@ impl<'a> Ipm<'a> {
             let dcost: f64 = -be.iter().zip(&self.y).map(|(a, b)| a * b).sum::<f64>()
                 - h.iter().zip(&self.z).map(|(a, b)| a * b).sum::<f64>();
             let gap: f64 = self.s.iter().zip(&self.z).map(|(a, b)| a * b).sum();
+            // A certificate of primal infeasibility: see [`INFEASIBLE_RATIO`]. The dual cost
+            // -(b'y + h'z) is `dcost`, and A'y + G'z is the dual residual without q.
+            if dcost > 0.0 {
+                let farkas = rx
+                    .iter()
+                    .zip(q)
+                    .fold(0.0f64, |m, (r, q)| m.max((r - q).abs()));
+                if farkas <= INFEASIBLE_RATIO * dcost {
+                    return self.answer(IpmStatus::Infeasible, iter);
+                }
+            }
             let pres = norm_inf(&ry).max(norm_inf(&rz)) / (1.0 + nb);
             let dres = norm_inf(&rx) / (1.0 + nq);
             let gap_ok = gap <= st.tol_gap_abs
@@ -393,26 +387,21 @@ impl<'a> Ipm<'a> {
                 && dres <= ALMOST_FEAS
                 && gap >= 0.0
                 && (pcost - dcost).abs() <= ALMOST_GAP_REL * pcost.abs().min(dcost.abs());
-            // What to answer when the next step cannot be taken.
-            let stop = if almost {
-                IpmStatus::AlmostSolved
-            } else {
-                IpmStatus::Stalled
-            };
+            // The last point within the almost-solved tolerances: what a stall or the
+            // iteration limit answers when the iterates lost accuracy after it (the Newton
+            // system's rounding near the optimum can push the residuals back up).
+            if almost {
+                last_almost = Some(self.answer(IpmStatus::AlmostSolved, iter));
+            }
             if iter == st.max_iter {
-                let status = if almost {
-                    IpmStatus::AlmostSolved
-                } else {
-                    IpmStatus::MaxIterations
-                };
-                return self.answer(status, iter);
+                return last_almost.unwrap_or_else(|| self.answer(IpmStatus::MaxIterations, iter));
             }
             let mu = gap / degree;
             // Scaling at the current point.
             for i in 0..nr {
                 let (s, z) = (self.s[i], self.z[i]);
                 if !(s > 0.0 && z > 0.0) {
-                    return self.answer(stop, iter);
+                    return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
                 }
                 let eta = (s / z).sqrt();
                 w[i].eta = eta;
@@ -421,7 +410,7 @@ impl<'a> Ipm<'a> {
             for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 let Some(sc) = Scaling::new(c, &self.s[r.clone()], &self.z[r.clone()]) else {
-                    return self.answer(stop, iter);
+                    return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
                 };
                 w[ci] = sc;
                 sc.apply(c, &self.z[r.clone()], &mut lambda[r], false);
@@ -539,7 +528,7 @@ impl<'a> Ipm<'a> {
                 .chain(&ds)
                 .all(|v| v.is_finite());
             if !alpha.is_finite() || alpha <= 1e-10 || !finite {
-                return self.answer(stop, iter);
+                return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
             }
             for i in 0..n {
                 self.x[i] += alpha * dx[i];

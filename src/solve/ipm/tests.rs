@@ -179,6 +179,7 @@ fn a_warm_started_follow_up_solve_gives_clarabels_answer_in_fewer_iterations() {
     let (solution, keep) = optimum_and_keep(&p);
     let on = crate::config::SolverConfig {
         warm_start: true,
+        structured: false,
         ..cfg.reduced_solver()
     };
     let off = crate::config::SolverConfig {
@@ -211,4 +212,84 @@ fn a_warm_started_follow_up_solve_gives_clarabels_answer_in_fewer_iterations() {
         clarabel.iterations
     );
     assert!((warm.fuel_kg - clarabel.fuel_kg).abs() <= 1e-6 * clarabel.fuel_kg);
+}
+
+/// A reduced problem at too short a final time: the structured method returns a certificate of
+/// primal infeasibility, as Clarabel finds it infeasible, and the duals it returns are one
+/// checked here from scratch (z in the dual cones, |A'z|_inf at most [`INFEASIBLE_RATIO`] of
+/// -b'z, so no x with |x|_1 below 1e6 is feasible). Through the fixed-tf solve with the method
+/// first the verdict is the same as Clarabel's. Feasible problems never end so (the tests
+/// above; the ratio stays above 1 / |x*|_1 there).
+#[test]
+fn an_infeasible_reduced_problem_gets_a_checked_certificate() {
+    let (cfg, p) = nominal();
+    let (solution, _) = optimum_and_keep(&p);
+    // Every control constraint (the thrust bounds make short final times infeasible), no state
+    // constraint: condensed.
+    let keep: Vec<bool> = crate::problem::Catalogue::new(p.n)
+        .entries()
+        .map(|e| {
+            !matches!(
+                e.family,
+                crate::problem::Family::Glideslope | crate::problem::Family::Velocity
+            )
+        })
+        .collect();
+    let on = crate::config::SolverConfig {
+        structured: true,
+        warm_start: false,
+        ..cfg.reduced_solver()
+    };
+    let off = crate::config::SolverConfig {
+        structured: false,
+        ..on.clone()
+    };
+    for tf in [0.5 * solution.tf_s, 0.8 * solution.tf_s] {
+        let socp = assemble(&p, tf, Some(&keep));
+        assert!(
+            matches!(
+                run_clarabel(&socp, &off, 10.0),
+                Err(crate::solve::FixedOutcome::Infeasible { .. })
+            ),
+            "Clarabel finds tf = {tf} infeasible"
+        );
+        let ours = solve_socp(&socp, &IpmSettings::for_solver(&on));
+        assert_eq!(ours.status, IpmStatus::Infeasible, "tf = {tf}");
+        // The certificate, from the returned duals alone.
+        let z = &ours.z;
+        let mut atz = vec![0.0; socp.columns()];
+        for (j, out) in atz.iter_mut().enumerate() {
+            for k in socp.a.colptr[j]..socp.a.colptr[j + 1] {
+                *out += socp.a.nzval[k] * z[socp.a.rowval[k]];
+            }
+        }
+        let cert = -socp.b.iter().zip(z).map(|(b, z)| b * z).sum::<f64>();
+        assert!(cert > 0.0, "-b'z = {cert}");
+        assert!(norm_inf(&atz) <= INFEASIBLE_RATIO * cert);
+        let mut row = 0;
+        for cone in &socp.cones {
+            match *cone {
+                SupportedConeT::ZeroConeT(d) => row += d,
+                SupportedConeT::NonnegativeConeT(d) => {
+                    assert!(z[row..row + d].iter().all(|&v| v >= 0.0));
+                    row += d;
+                }
+                SupportedConeT::SecondOrderConeT(d) => {
+                    let tail = z[row + 1..row + d].iter().map(|v| v * v).sum::<f64>();
+                    assert!(z[row] >= tail.sqrt(), "second-order dual at row {row}");
+                    row += d;
+                }
+                _ => panic!("the reduced problems have no other cones"),
+            }
+        }
+        let verdict = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &on, 10.0);
+        let crate::solve::FixedOutcome::Infeasible { reason, iterations } = verdict else {
+            panic!("{verdict:?}");
+        };
+        assert!(
+            reason.contains("structured method's certificate"),
+            "{reason}"
+        );
+        assert_eq!(iterations, ours.iterations);
+    }
 }
