@@ -6,7 +6,7 @@
 //! machine's drift falls on both alike. Prints one line per draw, then the quantiles and sums
 //! of both, and whether any path, solve count or fuel differs (the answers must not, beyond
 //! the tolerances). With `structured` the option is `tpdg.reduced_structured` instead (cold
-//! reduced solves by the structured method first), against the shipped configuration.
+//! reduced solves by the structured method first, shipped on); each differing draw is named.
 
 use std::time::Instant;
 
@@ -26,9 +26,13 @@ fn main() {
     );
     let structured = a.get(3).is_some_and(|o| o == "structured");
     let (off, on, label) = if structured {
-        let mut on = shipped.clone();
-        on.tpdg.reduced_structured = true;
-        (shipped, on, ["shipped", "structured on"])
+        assert!(
+            shipped.tpdg.reduced_structured,
+            "shipped with the method first"
+        );
+        let mut off = shipped.clone();
+        off.tpdg.reduced_structured = false;
+        (off, shipped, ["structured off", "on (shipped)"])
     } else {
         let mut off = shipped.clone();
         off.tpdg.reduced_warm_start = false;
@@ -66,6 +70,13 @@ fn main() {
         }
         if r_off.path != r_on.path || r_off.solves != r_on.solves {
             differ += 1;
+            println!(
+                "{i:4} differs: {} in {} solves, then {} in {}",
+                r_off.path.as_str(),
+                r_off.solves,
+                r_on.path.as_str(),
+                r_on.solves
+            );
         }
         if let (Some(a), Some(b)) = (&r_off.solution, &r_on.solution) {
             worst = worst.max(((a.fuel_kg - b.fuel_kg) / a.fuel_kg).abs());
