@@ -61,13 +61,16 @@ pub const ALMOST_GAP_REL: f64 = 1e-6;
 /// Why it is one: for any feasible x (A x = b, h - G x in the cone) and any iterate's duals
 /// (z strictly inside the dual cone), 0 <= z'(h - G x) = h'z + b'y - x'(A'y + G'z), so
 /// -(b'y + h'z) <= |x|_1 |A'y + G'z|_inf: an iterate with a ratio r proves that every feasible
-/// point has |x|_1 >= 1 / r. The assembled problems' unknowns are scaled to O(1) (a few hundred
-/// columns, each bounded by the thrust, mass and boundary rows), so at 1e-6 no feasible point
-/// exists. On an infeasible problem the infeasible-start iterates' duals grow along such a ray
-/// and the ratio falls below 1e-6 in 8 to 18 iterations; on feasible ones it stays above 1 /
-/// |x*|_1 (at least 0.02 on 128 flight reduced problems; `examples/structured_ipm.rs`). It
-/// is the kind of certificate behind Clarabel's `PrimalInfeasible`, found without its
-/// homogeneous embedding.
+/// point has |x|_1 >= 1 / r. The assembled problems' unknowns are scaled to O(1), a few hundred
+/// columns, and every point feasible for the full problem (of which a reduced one is a
+/// relaxation) is bounded by its thrust, mass and boundary rows far below 1e6: at 1e-6 the
+/// full problem has no feasible point at that final time, which is what a reduced verdict is
+/// used for. On an infeasible problem the infeasible-start iterates' duals grow along such a ray:
+/// on 142 infeasible flight reduced problems the ratio fell below 1e-6 within 8 to 18
+/// iterations for 137 and at 34 for one (four end at the limit or a stall, and Clarabel
+/// decides); on 128 feasible ones it stayed above 1 / |x*|_1, at least 0.02 (BENCHMARKS.md,
+/// "The structured method's certificate"). It is the kind of certificate behind Clarabel's
+/// `PrimalInfeasible`, found without its homogeneous embedding.
 pub const INFEASIBLE_RATIO: f64 = 1e-6;
 
 /// How [`solve`] ended.
