@@ -790,17 +790,19 @@ fn a_young_plans_failed_time_to_go_is_approached_from_just_above() {
     }
 }
 
-/// Warm-started follow-up solves (`tpdg.reduced_warm_start`, on by default) are an
-/// implementation detail: on flight draws whose answers take follow-up solves, the answer with
-/// them is the answer without them (same path, same solve count, fuel to 1e-6 relative: both
-/// solvers stop at the 1e-9 tolerances), verified against the full problem, and on some draw the
-/// accepted solve is the structured method's (its iteration count differs from Clarabel's).
+/// The structured method (`tpdg.reduced_structured`, cold first solves, and
+/// `tpdg.reduced_warm_start`, warm follow-ups; both on by default) is an implementation detail:
+/// on flight draws whose answers take follow-up solves, the answer with it is Clarabel's alone
+/// (same path, same solve count, fuel to 1e-6 relative: both solvers stop at the 1e-9
+/// tolerances), verified against the full problem, and on some draw the accepted solve is the
+/// structured method's (its iteration count differs from Clarabel's).
 #[test]
 fn warm_started_follow_up_solves_give_the_answers_of_clarabel_alone() {
     let (cfg, onnx, drawer) = flight_draws(777);
     assert!(cfg.tpdg.reduced_warm_start, "warm starts are on by default");
     let mut off = cfg.clone();
     off.tpdg.reduced_warm_start = false;
+    off.tpdg.reduced_structured = false;
     let (mut follow_ups, mut warm_answers) = (0, 0);
     for i in 0..24 {
         let what = format!("draw {i}");
@@ -833,7 +835,8 @@ fn warm_started_follow_up_solves_give_the_answers_of_clarabel_alone() {
             warm_answers += usize::from(a.iterations != b.iterations);
         }
     }
-    // 14 answers take follow-up solves on these draws, and 9 of them end on a warm one.
+    // 14 answers take follow-up solves on these draws, and 10 of them end on a solve of the
+    // structured method (9 with warm starts alone, before it went first on cold solves).
     assert!(
         follow_ups >= 10,
         "{follow_ups} answers with follow-up solves"

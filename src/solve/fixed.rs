@@ -384,10 +384,9 @@ fn solve_socp_inner(
     // The structured method's answer (cold when configured, warm from this request's last
     // point of the pattern), unless it stopped short of its tolerances and that point fails the
     // checker: then Clarabel solves the problem as if it had not been tried.
-    let structured = match super::warm::structured_first(socp, sc) {
-        Some(Err(verdict)) => return verdict,
-        Some(Ok(raw)) => Some(raw),
-        None => None,
+    let structured = match super::warm::structured_first(socp, sc).transpose() {
+        Ok(raw) => raw,
+        Err(verdict) => return verdict,
     }
     .map(|raw| {
         let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);

@@ -397,14 +397,14 @@ impl<'a> Ipm<'a> {
                 last_almost = Some(self.answer(IpmStatus::AlmostSolved, iter));
             }
             if iter == st.max_iter {
-                return last_almost.unwrap_or_else(|| self.answer(IpmStatus::MaxIterations, iter));
+                return self.stop(last_almost, IpmStatus::MaxIterations, iter);
             }
             let mu = gap / degree;
             // Scaling at the current point.
             for i in 0..nr {
                 let (s, z) = (self.s[i], self.z[i]);
                 if !(s > 0.0 && z > 0.0) {
-                    return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
+                    return self.stop(last_almost, IpmStatus::Stalled, iter);
                 }
                 let eta = (s / z).sqrt();
                 w[i].eta = eta;
@@ -413,7 +413,7 @@ impl<'a> Ipm<'a> {
             for (ci, c) in cones.iter().enumerate().skip(nr) {
                 let r = c.rows();
                 let Some(sc) = Scaling::new(c, &self.s[r.clone()], &self.z[r.clone()]) else {
-                    return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
+                    return self.stop(last_almost, IpmStatus::Stalled, iter);
                 };
                 w[ci] = sc;
                 sc.apply(c, &self.z[r.clone()], &mut lambda[r], false);
@@ -531,7 +531,7 @@ impl<'a> Ipm<'a> {
                 .chain(&ds)
                 .all(|v| v.is_finite());
             if !alpha.is_finite() || alpha <= 1e-10 || !finite {
-                return last_almost.unwrap_or_else(|| self.answer(IpmStatus::Stalled, iter));
+                return self.stop(last_almost, IpmStatus::Stalled, iter);
             }
             for i in 0..n {
                 self.x[i] += alpha * dx[i];
@@ -545,6 +545,12 @@ impl<'a> Ipm<'a> {
             }
             iter += 1;
         }
+    }
+
+    /// The answer of a solve that cannot go on (`status`: a stall or the iteration limit): the
+    /// last almost-solved point when there was one, else the current point.
+    fn stop(&self, last_almost: Option<IpmSolution>, status: IpmStatus, iter: u32) -> IpmSolution {
+        last_almost.unwrap_or_else(|| self.answer(status, iter))
     }
 
     fn answer(&self, status: IpmStatus, iterations: u32) -> IpmSolution {

@@ -71,6 +71,20 @@ fn optimum_and_keep(p: &Problem) -> (crate::solve::Solution, Vec<bool>) {
     (*solution, keep)
 }
 
+/// A keep mask of every entry but the state constraints (glideslope, speed): condensed, with
+/// a small border, and the thrust bounds that make short final times infeasible.
+fn controls_kept(p: &Problem) -> Vec<bool> {
+    crate::problem::Catalogue::new(p.n)
+        .entries()
+        .map(|e| {
+            !matches!(
+                e.family,
+                crate::problem::Family::Glideslope | crate::problem::Family::Velocity
+            )
+        })
+        .collect()
+}
+
 #[test]
 fn reduced_condensed_problem_matches_clarabel() {
     let (cfg, p) = nominal();
@@ -132,15 +146,7 @@ fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
 fn a_stage_out_of_range_is_refused_not_allocated() {
     let (_, p) = nominal();
     // Every entry but the state constraints: a small border, so only the stage check refuses.
-    let keep: Vec<bool> = crate::problem::Catalogue::new(p.n)
-        .entries()
-        .map(|e| {
-            !matches!(
-                e.family,
-                crate::problem::Family::Glideslope | crate::problem::Family::Velocity
-            )
-        })
-        .collect();
+    let keep = controls_kept(&p);
     let socp = assemble_as(&p, 40.0, Some(&keep), Formulation::Condensed);
     let mut stage = stages_of(&socp).expect("condensed");
     let good = ConeProgram {
@@ -226,15 +232,7 @@ fn an_infeasible_reduced_problem_gets_a_checked_certificate() {
     let (solution, _) = optimum_and_keep(&p);
     // Every control constraint (the thrust bounds make short final times infeasible), no state
     // constraint: condensed.
-    let keep: Vec<bool> = crate::problem::Catalogue::new(p.n)
-        .entries()
-        .map(|e| {
-            !matches!(
-                e.family,
-                crate::problem::Family::Glideslope | crate::problem::Family::Velocity
-            )
-        })
-        .collect();
+    let keep = controls_kept(&p);
     let on = crate::config::SolverConfig {
         structured: true,
         warm_start: false,
