@@ -93,10 +93,16 @@ fn half_sent_requests_and_idle_connections_are_closed_within_the_timeouts() {
         closed < Duration::from_millis(1900),
         "closed after {closed:?}"
     );
+    // The gauge drops when the connection's task ends, just after its socket closes: the client
+    // can see the close first, so allow the task a moment to finish.
+    let t = Instant::now();
+    while s.state.metrics.connections.get() != 0 && t.elapsed() < Duration::from_secs(1) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     assert_eq!(
         s.state.metrics.connections.get(),
         0,
-        "every closed connection is uncounted"
+        "every closed connection is uncounted within 1 s of its close"
     );
 }
 
