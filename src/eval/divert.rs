@@ -164,7 +164,7 @@ impl DivertReport {
         if let Some(r) = &self.reference {
             writeln!(
                 f,
-                "| divert miss within max(1 %, 1 m) of a dense tf grid ({} s) | {} of {} (worst +{:.3} m, +{:.3} %) | |",
+                "| divert miss within max(1 %, 1 m) of a dense tf grid ({} s) | {} of {} (largest excess +{:.3} m; largest relative, maybe another draw, +{:.3} %) | |",
                 r.step_s,
                 r.within,
                 r.checked,
