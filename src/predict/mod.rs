@@ -11,6 +11,7 @@
 
 pub mod onnx;
 pub mod source;
+mod vector_state;
 
 pub use onnx::{ModelError, OnnxPredictor};
 pub use source::ModelSource;

@@ -157,10 +157,10 @@ impl Graph {
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(err)?;
-        let batch = typed
-            .into_optimized()
-            .and_then(|m| m.into_runnable())
-            .map_err(err)?;
+        let batch = typed.into_optimized().and_then(|m| m.into_runnable());
+        // Optimising folds constants through the same kernels a run uses.
+        super::vector_state::clear_upper_state();
+        let batch = batch.map_err(err)?;
         Ok(Graph {
             single,
             batch,
@@ -199,17 +199,17 @@ impl Graph {
                     .spawn()
                     .map_err(|e| ModelError::Inference(format!("{e:#}")))?,
             };
-            let out = state
-                .run(inputs)
-                .map_err(|e| ModelError::Inference(format!("{e:#}")))?;
+            let out = state.run(inputs);
+            super::vector_state::clear_upper_state();
+            let out = out.map_err(|e| ModelError::Inference(format!("{e:#}")))?;
             if let Ok(mut v) = self.idle.lock() {
                 v.push(state);
             }
             out
         } else {
-            self.batch
-                .run(inputs)
-                .map_err(|e| ModelError::Inference(format!("{e:#}")))?
+            let out = self.batch.run(inputs);
+            super::vector_state::clear_upper_state();
+            out.map_err(|e| ModelError::Inference(format!("{e:#}")))?
         };
         let view = out[0]
             .to_plain_array_view::<f32>()
