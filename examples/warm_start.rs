@@ -25,19 +25,19 @@ fn main() {
         "the shipped config has warm starts on"
     );
     let structured = a.get(3).is_some_and(|o| o == "structured");
-    let (off, on, label) = if structured {
+    let mut off = shipped.clone();
+    let off_label = if structured {
         assert!(
             shipped.tpdg.reduced_structured,
             "shipped with the method first"
         );
-        let mut off = shipped.clone();
         off.tpdg.reduced_structured = false;
-        (off, shipped, ["structured off", "on (shipped)"])
+        "structured off"
     } else {
-        let mut off = shipped.clone();
         off.tpdg.reduced_warm_start = false;
-        (off, shipped, ["off", "on (shipped)"])
+        "off"
     };
+    let on = shipped;
     let onnx = OnnxPredictor::embedded(&off).expect("shipped models");
     let distribution = a.get(2).map_or(Distribution::Flight, |d| {
         clap::ValueEnum::from_str(d, true).expect("DIST: paper, box or flight")
@@ -99,7 +99,7 @@ fn main() {
         t_off.len(),
         distribution.as_str()
     );
-    for (name, v) in [(label[0], &t_off), (label[1], &t_on)] {
+    for (name, v) in [(off_label, &t_off), ("on (shipped)", &t_on)] {
         println!(
             "{name:15} p50 {:7.2}  p90 {:7.2}  p99 {:7.2}  sum {:8.1} ms",
             q(v, 0.5),
