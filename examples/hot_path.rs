@@ -25,7 +25,14 @@ fn main() {
     let cfg = Config::load_layered(path.as_deref().map(std::path::Path::new)).expect("config");
     let onnx = OnnxPredictor::embedded(&cfg).expect("shipped models");
     let drawer = Drawer::new(dist, seed, &cfg);
+    // `HOT_PATH_ONLY=I,J,..` keeps only those draws (e.g. the slow ones `tf_gap` lists).
+    let only: Option<Vec<u64>> = std::env::var("HOT_PATH_ONLY").ok().map(|o| {
+        o.split(',')
+            .map(|i| i.trim().parse().expect("HOT_PATH_ONLY: draw indices"))
+            .collect()
+    });
     let problems: Vec<_> = (0..count)
+        .filter(|i| only.as_ref().is_none_or(|o| o.contains(i)))
         .filter_map(|i| drawer.draw(i).problem(&cfg))
         .filter(|p| {
             let r = solve_tpdg(p, &onnx, None);

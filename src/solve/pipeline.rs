@@ -37,6 +37,7 @@ use super::search::{ScanStart, solve_free_tf_from};
 use super::solution::Solution;
 pub use super::strategy::keep_mask;
 use super::strategy::{PredictError, Strategy, StrategyPredictor};
+use crate::config::SolverConfig;
 use crate::problem::assemble::problem_size;
 use crate::problem::{Catalogue, Family, OnInfeasible, Problem};
 
@@ -97,8 +98,29 @@ impl Run<'_> {
 
     /// One reduced solve plus guard. Returns the solution when it passed, or the outcome.
     fn reduced(&mut self, tf: f64, keep: &[bool], first: bool) -> Reduced {
+        self.reduced_with(tf, keep, first, false)
+    }
+
+    /// [`Run::reduced`] for a final-time correction step, which treats every final time without
+    /// a verified answer alike (it only bounds the next steps): a warm structured solve that
+    /// neither converges nor certifies ends there, without Clarabel's verdict
+    /// (`SolverConfig::warm_verdict_optional`).
+    fn step(&mut self, tf: f64, keep: &[bool]) -> Reduced {
+        self.reduced_with(tf, keep, false, true)
+    }
+
+    fn reduced_with(
+        &mut self,
+        tf: f64,
+        keep: &[bool],
+        first: bool,
+        verdict_optional: bool,
+    ) -> Reduced {
         let t = Instant::now();
-        let solver = self.problem.config.reduced_solver();
+        let solver = SolverConfig {
+            warm_verdict_optional: verdict_optional,
+            ..self.problem.config.reduced_solver()
+        };
         // The fuel slope (one assembly) only feeds the final-time correction.
         let out = if self.problem.config.tpdg.tf_correction {
             solve_fixed_tf_reduced(self.problem, tf, keep, &solver, self.time_limit())

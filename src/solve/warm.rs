@@ -16,8 +16,13 @@
 //! iterate (a dual ray, [`super::ipm::INFEASIBLE_RATIO`]), the kind Clarabel's
 //! `PrimalInfeasible` rests on. Any other end short of a solution (the iteration cap, here
 //! [`WARM_MAX_ITER`] for a warm start, or a stall) hands the problem to Clarabel, whose verdict
-//! stands, and every answer is checked against the full problem as before. The warm points
-//! live in the request's solver-reuse scope ([`super::reuse`]).
+//! stands, and every answer is checked against the full problem as before. A caller that needs
+//! no verdict (`SolverConfig::warm_verdict_optional`: the final-time correction's steps, for
+//! which an infeasible final time and one without an answer bound the next step alike) gets
+//! `FixedOutcome::Failed` for an unsettled warm solve instead: of 115 unsettled structured solves
+//! in 900 flight answers (three seeds) Clarabel answered one, and each cost a Clarabel solve of
+//! about 1.7 ms (BENCHMARKS.md, "No Clarabel verdict for a correction step's unsettled warm solve").
+//! The warm points live in the request's solver-reuse scope ([`super::reuse`]).
 
 use super::fixed::{FixedOutcome, RawSolution};
 use super::ipm::{IpmSettings, IpmStatus, solve_socp_from};
@@ -59,6 +64,17 @@ pub(crate) fn structured_first(
                     socp.tf
                 ),
                 iterations: sol.iterations,
+            }));
+        }
+        IpmStatus::MaxIterations | IpmStatus::Stalled
+            if warm.is_some() && sc.warm_verdict_optional =>
+        {
+            return Some(Err(FixedOutcome::Failed {
+                reason: format!(
+                    "warm structured solve at tf = {:.3} s neither converged nor certified \
+                     infeasibility in {} iterations (no verdict asked)",
+                    socp.tf, sol.iterations
+                ),
             }));
         }
         _ => return None,

@@ -291,3 +291,48 @@ fn an_infeasible_reduced_problem_gets_a_checked_certificate() {
         assert_eq!(iterations, ours.iterations);
     }
 }
+
+/// A warm follow-up solve that neither converges nor certifies infeasibility (here cut off by a
+/// three-iteration cap) goes to Clarabel for its verdict, unless the caller said it needs none
+/// (`warm_verdict_optional`, the final-time correction's steps, which treat every final time
+/// without a verified answer alike): then it ends as `Failed` at once, naming why. A warm solve
+/// that converges is unaffected by the flag.
+#[test]
+fn an_unsettled_warm_solve_asks_clarabel_only_when_a_verdict_is_needed() {
+    let (cfg, p) = nominal();
+    let (solution, keep) = optimum_and_keep(&p);
+    let on = crate::config::SolverConfig {
+        warm_start: true,
+        structured: true,
+        ..cfg.reduced_solver()
+    };
+    let (tf, next) = (solution.tf_s, 1.01 * solution.tf_s);
+    let follow_up = |sc: crate::config::SolverConfig| {
+        crate::solve::reuse::scoped(|| {
+            let first = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &on, 10.0);
+            assert!(first.solution().is_some(), "{first:?}");
+            crate::solve::solve_fixed_tf_reduced(&p, next, &keep, &sc, 10.0)
+        })
+    };
+    let capped = |optional: bool| crate::config::SolverConfig {
+        max_iter: 3,
+        warm_verdict_optional: optional,
+        ..on.clone()
+    };
+    let crate::solve::FixedOutcome::Failed { reason } = follow_up(capped(true)) else {
+        panic!("a capped warm solve with no verdict asked fails");
+    };
+    assert!(reason.contains("no verdict asked"), "{reason}");
+    // Clarabel's own verdict under the same cap, whatever it is, is not the method's.
+    if let crate::solve::FixedOutcome::Failed { reason } = follow_up(capped(false)) {
+        assert!(!reason.contains("no verdict asked"), "{reason}");
+    }
+    let settled = follow_up(crate::config::SolverConfig {
+        warm_verdict_optional: true,
+        ..on.clone()
+    });
+    let settled = settled
+        .solution()
+        .expect("a converging warm solve still answers");
+    assert!(settled.guard.passed, "{:?}", settled.guard.failed);
+}

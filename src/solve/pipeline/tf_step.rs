@@ -279,7 +279,7 @@ impl Run<'_> {
             if (tf - tf_a).abs() < 1e-9 * tf_a {
                 break;
             }
-            let sol = match self.reduced(tf, &keep, false) {
+            let sol = match self.step(tf, &keep) {
                 Reduced::Passed(sol) | Reduced::MadeLossless(sol) => sol,
                 Reduced::Violated(v) if !v.is_empty() => {
                     for i in v {
