@@ -153,6 +153,7 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
         allow_remote: false,
         grpc: None,
         nominal: false,
+        feasible: 0,
         burst: None,
         interval_s: 0.0,
         token: None,
@@ -198,6 +199,7 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
         allow_remote: false,
         grpc: None,
         nominal: false,
+        feasible: 0,
         burst: None,
         interval_s: 0.0,
         token: None,
@@ -236,6 +238,7 @@ fn loadgen_refuses_remote_targets_and_bad_settings() {
         allow_remote: false,
         grpc: None,
         nominal: false,
+        feasible: 0,
         burst: None,
         interval_s: 0.0,
         token: None,
@@ -275,6 +278,105 @@ fn loadgen_refuses_remote_targets_and_bad_settings() {
         ))
         .unwrap();
     assert_eq!(r.by_status.get("transport"), Some(&r.sent));
+    // A feasible mix excludes the nominal theta and is bounded; with nothing listening its first
+    // pass finds no feasible draw and says so, naming the flag.
+    for (bad, why) in [
+        (
+            LoadSettings {
+                feasible: 4,
+                nominal: true,
+                ..settings.clone()
+            },
+            "exclude",
+        ),
+        (
+            LoadSettings {
+                feasible: tpdg::loadgen::FEASIBLE_MAX + 1,
+                ..settings.clone()
+            },
+            "at most",
+        ),
+        (
+            LoadSettings {
+                feasible: 2,
+                ..settings.clone()
+            },
+            "only 0 of the first 40",
+        ),
+    ] {
+        let err = rt
+            .block_on(tpdg::loadgen::run(
+                "http://127.0.0.1:1",
+                &bad,
+                Duration::from_secs(1),
+            ))
+            .unwrap_err();
+        assert!(
+            matches!(&err, LoadError::Setting { field: "feasible", rule } if rule.contains(why)),
+            "{err}"
+        );
+    }
+}
+
+/// `--feasible N`: the run cycles over the first N sampler draws the service answers optimal,
+/// so every answer of the timed run is a trajectory to the target, while the same seed's draws
+/// in order include unreachable ones (seed 11: 11 of its first 24 draws are answered with a
+/// divert or the full search's verdict).
+#[test]
+fn loadgen_feasible_mix_sends_only_draws_answered_optimal() {
+    let mut cfg = Config::default();
+    cfg.server.workers = 2;
+    cfg.server.deadline_ms = 10_000;
+    let server = TestServer::start(cfg);
+    let settings = LoadSettings {
+        load: Load::Concurrency(2),
+        duration: Duration::from_secs(30),
+        max_requests: 24,
+        seed: 11,
+        mode: Mode::Tpdg,
+        include_trajectory: false,
+        allow_remote: false,
+        grpc: None,
+        nominal: false,
+        feasible: 6,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
+    };
+    let run = |s: &LoadSettings| {
+        rt().block_on(tpdg::loadgen::run(
+            &server.url(""),
+            s,
+            Duration::from_secs(20),
+        ))
+        .unwrap()
+    };
+    let optimal = |r: &tpdg::loadgen::LoadReport| {
+        r.by_outcome
+            .iter()
+            .filter(|(k, _)| k.starts_with("optimal/"))
+            .map(|(_, v)| *v)
+            .sum::<u64>()
+    };
+    let mix = run(&settings);
+    assert_eq!(mix.sent, 24);
+    assert_eq!(mix.by_status.get("200"), Some(&24), "{:?}", mix.by_status);
+    assert_eq!(optimal(&mix), 24, "{:?}", mix.by_outcome);
+    assert!(
+        mix.to_string()
+            .contains("a feasible mix of 6 sampler draws (seed 11)")
+    );
+    let draws = run(&LoadSettings {
+        feasible: 0,
+        ..settings.clone()
+    });
+    assert_eq!(
+        draws.by_status.get("200"),
+        Some(&24),
+        "{:?}",
+        draws.by_status
+    );
+    assert!(optimal(&draws) < 24, "{:?}", draws.by_outcome);
 }
 
 /// `tpdg sim --n`: a batch of fresh draws, each with its own disturbance. Every draw is either

@@ -488,6 +488,7 @@ fn loadgen_over_grpc_overload_is_only_ok_and_resource_exhausted() {
         allow_remote: false,
         grpc: Some(s.grpc_addr.unwrap().to_string()),
         nominal: false,
+        feasible: 0,
         burst: None,
         interval_s: 0.0,
         token: None,

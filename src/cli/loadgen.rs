@@ -50,6 +50,15 @@ pub struct Args {
     /// draws.
     #[arg(long)]
     nominal: bool,
+    /// A feasible mix: an untimed first pass keeps the first N sampler draws the service
+    /// answers `optimal` (a trajectory to the target), and the run cycles over them.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 0,
+        conflicts_with = "nominal"
+    )]
+    feasible: usize,
     /// Open loop: a burst every this many seconds (at the middle of each period).
     #[arg(long, requires_all = ["burst_rate", "burst_seconds", "rate"])]
     burst_every: Option<f64>,
@@ -94,6 +103,7 @@ pub fn run(args: &Args) -> Result<ExitCode> {
         allow_remote: args.allow_remote,
         grpc: args.grpc.clone(),
         nominal: args.nominal,
+        feasible: args.feasible,
         burst: match (args.burst_every, args.burst_rate, args.burst_seconds) {
             (Some(every_s), Some(rate), Some(seconds)) => Some(Burst {
                 every_s,

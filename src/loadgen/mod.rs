@@ -11,7 +11,10 @@
 //!
 //! Theta come from the sampler's distribution (the paper's box around the nominal case), one
 //! per request index and seed, so two runs with the same seed send the same bodies; or every
-//! request is the nominal case (`--nominal`: a feasible T-PDG probe beside other load). Open
+//! request is the nominal case (`--nominal`: a feasible T-PDG probe beside other load), or the
+//! run cycles over the first N draws the service answers with a landing at the target
+//! (`--feasible N`: a feasible mix, found by an untimed first pass, for the throughput of the
+//! answers a descending vehicle needs, without the unreachable draws' full searches). Open
 //! loop can add bursts (`--burst-every`, `--burst-rate`, `--burst-seconds`) and report per
 //! interval (`--interval`: status counts and the accepted p99 per minute of a soak run). Every run
 //! is bounded in time and in count, and by default only loopback targets are accepted (a load
@@ -76,6 +79,11 @@ pub struct LoadSettings {
     pub grpc: Option<String>,
     /// Send the nominal theta every time instead of sampler draws.
     pub nominal: bool,
+    /// With N > 0 (and not `nominal`), only sampler draws the service answers `optimal` (a
+    /// verified trajectory to the target): an untimed first pass sends draws 0, 1, 2, ... one
+    /// at a time until N are, at most [`FEASIBLE_DRAWS_PER_KEPT`] N draws, and the run cycles
+    /// over those N. 0: every draw, in order.
+    pub feasible: usize,
     /// Open loop: bursts at `burst.rate` for `burst.seconds` in the middle of every
     /// `burst.every_s` seconds.
     pub burst: Option<Burst>,
@@ -160,6 +168,14 @@ pub struct LoadReport {
     pub max_send_lag_ms: f64,
 }
 
+/// The first pass of a `feasible` run gives up after this many draws per theta wanted: a
+/// sampler's mix is mostly feasible (86 % of the paper's draws), so running out means the
+/// service is not answering as it should.
+pub const FEASIBLE_DRAWS_PER_KEPT: u64 = 20;
+
+/// The most theta a feasible mix may hold.
+pub const FEASIBLE_MAX: usize = 10_000;
+
 struct Sample {
     /// Due (open loop) or send (closed loop) time, s from the start.
     at_s: f64,
@@ -180,20 +196,71 @@ fn is_loopback(host: &str) -> bool {
             .is_ok_and(|ip| ip.is_loopback())
 }
 
-async fn one(client: &Client, sampler: &ThetaSampler, s: &LoadSettings, i: u64) -> Sample {
-    let theta = if s.nominal {
-        crate::problem::Theta::nominal()
-    } else {
-        sampler.draw(i)
-    };
-    let body = SolveRequest {
+/// The theta a run sends: the nominal one, a feasible mix, or the sampler's draws in order.
+enum Source {
+    Nominal,
+    Mix(Vec<crate::problem::Theta>),
+    Draws(ThetaSampler),
+}
+
+impl Source {
+    fn theta(&self, i: u64) -> crate::problem::Theta {
+        match self {
+            Source::Nominal => crate::problem::Theta::nominal(),
+            Source::Mix(mix) => mix[(i % mix.len() as u64) as usize].clone(),
+            Source::Draws(sampler) => sampler.draw(i),
+        }
+    }
+}
+
+/// The first `want` sampler draws the service answers `optimal`, one request at a time (see
+/// [`LoadSettings::feasible`]).
+async fn feasible_mix(
+    client: &Client,
+    sampler: &ThetaSampler,
+    s: &LoadSettings,
+    want: usize,
+) -> Result<Vec<crate::problem::Theta>, LoadError> {
+    let mut mix = Vec::with_capacity(want);
+    let tries = FEASIBLE_DRAWS_PER_KEPT * want as u64;
+    for i in 0..tries {
+        let theta = sampler.draw(i);
+        let body = request(theta.clone(), s);
+        let optimal = match client.solve(&body).await {
+            Ok(a) => a.status == 200 && a.body.pointer("/status") == Some(&"optimal".into()),
+            Err(_) => false,
+        };
+        if optimal {
+            mix.push(theta);
+            if mix.len() == want {
+                return Ok(mix);
+            }
+        }
+    }
+    Err(LoadError::Setting {
+        field: "feasible",
+        rule: format!(
+            "only {} of the first {tries} sampler draws (seed {}) were answered optimal; a \
+             feasible mix of {want} needs that many",
+            mix.len(),
+            s.seed
+        ),
+    })
+}
+
+fn request(theta: crate::problem::Theta, s: &LoadSettings) -> SolveRequest {
+    SolveRequest {
         theta,
         mode: s.mode,
         include_trajectory: s.include_trajectory,
         m0_kg: None,
         previous_plan: None,
         on_infeasible: crate::api::OnInfeasible::Divert,
-    };
+    }
+}
+
+async fn one(client: &Client, source: &Source, s: &LoadSettings, i: u64) -> Sample {
+    let body = request(source.theta(i), s);
     match client.solve(&body).await {
         Ok(a) => {
             let b = &a.body;
@@ -253,6 +320,18 @@ pub async fn run(
     if settings.duration.is_zero() || settings.duration > Duration::from_secs(3600) {
         return Err(bad("duration", "must be in (0, 3600] s"));
     }
+    if settings.feasible > FEASIBLE_MAX {
+        return Err(bad(
+            "feasible",
+            &format!("must be at most {FEASIBLE_MAX} theta"),
+        ));
+    }
+    if settings.feasible > 0 && settings.nominal {
+        return Err(bad(
+            "feasible",
+            "a feasible mix and --nominal exclude each other",
+        ));
+    }
     if settings.max_requests == 0 {
         return Err(bad("max_requests", "must be >= 1"));
     }
@@ -284,7 +363,14 @@ pub async fn run(
             ),
         ));
     }
-    let sampler = Arc::new(ThetaSampler::paper(settings.seed));
+    let draws = ThetaSampler::paper(settings.seed);
+    let sampler = Arc::new(if settings.nominal {
+        Source::Nominal
+    } else if settings.feasible > 0 {
+        Source::Mix(feasible_mix(&client, &draws, settings, settings.feasible).await?)
+    } else {
+        Source::Draws(draws)
+    });
     let settings_arc = Arc::new(settings.clone());
     let start = Instant::now();
     let end = start + settings.duration;
@@ -455,10 +541,18 @@ fn intervals(samples: &[Sample], len_s: f64, elapsed_s: f64) -> Vec<IntervalRepo
 
 impl std::fmt::Display for LoadReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let load = match self.settings.load {
+        let mut load = match self.settings.load {
             Load::Rate(r) => format!("open loop at {r} req/s"),
             Load::Concurrency(c) => format!("closed loop, concurrency {c}"),
         };
+        if self.settings.nominal {
+            load += ", the nominal theta";
+        } else if self.settings.feasible > 0 {
+            load += &format!(
+                ", a feasible mix of {} sampler draws (seed {})",
+                self.settings.feasible, self.settings.seed
+            );
+        }
         writeln!(
             f,
             "{} {load}: {} sent in {:.2} s; {:.1} answers/s, {:.1} ok/s",
