@@ -3,6 +3,7 @@
 //! flight). A first pass keeps the draws the pipeline answers on its fast path (reduced or
 //! repaired; no full search, no divert); then REPEAT passes time only `solve_tpdg` on them and
 //! print the per-phase medians, the solves per answer and the answers per second on one core.
+//! `HOT_PATH_ONLY=I,J,..` keeps only those draws (the slow ones `examples/tf_gap.rs` lists).
 //! Run it under `perf record -g` to see where the hot path spends its time (BENCHMARKS.md,
 //! "Profile").
 
