@@ -27,10 +27,15 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::api::{Mode, SolveRequest};
+use crate::api::Mode;
 use crate::client::{Client, ClientError};
 use crate::dataset::ThetaSampler;
 use crate::summary::Summary;
+
+mod source;
+
+pub use source::{FEASIBLE_DRAWS_PER_KEPT, FEASIBLE_MAX};
+use source::{Source, feasible_mix, request};
 
 /// Why a load run could not start.
 #[derive(Debug, thiserror::Error)]
@@ -168,14 +173,6 @@ pub struct LoadReport {
     pub max_send_lag_ms: f64,
 }
 
-/// The first pass of a `feasible` run gives up after this many draws per theta wanted: a
-/// sampler's mix is mostly feasible (86 % of the paper's draws), so running out means the
-/// service is not answering as it should.
-pub const FEASIBLE_DRAWS_PER_KEPT: u64 = 20;
-
-/// The most theta a feasible mix may hold.
-pub const FEASIBLE_MAX: usize = 10_000;
-
 struct Sample {
     /// Due (open loop) or send (closed loop) time, s from the start.
     at_s: f64,
@@ -196,71 +193,8 @@ fn is_loopback(host: &str) -> bool {
             .is_ok_and(|ip| ip.is_loopback())
 }
 
-/// The theta a run sends: the nominal one, a feasible mix, or the sampler's draws in order.
-enum Source {
-    Nominal,
-    Mix(Vec<crate::problem::Theta>),
-    Draws(ThetaSampler),
-}
-
-impl Source {
-    fn theta(&self, i: u64) -> crate::problem::Theta {
-        match self {
-            Source::Nominal => crate::problem::Theta::nominal(),
-            Source::Mix(mix) => mix[(i % mix.len() as u64) as usize].clone(),
-            Source::Draws(sampler) => sampler.draw(i),
-        }
-    }
-}
-
-/// The first `want` sampler draws the service answers `optimal`, one request at a time (see
-/// [`LoadSettings::feasible`]).
-async fn feasible_mix(
-    client: &Client,
-    sampler: &ThetaSampler,
-    s: &LoadSettings,
-    want: usize,
-) -> Result<Vec<crate::problem::Theta>, LoadError> {
-    let mut mix = Vec::with_capacity(want);
-    let tries = FEASIBLE_DRAWS_PER_KEPT * want as u64;
-    for i in 0..tries {
-        let theta = sampler.draw(i);
-        let body = request(theta.clone(), s);
-        let optimal = match client.solve(&body).await {
-            Ok(a) => a.status == 200 && a.body.pointer("/status") == Some(&"optimal".into()),
-            Err(_) => false,
-        };
-        if optimal {
-            mix.push(theta);
-            if mix.len() == want {
-                return Ok(mix);
-            }
-        }
-    }
-    Err(LoadError::Setting {
-        field: "feasible",
-        rule: format!(
-            "only {} of the first {tries} sampler draws (seed {}) were answered optimal; a \
-             feasible mix of {want} needs that many",
-            mix.len(),
-            s.seed
-        ),
-    })
-}
-
-fn request(theta: crate::problem::Theta, s: &LoadSettings) -> SolveRequest {
-    SolveRequest {
-        theta,
-        mode: s.mode,
-        include_trajectory: s.include_trajectory,
-        m0_kg: None,
-        previous_plan: None,
-        on_infeasible: crate::api::OnInfeasible::Divert,
-    }
-}
-
 async fn one(client: &Client, source: &Source, s: &LoadSettings, i: u64) -> Sample {
-    let body = request(source.theta(i), s);
+    let body = request(source.theta(i), s.mode, s.include_trajectory);
     match client.solve(&body).await {
         Ok(a) => {
             let b = &a.body;
@@ -367,7 +301,19 @@ pub async fn run(
     let sampler = Arc::new(if settings.nominal {
         Source::Nominal
     } else if settings.feasible > 0 {
-        Source::Mix(feasible_mix(&client, &draws, settings, settings.feasible).await?)
+        let mix = feasible_mix(
+            &client,
+            &draws,
+            settings.mode,
+            settings.include_trajectory,
+            settings.feasible,
+        )
+        .await
+        .map_err(|rule| LoadError::Setting {
+            field: "feasible",
+            rule,
+        })?;
+        Source::Mix(mix)
     } else {
         Source::Draws(draws)
     });
