@@ -132,6 +132,27 @@ fn sim_reports_an_infeasible_start_instead_of_flying() {
     assert!(err.to_string().contains("no initial plan"), "{err}");
 }
 
+/// A load run of `load` bounded by `duration` and `max_requests`, theta of seed `seed`: T-PDG
+/// answers without trajectories, over HTTP to a loopback target, the sampler's draws in order,
+/// no bursts, intervals or token. Tests change what they exercise with struct update syntax.
+fn load_settings(load: Load, duration: Duration, max_requests: u64, seed: u64) -> LoadSettings {
+    LoadSettings {
+        load,
+        duration,
+        max_requests,
+        seed,
+        mode: Mode::Tpdg,
+        include_trajectory: false,
+        allow_remote: false,
+        grpc: None,
+        nominal: false,
+        feasible: 0,
+        burst: None,
+        interval_s: 0.0,
+        token: None,
+    }
+}
+
 /// Overload: one worker and one queue slot, open loop at far above capacity for 1.5 s. Every
 /// answer is a 200 or a 503 (`overloaded`), nothing else, and the 503s come back fast.
 #[test]
@@ -143,21 +164,7 @@ fn loadgen_open_loop_overload_is_only_200s_and_503s() {
     // can take over 1 s to prove a sampler draw infeasible (504), so the deadline is generous.
     cfg.server.deadline_ms = 10_000;
     let server = TestServer::start(cfg);
-    let settings = LoadSettings {
-        load: Load::Rate(400.0),
-        duration: Duration::from_millis(1500),
-        max_requests: 10_000,
-        seed: 3,
-        mode: Mode::Tpdg,
-        include_trajectory: false,
-        allow_remote: false,
-        grpc: None,
-        nominal: false,
-        feasible: 0,
-        burst: None,
-        interval_s: 0.0,
-        token: None,
-    };
+    let settings = load_settings(Load::Rate(400.0), Duration::from_millis(1500), 10_000, 3);
     let r = rt()
         .block_on(tpdg::loadgen::run(
             &server.url(""),
@@ -190,19 +197,8 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
     cfg.server.deadline_ms = 10_000;
     let server = TestServer::start(cfg);
     let settings = LoadSettings {
-        load: Load::Concurrency(2),
-        duration: Duration::from_secs(30),
-        max_requests: 40,
-        seed: 11,
-        mode: Mode::Tpdg,
         include_trajectory: true,
-        allow_remote: false,
-        grpc: None,
-        nominal: false,
-        feasible: 0,
-        burst: None,
-        interval_s: 0.0,
-        token: None,
+        ..load_settings(Load::Concurrency(2), Duration::from_secs(30), 40, 11)
     };
     let run = || {
         rt().block_on(tpdg::loadgen::run(
@@ -228,21 +224,7 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
 
 #[test]
 fn loadgen_refuses_remote_targets_and_bad_settings() {
-    let settings = LoadSettings {
-        load: Load::Rate(10.0),
-        duration: Duration::from_secs(1),
-        max_requests: 10,
-        seed: 1,
-        mode: Mode::Tpdg,
-        include_trajectory: false,
-        allow_remote: false,
-        grpc: None,
-        nominal: false,
-        feasible: 0,
-        burst: None,
-        interval_s: 0.0,
-        token: None,
-    };
+    let settings = load_settings(Load::Rate(10.0), Duration::from_secs(1), 10, 1);
     let rt = rt();
     let err = rt
         .block_on(tpdg::loadgen::run(
@@ -329,19 +311,8 @@ fn loadgen_feasible_mix_sends_only_draws_answered_optimal() {
     cfg.server.deadline_ms = 10_000;
     let server = TestServer::start(cfg);
     let settings = LoadSettings {
-        load: Load::Concurrency(2),
-        duration: Duration::from_secs(30),
-        max_requests: 24,
-        seed: 11,
-        mode: Mode::Tpdg,
-        include_trajectory: false,
-        allow_remote: false,
-        grpc: None,
-        nominal: false,
         feasible: 6,
-        burst: None,
-        interval_s: 0.0,
-        token: None,
+        ..load_settings(Load::Concurrency(2), Duration::from_secs(30), 24, 11)
     };
     let run = |s: &LoadSettings| {
         rt().block_on(tpdg::loadgen::run(

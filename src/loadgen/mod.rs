@@ -298,7 +298,7 @@ pub async fn run(
         ));
     }
     let draws = ThetaSampler::paper(settings.seed);
-    let sampler = Arc::new(if settings.nominal {
+    let source = Arc::new(if settings.nominal {
         Source::Nominal
     } else if settings.feasible > 0 {
         let mix = feasible_mix(
@@ -341,9 +341,9 @@ pub async fn run(
                 t_s += 1.0 / r;
                 tokio::time::sleep_until(due.into()).await;
                 max_lag = max_lag.max(due.elapsed().as_secs_f64() * 1e3);
-                let (c, sm, st) = (client.clone(), sampler.clone(), settings_arc.clone());
+                let (c, src, st) = (client.clone(), source.clone(), settings_arc.clone());
                 tasks.spawn(async move {
-                    let mut s = one(&c, &sm, &st, i).await;
+                    let mut s = one(&c, &src, &st, i).await;
                     s.latency_ms = due.elapsed().as_secs_f64() * 1e3;
                     s.at_s = at_s;
                     s
@@ -367,9 +367,9 @@ pub async fn run(
             let next = Arc::new(AtomicU64::new(0));
             let mut tasks = tokio::task::JoinSet::new();
             for _ in 0..c {
-                let (cl, sm, st, next) = (
+                let (cl, src, st, next) = (
                     client.clone(),
-                    sampler.clone(),
+                    source.clone(),
                     settings_arc.clone(),
                     next.clone(),
                 );
@@ -381,7 +381,7 @@ pub async fn run(
                             break;
                         }
                         let t = Instant::now();
-                        let mut s = one(&cl, &sm, &st, i).await;
+                        let mut s = one(&cl, &src, &st, i).await;
                         s.latency_ms = t.elapsed().as_secs_f64() * 1e3;
                         s.at_s = (t - start).as_secs_f64();
                         out.push(s);
