@@ -582,6 +582,35 @@ fn report_gives_the_verdict_alone_and_feasible_answers_never_divert() {
     assert!(r.divert.is_none());
 }
 
+/// Paper draw 138 of seed 1 reaches its target only for final times from about 100.38 to
+/// 100.72 s (BENCHMARKS.md, "The verdict of `on_infeasible = report` from the landing error"):
+/// a window 0.34 s wide, which the fuel probes of a dyadic scan (6.5 s apart at 24 probes) step
+/// over. The landing error is zero on the window and grows away from it, so its minimisation
+/// finds the window in both modes: the verdict-only mode answers the optimum, verified, as the
+/// divert mode does, where it used to say infeasible.
+#[test]
+fn report_finds_a_narrow_window_of_final_times_as_the_divert_search_does() {
+    let cfg = Config::default();
+    let drawn = Drawer::new(Distribution::Paper, 1, &cfg).draw(138);
+    let base = drawn.problem(&cfg).expect("a valid draw");
+    let mut tfs = Vec::new();
+    for mode in [OnInfeasible::Report, OnInfeasible::Divert] {
+        let mut p = base.clone();
+        p.on_infeasible = mode;
+        let r = solve_full(&p, None);
+        assert_eq!(r.status, Status::Optimal, "{mode:?}: {:?}", r.reason);
+        let sol = r.solution.expect("an optimum");
+        assert!(check(&p, &sol.trajectory).unwrap().passed, "{mode:?}");
+        assert!(
+            (100.3..100.8).contains(&sol.tf_s),
+            "{mode:?}: tf {}",
+            sol.tf_s
+        );
+        tfs.push(sol.tf_s);
+    }
+    assert_eq!(tfs[0], tfs[1], "the same search in both modes");
+}
+
 fn post(s: &TestServer, path: &str, body: &Value) -> Value {
     let mut r = ureq::Agent::config_builder()
         .http_status_as_error(false)

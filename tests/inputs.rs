@@ -455,7 +455,12 @@ fn cli_tpdg_mode_infeasible_is_exit_0() {
     );
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert!(v["reason"].as_str().unwrap().contains("infeasible"), "{v}");
+    // The same verdict, certified from the start, without the divert.
+    assert_eq!(v["status"], "infeasible");
+    assert!(
+        v["reason"].as_str().unwrap().contains("no safe landing"),
+        "{v}"
+    );
     assert!(v.get("divert").is_none(), "{v}");
     let (code, _, err) = tpdg(&["solve", "--mode", "tpdg", "--tf", "40", "-"], theta);
     assert_eq!(code, 2);

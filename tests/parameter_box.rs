@@ -35,9 +35,17 @@ fn searches_across_the_box_never_fail() {
             }
             SearchOutcome::Infeasible { reason, .. } => {
                 infeasible += 1;
+                // The verdict rests on fuel probes certified infeasible and landing-error
+                // probes (a landing some distance away, or none at that tf); a failed probe
+                // would leave it uncertified, a feasible one would contradict it.
                 assert!(
-                    res.probes.iter().all(|p| p.outcome == "infeasible"),
-                    "{reason}"
+                    res.probes.iter().all(|p| match p.outcome {
+                        "infeasible" | "no_landing" => true,
+                        "landing" => p.miss_m.is_some(),
+                        _ => false,
+                    }),
+                    "{reason}: {:?}",
+                    res.probes
                 );
             }
             SearchOutcome::Failed { reason } | SearchOutcome::Deadline { reason } => {

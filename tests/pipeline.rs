@@ -206,7 +206,13 @@ fn infeasible_theta_is_reported_infeasible_by_the_fallback() {
             Path::Full,
             "no strategy to read off: the full search answers"
         );
-        assert!(r.reason.as_deref().unwrap_or("").contains("infeasible"));
+        // Certified from the start: the full search answers without a solve.
+        assert!(
+            r.reason
+                .as_deref()
+                .unwrap_or("")
+                .contains("no safe landing")
+        );
         assert!(r.solution.is_none());
     }
     // A strategy (e.g. from a model) for an infeasible theta: reduced solves fail, the full

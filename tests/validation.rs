@@ -214,8 +214,10 @@ fn far_infeasible_theta_is_reported_with_reason() {
     };
     let res = solve_free_tf(&problem(&theta), None);
     match res.outcome {
-        SearchOutcome::Infeasible { reason, .. } => {
-            assert!(reason.contains("infeasible"), "{reason}")
+        SearchOutcome::Infeasible { reason, divert, .. } => {
+            // Certified from the start (no solve), and the verdict alone: no divert asked.
+            assert!(reason.contains("no safe landing"), "{reason}");
+            assert!(divert.is_none());
         }
         other => panic!("expected infeasible, got {other:?}"),
     }

@@ -66,7 +66,8 @@ pub struct SolveRequest {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub previous_plan: Option<PreviousPlan>,
     /// When no final time reaches the target: `divert` (default) attaches the closest safe
-    /// landing (`divert` in the answer), `report` gives the verdict alone.
+    /// landing (`divert` in the answer), `report` gives the verdict alone (the same verdict,
+    /// from the same probes, without the divert's fuel solves).
     #[serde(default = "divert")]
     #[schema(default = "divert")]
     pub on_infeasible: OnInfeasible,

@@ -177,7 +177,8 @@ impl SolverConfig {
 pub struct SearchConfig {
     /// Tolerance on the optimal final time, s.
     pub tf_tol_s: f64,
-    /// Probes spent looking for a first feasible final time.
+    /// Probes spent looking for a first feasible final time: the two golden-section fuel
+    /// probes and the landing error's grid (Brent on the landing error may add more).
     pub max_scan_solves: usize,
     /// Cap on fixed-tf solves in one search; a divert's kink search may be granted
     /// `divert.extend_solves` more.

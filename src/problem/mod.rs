@@ -123,7 +123,8 @@ pub enum OnInfeasible {
     /// Search the closest safe landing on the ground plane and attach its verified trajectory
     /// (minimum landing error, then minimum fuel to it): what the API does by default.
     Divert,
-    /// Report the verdict only. What the sampler and the training labels use (a divert costs
+    /// Report the verdict only: the same probes and verdict as `Divert`, without the fuel solves
+    /// toward the closest landing. What the sampler and the training labels use (a divert costs
     /// solves nobody reads there), hence the library default.
     #[default]
     Report,

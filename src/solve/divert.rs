@@ -28,8 +28,11 @@
 //! and each two-point round of the fuel minimisation are solved at once (the probes and the
 //! answer do not change, only the time).
 //!
-//! The landing error guides the scan toward a feasible window, where the dyadic fuel scan only
-//! samples; a zero anywhere sends the search back to the fuel problem at that tf (the ordinary answer).
+//! The landing error guides the scan toward a feasible window, where a dyadic fuel scan would
+//! only sample; a zero anywhere sends the search back to the fuel problem at that tf (the
+//! ordinary answer). The scan is the same with `on_infeasible = report` (the verdict alone):
+//! its probes are the verdict there too, and only the fuel solves toward the closest landing
+//! below are skipped.
 //! Otherwise (2) is minimised over tf by Brent (two points a round: its proposal and the one it
 //! would make next were that one infeasible) over the window of probes within its radius
 //! d* + `divert.miss_tol_m` + `divert.miss_tol_rel` d* (at exactly d* the closest point is
@@ -294,7 +297,7 @@ fn solve_landing_socp(
 ///   lands).
 ///
 /// Why: most of the sampler's unreachable draws have no safe landing, and without a
-/// certificate the search proves it with `search.max_scan_solves` infeasible probes.
+/// certificate the search proves it with a grid of landing-error probes that find no landing.
 pub fn no_landing_certificate(problem: &Problem) -> Option<String> {
     let v0 = Vector3::from(problem.theta.v0);
     let tol = &problem.config.checker;

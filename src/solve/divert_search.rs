@@ -509,6 +509,45 @@ impl Searcher<'_> {
         }
     }
 
+    /// The verdict without a divert (`on_infeasible = report`) once the landing-error scan
+    /// ([`Self::divert_scan`]) found no final time reaching the target: the same probes
+    /// [`Self::divert_finish`] decides on, without its fuel solves toward the closest landing,
+    /// so that both modes give the same verdict on every start. `None` when the scan decided
+    /// nothing (its grid cut, or no landing anywhere with some probes failed): the caller says
+    /// why it is not certified.
+    pub(super) fn landing_verdict(&self, lo: f64, hi: f64) -> Option<SearchOutcome> {
+        if !self.divert.grid_done {
+            return None;
+        }
+        let n = self.probes.len() + self.extra_solves;
+        let reason = match &self.divert.closest {
+            None if self.divert.failed > 0 || self.stop.is_some() => return None,
+            None => format!(
+                "no final time in [{lo:.3}, {hi:.3}] s reaches the target: no safe landing, the \
+                 minimum-landing-error problem is infeasible at every one of {} probed final \
+                 times (the vehicle cannot stop on the ground within its thrust, speed, \
+                 glideslope and propellant limits)",
+                self.divert.no_landing_at.len()
+            ),
+            Some(c) => format!(
+                "no final time in [{lo:.3}, {hi:.3}] s reaches the target: the closest landing \
+                 is {:.2} m away, at tf = {:.3} s (minimum landing error over {n} solves{}; \
+                 on_infeasible = \"divert\" answers with a trajectory there)",
+                c.miss_m,
+                c.tf,
+                match self.stop {
+                    None | Some(SearchStop::Converged) => "",
+                    Some(_) => ", cut short: not known to be the closest",
+                }
+            ),
+        };
+        Some(SearchOutcome::Infeasible {
+            reason,
+            divert: None,
+            stop: None,
+        })
+    }
+
     /// The answer of a finished divert search: the verdict with the divert (or why there is no
     /// safe landing), saying whether the deadline or `search.max_solves` cut it after the grid.
     pub(super) fn divert_outcome(

@@ -6,18 +6,28 @@
 //! theta as infeasible. This search works in two phases:
 //!
 //! 1. **Bracket.** Probe the two golden-section points first (a feasible one is the start
-//!    golden section would have used anyway), then ever finer dyadic grids of
-//!    [tf_min, tf_max] until a feasible final time is found, at most
-//!    `search.max_scan_solves` probes. The best probe and its probed neighbours (or the ends
-//!    of the interval) bracket the minimum: by unimodality it lies between them.
+//!    golden section would have used anyway), then the landing error (the distance from the
+//!    target of the closest safe landing, [`super::divert`]) on ever finer dyadic grids of
+//!    [tf_min, tf_max] and by Brent from their best local minima, at most
+//!    `search.max_scan_solves` probes for the grid: it is zero exactly where the target is
+//!    reachable and grows away from such final times, so it leads to a narrow window a grid of
+//!    fuel probes steps over (paper draw 138 of seed 1, reachable only from 100.38 to 100.72
+//!    s, was reported infeasible by 24 dyadic fuel probes 6.5 s apart), and a zero sends the
+//!    search back to the fuel problem there. The best probe and its probed neighbours (or the
+//!    ends of the interval) bracket the minimum: by unimodality it lies between them.
 //! 2. **Minimise.** Brent's bounded minimisation (parabolic steps with golden-section
 //!    safeguards, as in `scipy.optimize.fminbound`) inside that bracket to `search.tf_tol_s`.
 //!    Infeasible and failed probes count as +infinity; a parabolic step is only tried when the
 //!    three points it interpolates are finite, so a failed probe costs a golden step, not the
 //!    search.
 //!
-//! Only certified infeasibility of every probe is reported as infeasible; a scan whose
-//! probes failed numerically is reported as a failure.
+//! Infeasible is reported only where every probe certified its final time out of reach (no
+//! fuel problem feasible, a positive landing error or no landing at all), whether the caller
+//! asked for a divert or the verdict alone (`on_infeasible`: the same probes, the divert's
+//! fuel solves only with a divert); a scan whose probes failed numerically is reported as a
+//! failure. A start outside the target's glideslope, or one that alone proves there is no safe
+//! landing ([`super::divert::no_landing_certificate`]), is answered without a solve when no
+//! divert is asked.
 //!
 //! **Losslessness.** The search minimises the relaxation's fuel, which is unimodal in tf.
 //! On the discretised problem the relaxation is occasionally not lossless (|u_k| < xi_k at a
@@ -248,20 +258,16 @@ impl Searcher<'_> {
         fuel.unwrap_or(f64::INFINITY)
     }
 
-    fn probed_near(&self, tf: f64, eps: f64) -> bool {
-        self.probes.iter().any(|p| (p.tf_s - tf).abs() < eps)
-    }
-
-    /// Phase 1: find a feasible tf. Returns false when none was found. With
-    /// `on_infeasible = divert` the grid after the golden-section points probes the landing
-    /// error instead ([`Searcher::divert_scan`]), and no golden-section point is probed for a
-    /// start outside its glideslope or a [`ScanStart::LandingGrid`] caller.
+    /// Phase 1: find a feasible tf. Returns false when none was found. After the two
+    /// golden-section points the grid probes the landing error ([`Searcher::divert_scan`]),
+    /// whatever `on_infeasible` says: a zero there sends the search back to the fuel problem,
+    /// and where none is found the same probes are the verdict ([`Searcher::divert_finish`]
+    /// with a divert, [`Searcher::landing_verdict`] without). No golden-section point is probed
+    /// for a start outside its glideslope or a [`ScanStart::LandingGrid`] caller.
     fn scan(&mut self, lo: f64, hi: f64, start: ScanStart) -> bool {
         const INV_PHI: f64 = 0.618_033_988_749_894_8;
-        let budget = self.problem.config.search.max_scan_solves;
         let w = hi - lo;
-        let divert = self.problem.on_infeasible == OnInfeasible::Divert;
-        if divert && (start == ScanStart::LandingGrid || starts_outside_glideslope(self.problem)) {
+        if start == ScanStart::LandingGrid || starts_outside_glideslope(self.problem) {
             return self.divert_scan(lo, hi);
         }
         for tf in [hi - INV_PHI * w, lo + INV_PHI * w] {
@@ -272,26 +278,7 @@ impl Searcher<'_> {
                 return true;
             }
         }
-        if divert {
-            return self.divert_scan(lo, hi);
-        }
-        let mut level = 1u32;
-        while self.probes.len() < budget {
-            let (spacing, points) = dyadic_level(lo, w, level);
-            for tf in points {
-                if self.probed_near(tf, 0.1 * spacing) {
-                    continue;
-                }
-                if self.probes.len() >= budget || self.out_of_budget() {
-                    return false;
-                }
-                if self.eval(tf).is_finite() {
-                    return true;
-                }
-            }
-            level += 1;
-        }
-        false
+        self.divert_scan(lo, hi)
     }
 
     /// Phase 2: Brent's bounded minimisation of fuel on (a, b) from the feasible point x0
@@ -331,18 +318,18 @@ pub fn solve_free_tf(problem: &Problem, deadline: Option<Instant>) -> SearchResu
 /// How the search's scan for a first feasible final time begins (see [`solve_free_tf_from`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScanStart {
-    /// Two golden-section fuel probes, then (with `on_infeasible = divert`) the landing-error
-    /// grid: what [`solve_free_tf`] does.
+    /// Two golden-section fuel probes, then the landing-error grid: what [`solve_free_tf`]
+    /// does.
     Fuel,
-    /// Straight to the landing-error grid when `on_infeasible = divert` (as [`Fuel`] otherwise):
-    /// for a caller that already holds evidence the target is out of reach (the T-PDG
+    /// Straight to the landing-error grid: for a caller that already holds evidence the target is out of reach (the T-PDG
     /// pipeline's reduced problems, relaxations of the full one, certified infeasible at every
     /// final time it tried), so the fuel probes would most likely fail too. A landing probe
     /// that reaches the target hands over to the fuel search as it does after them. The scan's
     /// probe budget (`search.max_scan_solves`) counts the fuel probes, so this start has two
     /// more landing probes; and a narrow feasible window a fuel probe would have hit but the
-    /// landing-error grid and Brent miss would make the answer a divert, not the optimum (no
-    /// such draw is known).
+    /// landing-error grid and Brent miss would make the answer a divert (or, with
+    /// `on_infeasible = report`, an infeasible verdict), not the optimum (no such draw is
+    /// known).
     ///
     /// [`Fuel`]: ScanStart::Fuel
     LandingGrid,
@@ -389,13 +376,29 @@ fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> Sea
             probes: Vec::new(),
         };
     }
-    if let Some(why) = no_landing_certificate(problem).filter(|_| divert) {
+    if let Some(why) = no_landing_certificate(problem) {
         return SearchResult {
             outcome: SearchOutcome::Infeasible {
                 reason: format!(
                     "no final time reaches the target (certified from the start); {why}"
                 ),
-                divert: Some(Err(why)),
+                divert: divert.then_some(Err(why)),
+                stop: None,
+            },
+            solves: 0,
+            probes: Vec::new(),
+        };
+    }
+    if !divert && starts_outside_glideslope(problem) {
+        // The verdict alone needs no solve: node 0 breaks a glideslope row of every fuel
+        // problem (with a divert, the landing error is still minimised for its trajectory).
+        return SearchResult {
+            outcome: SearchOutcome::Infeasible {
+                reason: "no final time reaches the target (certified from the start): the start \
+                         is outside the target's glideslope, so every trajectory breaks it at \
+                         its first node"
+                    .to_string(),
+                divert: None,
                 stop: None,
             },
             solves: 0,
@@ -403,14 +406,14 @@ fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> Sea
         };
     }
     let found = s.scan(lo, hi, start);
-    let verdict = if !found && divert {
-        s.divert_finish(lo, hi)
-    } else {
-        None
+    let verdict = match (found, divert) {
+        (true, _) => None,
+        (false, true) => s.divert_finish(lo, hi).map(|d| s.divert_outcome(d, lo, hi)),
+        (false, false) => s.landing_verdict(lo, hi),
     };
-    if let Some(divert) = verdict {
+    if let Some(outcome) = verdict {
         return SearchResult {
-            outcome: s.divert_outcome(divert, lo, hi),
+            outcome,
             solves: s.probes.len() + s.extra_solves,
             probes: s.probes,
         };
@@ -429,7 +432,7 @@ fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> Sea
                     s.failures
                 ),
             }
-        } else if divert && !s.divert.grid_done {
+        } else if !s.divert.grid_done {
             SearchOutcome::Failed {
                 reason: format!(
                     "no feasible tf among {n} probes of [{lo:.3}, {hi:.3}] s, but search.max_solves \
