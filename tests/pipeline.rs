@@ -340,6 +340,38 @@ fn a_final_time_off_the_optimum_is_corrected_by_the_fuel_slope() {
     );
 }
 
+/// A first final time half again as long as tf* (paper draw 113 of seed 20261213 had its model
+/// tf 55 % long): the correction's steps grow while the curvature asks for more than the cap and
+/// every step verifies, so the answer comes within 0.1 % of the optimum's fuel in the
+/// correction's solves. With steps held at the cap (3 % of tf) the six solves stopped about 25 %
+/// long (draw 113: 7.4 % more fuel).
+#[test]
+fn a_final_time_far_long_of_the_optimum_is_corrected_in_growing_steps() {
+    let mut n = 0;
+    for (p, fuel, strategy) in feasible_cases(67, 6) {
+        let off = Strategy {
+            tf_s: strategy.tf_s * 1.5,
+            ..strategy.clone()
+        };
+        let r = solve_tpdg(&p, &FixedPredictor(off), None);
+        let Some(sol) = r.solution.as_ref() else {
+            continue;
+        };
+        assert!(sol.guard.passed);
+        n += 1;
+        let gap = (sol.fuel_kg - fuel) / fuel;
+        assert!(
+            gap < 1e-3,
+            "tf* {:.2} s, answered at {:.2} s: {:.3} % over the optimum in {} solves",
+            strategy.tf_s,
+            sol.tf_s,
+            100.0 * gap,
+            r.solves
+        );
+    }
+    assert!(n >= 5, "{n} answered");
+}
+
 /// Re-plans a few seconds before touchdown (draws of the flight distribution, seed 2024, tf* 3.3
 /// to 7.8 s), where tf* is most often the shortest feasible final time: the previous plan's time
 /// to go is 0.3 to 2.6 % short of it on draws 211, 214, 226, 55 (infeasible there) and 0.01 to

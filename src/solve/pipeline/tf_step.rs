@@ -23,9 +23,10 @@ const STEEP_RATIO: f64 = 5.0;
 /// on 18, at a mean error of 0.13 of the bracket (the cubic 0.13, the meeting point 0.30).
 const STEEP_CUBIC_WEIGHT: f64 = 0.7;
 
-/// How far past `tpdg.tf_correction_max_step_rel` the growing steps below a long re-plan's
-/// verified time to go may reach (`tpdg.probe_step_growth`), as a multiple of that cap: they
-/// follow a fuel curve whose slope the steps so far have measured.
+/// How far past `tpdg.tf_correction_max_step_rel` growing steps may reach, as a multiple of that
+/// cap: those below a long re-plan's verified time to go (`tpdg.probe_step_growth`) and those
+/// the curvature asks to go further than the cap (doubled after each): they follow a fuel curve
+/// whose slope the steps so far have measured.
 const GROWN_CAP: f64 = 4.0;
 
 /// A verified point of the fuel curve: tf, fuel, slope.
@@ -62,7 +63,9 @@ impl Run<'_> {
     /// k = `tf_curvature` fuel / tf^2; only while that exceeds `tf_correction_min_gain_rel` of
     /// the fuel, up to `tf_correction_max_solves` reduced solves: a Newton step tf - g / k, then
     /// secant steps with the curvature the last two slopes measure, each capped at
-    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`). Once slopes of both
+    /// max(`tf_correction_max_step_rel` tf, `tf_correction_max_step_s`), a cap that doubles (up
+    /// to [`GROWN_CAP`] times) after each capped step that verified with the slope's sign
+    /// unchanged (a first tf far off tf*). Once slopes of both
     /// signs have been seen, tf* is bracketed. Where the bracket end just replaced had about
     /// the new point's slope, that side is straight and tf* a kink (a thrust arc switching at a
     /// node: the slope jumps there instead of passing zero, which Newton and secant steps never
@@ -135,6 +138,13 @@ impl Run<'_> {
         // after each verified step below the probe of a re-plan `tpdg.short_replan_s` or longer.
         let mut probe_cap_rel = cfg.probe_step_rel;
         let grow = best.tf_s >= cfg.short_replan_s;
+        // The cap of a step the curvature would take further (its Newton or secant step is
+        // longer than the cap), as a multiple of `cap`: doubled after each such step that
+        // verified with the slope's sign unchanged, up to [`GROWN_CAP`]. A first tf far off tf*
+        // (paper draw 113 of seed 20261213: the model's tf 55 % long) took every correction
+        // solve in 3 % steps and stopped 27 % long, 7.4 % over the optimum's fuel.
+        let mut free_growth = 1.0_f64;
+        let mut free_capped = false;
         // The time to go when it was found infeasible (a failed candidate of the pipeline's, or
         // the probe step below): while it is the floor, a step toward it goes
         // `tpdg.probe_floor_frac` of the way (the feasible edge is most often just above it).
@@ -253,7 +263,10 @@ impl Run<'_> {
                     Some(p) if tf_a <= p => {
                         (probe_cap_rel * tf_a).min(if grow { GROWN_CAP * cap } else { cap })
                     }
-                    _ => cap,
+                    _ => {
+                        free_capped = (g / k).abs() > free_growth * cap;
+                        free_growth * cap
+                    }
                 };
                 tf_a - (g / k).clamp(-step_cap, step_cap)
             };
@@ -289,6 +302,8 @@ impl Run<'_> {
                     continue;
                 }
                 _ => {
+                    // Past the feasible edge, most often: no more grown steps.
+                    (free_growth, free_capped) = (1.0, false);
                     if young && probed.is_some_and(|p| same(p, tf)) {
                         failed_probe = Some(tf);
                     }
@@ -310,6 +325,12 @@ impl Run<'_> {
             if grow && probed.is_some_and(|p| tf < tf_a && tf_a <= p) {
                 probe_cap_rel *= cfg.probe_step_growth;
             }
+            let same_sign = sol.fuel_slope_kg_per_s.is_some_and(|g_new| g_new * g > 0.0);
+            free_growth = if std::mem::take(&mut free_capped) && same_sign {
+                (2.0 * free_growth).min(GROWN_CAP)
+            } else {
+                1.0
+            };
             (tf_a, g_a, fuel_a) = (sol.tf_s, sol.fuel_slope_kg_per_s, sol.fuel_kg);
             if sol.fuel_kg < best.fuel_kg {
                 best = sol;
