@@ -132,6 +132,15 @@ fn sim_reports_an_infeasible_start_instead_of_flying() {
     assert!(err.to_string().contains("no initial plan"), "{err}");
 }
 
+/// A load report's answers whose outcome (`status/path`) starts with `prefix`.
+fn answers_of(r: &tpdg::loadgen::LoadReport, prefix: &str) -> u64 {
+    r.by_outcome
+        .iter()
+        .filter(|(k, _)| k.starts_with(prefix))
+        .map(|(_, v)| *v)
+        .sum()
+}
+
 /// A load run of `load` bounded by `duration` and `max_requests`, theta of seed `seed`: T-PDG
 /// answers without trajectories, over HTTP to a loopback target, the sampler's draws in order,
 /// no bursts, intervals or token. Tests change what they exercise with struct update syntax.
@@ -211,14 +220,7 @@ fn loadgen_closed_loop_within_capacity_is_all_200() {
     let (a, b) = (run(), run());
     assert_eq!(a.sent, 40);
     assert_eq!(a.by_status.get("200"), Some(&40), "{:?}", a.by_status);
-    let verdicts = |r: &tpdg::loadgen::LoadReport| {
-        r.by_outcome
-            .iter()
-            .filter(|(k, _)| k.starts_with("infeasible"))
-            .map(|(_, v)| *v)
-            .sum::<u64>()
-    };
-    assert_eq!(verdicts(&a), verdicts(&b));
+    assert_eq!(answers_of(&a, "infeasible"), answers_of(&b, "infeasible"));
     assert!(a.latency_ok_ms.p50 > 0.0 && a.latency_ok_ms.p50 <= a.latency_ok_ms.max);
 }
 
@@ -322,17 +324,10 @@ fn loadgen_feasible_mix_sends_only_draws_answered_optimal() {
         ))
         .unwrap()
     };
-    let optimal = |r: &tpdg::loadgen::LoadReport| {
-        r.by_outcome
-            .iter()
-            .filter(|(k, _)| k.starts_with("optimal/"))
-            .map(|(_, v)| *v)
-            .sum::<u64>()
-    };
     let mix = run(&settings);
     assert_eq!(mix.sent, 24);
     assert_eq!(mix.by_status.get("200"), Some(&24), "{:?}", mix.by_status);
-    assert_eq!(optimal(&mix), 24, "{:?}", mix.by_outcome);
+    assert_eq!(answers_of(&mix, "optimal/"), 24, "{:?}", mix.by_outcome);
     assert!(
         mix.to_string()
             .contains("a feasible mix of 6 sampler draws (seed 11)")
@@ -347,7 +342,11 @@ fn loadgen_feasible_mix_sends_only_draws_answered_optimal() {
         "{:?}",
         draws.by_status
     );
-    assert!(optimal(&draws) < 24, "{:?}", draws.by_outcome);
+    assert!(
+        answers_of(&draws, "optimal/") < 24,
+        "{:?}",
+        draws.by_outcome
+    );
 }
 
 /// `tpdg sim --n`: a batch of fresh draws, each with its own disturbance. Every draw is either

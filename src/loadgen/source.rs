@@ -2,9 +2,10 @@
 //! (`--feasible N`: the first N draws the service answers `optimal`, found by an untimed first
 //! pass), and the request body around a theta.
 
-use crate::api::{Mode, SolveRequest};
+use crate::api::{Mode, OnInfeasible, SolveRequest};
 use crate::client::Client;
 use crate::dataset::ThetaSampler;
+use crate::problem::Theta;
 
 /// The first pass of a `feasible` run gives up after this many draws per theta wanted: a
 /// sampler's mix is mostly feasible (86 % of the paper's draws), so running out means the
@@ -17,14 +18,14 @@ pub const FEASIBLE_MAX: usize = 10_000;
 /// The theta a run sends: the nominal one, a feasible mix, or the sampler's draws in order.
 pub(super) enum Source {
     Nominal,
-    Mix(Vec<crate::problem::Theta>),
+    Mix(Vec<Theta>),
     Draws(ThetaSampler),
 }
 
 impl Source {
-    pub(super) fn theta(&self, i: u64) -> crate::problem::Theta {
+    pub(super) fn theta(&self, i: u64) -> Theta {
         match self {
-            Source::Nominal => crate::problem::Theta::nominal(),
+            Source::Nominal => Theta::nominal(),
             Source::Mix(mix) => mix[(i % mix.len() as u64) as usize].clone(),
             Source::Draws(sampler) => sampler.draw(i),
         }
@@ -39,7 +40,7 @@ pub(super) async fn feasible_mix(
     mode: Mode,
     include_trajectory: bool,
     want: usize,
-) -> Result<Vec<crate::problem::Theta>, String> {
+) -> Result<Vec<Theta>, String> {
     let mut mix = Vec::with_capacity(want);
     let tries = FEASIBLE_DRAWS_PER_KEPT * want as u64;
     for i in 0..tries {
@@ -64,17 +65,15 @@ pub(super) async fn feasible_mix(
     ))
 }
 
-pub(super) fn request(
-    theta: crate::problem::Theta,
-    mode: Mode,
-    include_trajectory: bool,
-) -> SolveRequest {
+/// The body of one load request: `theta` with the run's mode and trajectory setting, diverting
+/// when the target is out of reach (the API's default).
+pub(super) fn request(theta: Theta, mode: Mode, include_trajectory: bool) -> SolveRequest {
     SolveRequest {
         theta,
         mode,
         include_trajectory,
         m0_kg: None,
         previous_plan: None,
-        on_infeasible: crate::api::OnInfeasible::Divert,
+        on_infeasible: OnInfeasible::Divert,
     }
 }

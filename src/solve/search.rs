@@ -344,6 +344,20 @@ pub fn solve_free_tf_from(
     super::reuse::scoped(|| search(problem, deadline, start))
 }
 
+/// An infeasible verdict the start alone proves, with no solve: `reason`, and with a divert asked
+/// `Some(Err(why there is no safe landing))`.
+fn answered_at_once(reason: String, divert: Option<Result<Box<Divert>, String>>) -> SearchResult {
+    SearchResult {
+        outcome: SearchOutcome::Infeasible {
+            reason,
+            divert,
+            stop: None,
+        },
+        solves: 0,
+        probes: Vec::new(),
+    }
+}
+
 /// [`solve_free_tf_from`] inside its solver-reuse scope.
 fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> SearchResult {
     let (lo, hi) = problem.tf_bounds();
@@ -366,44 +380,20 @@ fn search(problem: &Problem, deadline: Option<Instant>, start: ScanStart) -> Sea
             "tf_min = {lo:.3} s (stopping |v0| at full thrust) is not below tf_max = {hi:.3} s \
              (propellant at minimum throttle)"
         );
-        return SearchResult {
-            outcome: SearchOutcome::Infeasible {
-                divert: divert.then(|| Err(format!("no safe landing: {reason}"))),
-                reason,
-                stop: None,
-            },
-            solves: 0,
-            probes: Vec::new(),
-        };
+        let why = format!("no safe landing: {reason}");
+        return answered_at_once(reason, divert.then_some(Err(why)));
     }
     if let Some(why) = no_landing_certificate(problem) {
-        return SearchResult {
-            outcome: SearchOutcome::Infeasible {
-                reason: format!(
-                    "no final time reaches the target (certified from the start); {why}"
-                ),
-                divert: divert.then_some(Err(why)),
-                stop: None,
-            },
-            solves: 0,
-            probes: Vec::new(),
-        };
+        let reason = format!("no final time reaches the target (certified from the start); {why}");
+        return answered_at_once(reason, divert.then_some(Err(why)));
     }
     if !divert && starts_outside_glideslope(problem) {
         // The verdict alone needs no solve: node 0 breaks a glideslope row of every fuel
         // problem (with a divert, the landing error is still minimised for its trajectory).
-        return SearchResult {
-            outcome: SearchOutcome::Infeasible {
-                reason: "no final time reaches the target (certified from the start): the start \
-                         is outside the target's glideslope, so every trajectory breaks it at \
-                         its first node"
-                    .to_string(),
-                divert: None,
-                stop: None,
-            },
-            solves: 0,
-            probes: Vec::new(),
-        };
+        let reason = "no final time reaches the target (certified from the start): the start is \
+                      outside the target's glideslope, so every trajectory breaks it at its first \
+                      node";
+        return answered_at_once(reason.to_string(), None);
     }
     let found = s.scan(lo, hi, start);
     let verdict = match (found, divert) {
