@@ -83,6 +83,61 @@ class TrainSmoke(unittest.TestCase):
             self.assertEqual(split["datasets"][0]["index"], split["index"])
             self.assertEqual(sum(p["test"] for p in parts), m["dataset"]["split"]["test"])
 
+    def test_the_models_forward_equals_the_textbook_transformer(self):
+        # train.py's forward skips the last block's work on tokens the head never reads and
+        # writes the embedding and the softmax in forms that run faster in tract; the output
+        # must be the plain encoder's (every token through every block, torch.softmax, the
+        # broadcast embedding) to float rounding, on inputs across the shipped models' domain.
+        import math
+        import numpy as np
+        import torch
+        sys.path.insert(0, str(ROOT / "scripts"))
+        import train  # noqa: E402
+
+        def textbook(core, x):
+            z = (train.features(x) - core.mean) / core.std
+            h = torch.cat([core.cls.expand(x.shape[0], -1, -1), z.unsqueeze(-1) * core.w + core.b], dim=1)
+            for blk in core.blocks:
+                b, t, d = h.shape
+                q, k, v = (a.reshape(b, t, blk.h, blk.dk).transpose(1, 2) for a in blk.qkv(blk.n1(h)).chunk(3, -1))
+                att = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(blk.dk), dim=-1)
+                h = h + blk.proj((att @ v).transpose(1, 2).reshape(b, t, d))
+                h = h + blk.ff(blk.n2(h))
+            return core.head(core.norm(h[:, 0]))
+
+        m = json.loads((ROOT / "models/manifest.json").read_text())
+        lo, hi = np.array(m["inputs"]["range"]["min"]), np.array(m["inputs"]["range"]["max"])
+        g = np.random.default_rng(7)
+        x = torch.tensor(lo + (hi - lo) * g.random((256, 10)), dtype=torch.float32)
+        torch.manual_seed(3)
+        for layers, out in [(1, 5), (2, 397), (3, 1)]:
+            mean = train.features(x).mean(0).numpy()
+            std = train.features(x).std(0).numpy() + 1e-3
+            core = train.ThetaTransformer(mean, std, out, 64, 4, layers, 128).eval()
+            with torch.no_grad():
+                for p in core.parameters():
+                    p.add_(0.1 * torch.randn_like(p))
+                got, want = core(x), textbook(core, x)
+            self.assertEqual(got.shape, want.shape)
+            err = (got - want).abs().max().item()
+            self.assertLessEqual(err, 1e-4 * max(1.0, want.abs().max().item()), f"{layers} layers: {err}")
+
+    def test_reexporting_the_shipped_models_keeps_their_outputs(self):
+        # scripts/reexport.py reads the shipped weights back into train.py's modules (it refuses
+        # unless they reproduce the fixture) and exports them again: tract must reproduce the
+        # fixture from the new files, and a second re-export must write the same bytes.
+        with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+            for src, out in [(ROOT / "models", a), (Path(a), b)]:
+                subprocess.run([sys.executable, str(ROOT / "scripts/reexport.py"), "--models", str(src),
+                                "--out", out], check=True, capture_output=True)
+            r = subprocess.run([tpdg_bin(), "model", "check", "--models", a], capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stderr + r.stdout)
+            report = json.loads(r.stdout)
+            self.assertLessEqual(report["max_abs_diff_prob"], 1e-4)
+            self.assertLessEqual(report["max_abs_diff_tf_s"], 1e-4)
+            for f in ["constraints.onnx", "tf.onnx", "manifest.json", "fixture.json"]:
+                self.assertEqual((Path(a) / f).read_bytes(), (Path(b) / f).read_bytes(), f)
+
     def test_split_is_disjoint_and_deterministic(self):
         sys.path.insert(0, str(ROOT / "scripts"))
         import train  # noqa: E402

@@ -96,14 +96,31 @@ class Block(nn.Module):
         self.proj = nn.Linear(d, d)
         self.ff = nn.Sequential(nn.Linear(d, ffn), nn.SiLU(), nn.Linear(ffn, d))
 
-    def forward(self, x):
+    def forward(self, x, summary_only=False):
+        """x [B, T, d] -> [B, T, d]; with `summary_only`, [B, 1, d]: the summary token's output
+        alone (its query attends over every token's key and value; the other tokens' queries,
+        attention rows, projections and feed-forwards are skipped). The model's last block runs
+        so, because the head reads only the summary token: the same output for a third to a
+        half less work (the exported graph runs this too)."""
         b, t, d = x.shape
-        q, k, v = self.qkv(self.n1(x)).chunk(3, dim=-1)
-        q = q.reshape(b, t, self.h, self.dk).transpose(1, 2)
+        h = self.n1(x)
+        w, bias = self.qkv.weight, self.qkv.bias
+        if summary_only:
+            q = nn.functional.linear(h[:, :1], w[:d], bias[:d])
+            k, v = nn.functional.linear(h, w[d:], bias[d:]).chunk(2, dim=-1)
+            x, tq = x[:, :1], 1
+        else:
+            q, k, v = self.qkv(h).chunk(3, dim=-1)
+            tq = t
+        q = q.reshape(b, tq, self.h, self.dk).transpose(1, 2)
         k = k.reshape(b, t, self.h, self.dk).transpose(1, 2)
         v = v.reshape(b, t, self.h, self.dk).transpose(1, 2)
-        att = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(self.dk), dim=-1)
-        y = (att @ v).transpose(1, 2).reshape(b, t, d)
+        # softmax as exp / sum: tract's Softmax runs a kernel call per 17-long row (slow); with
+        # no max subtracted the clamp keeps exp finite. Scores over the shipped models' whole
+        # input box stay within +-16, so the clamp never binds there: the same softmax.
+        e = torch.exp(torch.clamp(q @ k.transpose(-1, -2) / math.sqrt(self.dk), -80.0, 80.0))
+        att = e / e.sum(-1, keepdim=True)
+        y = (att @ v).transpose(1, 2).reshape(b, tq, d)
         x = x + self.proj(y)
         return x + self.ff(self.n2(x))
 
@@ -126,10 +143,15 @@ class ThetaTransformer(nn.Module):
 
     def forward(self, theta):
         z = (features(theta) - self.mean) / self.std
-        tok = z.unsqueeze(-1) * self.w + self.b  # [B, features, d]
+        # z_i * w_i as one product with a block-diagonal [n, n*d] weight: in tract a matmul, a
+        # sixth of the broadcast multiply's time (the same values: the other terms are zeros).
+        n, d = self.w.shape
+        wide = (torch.eye(n).unsqueeze(-1) * self.w.unsqueeze(0)).reshape(n, n * d)
+        tok = (z @ wide).reshape(-1, n, d) + self.b  # [B, features, d]
         x = torch.cat([self.cls.expand(theta.shape[0], -1, -1), tok], dim=1)
-        for blk in self.blocks:
-            x = blk(x)
+        last = len(self.blocks) - 1
+        for i, blk in enumerate(self.blocks):
+            x = blk(x, summary_only=i == last)
         return self.head(self.norm(x[:, 0]))
 
 
