@@ -11,6 +11,7 @@ pub mod divert;
 mod divert_kinks;
 mod divert_search;
 pub mod fixed;
+pub mod in_flight;
 pub mod ipm;
 pub mod pipeline;
 pub mod response;
