@@ -1,7 +1,6 @@
 //! Inference cost of the shipped models in Rust (tract): both models at batch 1 (the online
-//! path; side by side on two threads as on an idle service, and one after the other as on a
-//! busy one) and at batch 64: `cargo bench --bench inference` (the side-by-side row needs two
-//! cores; `taskset -c 0` pins the rest to one, the figure the first waves quoted). `TPDG_BENCH_MODELS=DIR` times another model set
+//! path) and at batch 64. Run pinned to one core for the acceptance figure:
+//! `taskset -c 0 cargo bench --bench inference`. `TPDG_BENCH_MODELS=DIR` times another model set
 //! (e.g. one written by `scripts/reexport.py`) in place of the shipped `models/`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -18,18 +17,6 @@ fn benches(c: &mut Criterion) {
     let row = p.input_row(&Theta::nominal(), cfg.vehicle.wet_mass_kg);
     c.bench_function("models_both_batch1", |b| {
         b.iter(|| p.predict_rows(std::slice::from_ref(&row)).expect("predict"))
-    });
-    // The same row with `models.parallel` off: the two models one after the other (what a
-    // busy service does), against the line above (an idle one: side by side).
-    let mut serial_cfg = cfg.clone();
-    serial_cfg.models.parallel = false;
-    let serial = OnnxPredictor::load(&dir, &serial_cfg).expect("shipped models");
-    c.bench_function("models_both_batch1_serial", |b| {
-        b.iter(|| {
-            serial
-                .predict_rows(std::slice::from_ref(&row))
-                .expect("predict")
-        })
     });
     let rows = vec![row; 64];
     c.bench_function("models_both_batch64", |b| {

@@ -1,5 +1,5 @@
 //! The shipped models: tract reproduces PyTorch on the training script's fixture inputs, batch
-//! and single predictions agree (the two models side by side or one after the other), and the loader refuses a wrong fingerprint, another format
+//! and single predictions agree, and the loader refuses a wrong fingerprint, another format
 //! and corrupt files with clear errors.
 
 use std::path::{Path, PathBuf};
@@ -53,39 +53,6 @@ fn tract_matches_pytorch_on_fixture_inputs() {
             );
         }
     }
-}
-
-#[test]
-fn the_two_models_side_by_side_give_the_serial_outputs() {
-    // `models.parallel` runs one row's strategy model on a pool thread beside the tf model;
-    // the numbers must be the serial path's to the bit, each output in its own field, and a
-    // busy process (two solves lately at once) must take the serial path with the same result.
-    let cfg = Config::default();
-    let mut serial_cfg = cfg.clone();
-    serial_cfg.models.parallel = false;
-    let side = OnnxPredictor::load(&shipped(), &cfg).unwrap();
-    let serial = OnnxPredictor::load(&shipped(), &serial_cfg).unwrap();
-    let f: Fixture =
-        serde_json::from_str(&std::fs::read_to_string(shipped().join("fixture.json")).unwrap())
-            .unwrap();
-    for row in &f.theta {
-        let a = side.predict_rows(std::slice::from_ref(row)).unwrap();
-        let b = serial.predict_rows(std::slice::from_ref(row)).unwrap();
-        assert_eq!(a, b);
-        assert_eq!(a[0].tight_prob.len(), 397);
-    }
-    let _one = tpdg::solve::in_flight::Running::start();
-    let _two = tpdg::solve::in_flight::Running::start();
-    assert!(!tpdg::solve::in_flight::spare_core());
-    let busy = side
-        .predict_rows(std::slice::from_ref(&f.theta[0]))
-        .unwrap();
-    assert_eq!(
-        busy,
-        serial
-            .predict_rows(std::slice::from_ref(&f.theta[0]))
-            .unwrap()
-    );
 }
 
 #[test]

@@ -263,10 +263,6 @@ pub struct ModelsConfig {
     /// Model directory (manifest.json, constraints.onnx, tf.onnx); empty (the default) means
     /// the shipped models compiled into the binary.
     pub dir: std::path::PathBuf,
-    /// Run the two models of one answer on two threads (the strategy model on a pool thread)
-    /// when this process runs fewer solves than it has cores; one after the other otherwise,
-    /// so a busy service keeps its cores for other requests.
-    pub parallel: bool,
 }
 
 /// Tight-constraint extraction settings.

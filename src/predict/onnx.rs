@@ -24,7 +24,6 @@ use super::source::ModelSource;
 use crate::config::Config;
 use crate::problem::features::{THETA_COLUMNS, theta_row};
 use crate::problem::{Catalogue, Problem, Theta};
-use crate::solve::in_flight;
 use crate::solve::strategy::{PredictError, Strategy, StrategyPredictor};
 
 /// Format tag of a model manifest.
@@ -255,8 +254,6 @@ pub struct OnnxPredictor {
     fingerprint: String,
     constraints: Graph,
     tf: Graph,
-    /// `models.parallel`: one row's two models on two threads when a core is spare.
-    parallel: bool,
 }
 
 impl std::fmt::Debug for OnnxPredictor {
@@ -357,7 +354,6 @@ impl OnnxPredictor {
             fingerprint: expected,
             constraints,
             tf,
-            parallel: config.models.parallel,
         };
         // Self-check on the nominal theta: shapes and finiteness, at batch 1 and 2.
         let row = p.input_row(&Theta::nominal(), config.vehicle.wet_mass_kg);
@@ -418,36 +414,14 @@ impl OnnxPredictor {
     }
 
     /// Runs both models on input rows (raw units, the manifest's column order; see
-    /// [`Self::input_row`]). One row (an online answer) runs the strategy model on a rayon pool
-    /// thread beside the tf model on the caller's when `models.parallel` is on and this process
-    /// runs fewer solves than it has cores ([`in_flight::spare_core`]); the same outputs either
-    /// way.
-    pub fn predict_rows<R: AsRef<[f32]> + Sync>(
-        &self,
-        rows: &[R],
-    ) -> Result<Vec<Prediction>, ModelError> {
+    /// [`Self::input_row`]).
+    pub fn predict_rows<R: AsRef<[f32]>>(&self, rows: &[R]) -> Result<Vec<Prediction>, ModelError> {
         if rows.is_empty() {
             return Ok(Vec::new());
         }
         let c = self.columns.len();
-        let width = self.manifest.strategy_len;
-        let (probs, tfs) = if rows.len() == 1 && self.parallel && in_flight::spare_core() {
-            // The shorter model on the helper, whose start waits for a pool thread to wake.
-            let mut probs = None;
-            let tfs = rayon::in_place_scope(|s| {
-                s.spawn(|_| probs = Some(self.constraints.run(rows, c, width)));
-                self.tf.run(rows, c, 1)
-            });
-            let probs = probs.ok_or_else(|| {
-                ModelError::Inference("the strategy model's thread did not run".into())
-            })?;
-            (probs?, tfs?)
-        } else {
-            (
-                self.constraints.run(rows, c, width)?,
-                self.tf.run(rows, c, 1)?,
-            )
-        };
+        let probs = self.constraints.run(rows, c, self.manifest.strategy_len)?;
+        let tfs = self.tf.run(rows, c, 1)?;
         Ok(probs
             .into_iter()
             .zip(tfs)

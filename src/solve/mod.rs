@@ -11,7 +11,6 @@ pub mod divert;
 mod divert_kinks;
 mod divert_search;
 pub mod fixed;
-pub mod in_flight;
 pub mod ipm;
 pub mod pipeline;
 pub mod response;

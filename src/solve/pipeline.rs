@@ -285,7 +285,6 @@ pub fn solve_tpdg(
     predictor: &dyn StrategyPredictor,
     deadline: Option<Instant>,
 ) -> SolveResponse {
-    let _running = super::in_flight::Running::start();
     super::reuse::scoped(|| pipeline(problem, predictor, deadline))
 }
 

@@ -323,7 +323,6 @@ impl SolveResponse {
 
 /// The full free-final-time search as a response (`full` mode).
 pub fn solve_full(problem: &Problem, deadline: Option<std::time::Instant>) -> SolveResponse {
-    let _running = super::in_flight::Running::start();
     let start = std::time::Instant::now();
     let mut r = SolveResponse::from_search(solve_free_tf(problem, deadline), Path::Full);
     r.timings_ms.fallback = start.elapsed().as_secs_f64() * 1e3;
