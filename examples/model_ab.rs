@@ -1,0 +1,98 @@
+//! Two model sets inside real answers, side by side in time:
+//! `cargo run --release --example model_ab -- DIR_A DIR_B [DIST SEED COUNT REPEAT]` (DIST paper,
+//! box or flight; a directory `embedded` means the shipped models). Keeps the draws the
+//! pipeline answers on its fast path with set A, then answers each one with A and with B in
+//! turn (the order alternating), so both see the same machine minute and the caches a solve
+//! leaves behind (this VM's speed swings by a third from one run to the next, which separate
+//! runs cannot tell from a change); prints the prediction phase's and the whole answer's
+//! quantiles for each set, the median of the per-draw prediction differences, and how many
+//! draws took another path or number of solves with B.
+
+use std::path::Path;
+use std::time::Instant;
+
+use tpdg::Config;
+use tpdg::dataset::{Distribution, Drawer};
+use tpdg::predict::OnnxPredictor;
+use tpdg::solve::solve_tpdg;
+
+fn load(dir: &str, cfg: &Config) -> OnnxPredictor {
+    if dir == "embedded" {
+        OnnxPredictor::embedded(cfg).expect("shipped models")
+    } else {
+        OnnxPredictor::load(Path::new(dir), cfg).expect("model set")
+    }
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    if a.len() < 2 {
+        eprintln!("usage: model_ab DIR_A DIR_B [DIST SEED COUNT REPEAT]");
+        std::process::exit(2);
+    }
+    let dist: Distribution =
+        clap::ValueEnum::from_str(a.get(2).map_or("paper", String::as_str), true)
+            .expect("DIST: paper, box or flight");
+    let seed: u64 = a.get(3).map_or(20261213, |s| s.parse().expect("SEED"));
+    let count: u64 = a.get(4).map_or(300, |s| s.parse().expect("COUNT"));
+    let repeat: usize = a.get(5).map_or(3, |s| s.parse().expect("REPEAT"));
+    let cfg = Config::default();
+    let sets = [load(&a[0], &cfg), load(&a[1], &cfg)];
+    let drawer = Drawer::new(dist, seed, &cfg);
+    let problems: Vec<_> = (0..count)
+        .filter_map(|i| drawer.draw(i).problem(&cfg))
+        .filter(|p| {
+            let r = solve_tpdg(p, &sets[0], None);
+            matches!(r.path.as_str(), "reduced" | "repaired")
+        })
+        .collect();
+    println!("{} fast-path draws of {count}", problems.len());
+    // [set] x [predict, total]
+    let mut t: [[Vec<f64>; 2]; 2] = Default::default();
+    let mut diff = Vec::new();
+    let mut changed = 0;
+    let start = Instant::now();
+    for k in 0..repeat {
+        for (i, p) in problems.iter().enumerate() {
+            let order = if (i + k) % 2 == 0 { [0, 1] } else { [1, 0] };
+            let mut pred = [0.0; 2];
+            let mut what: [(String, usize); 2] = Default::default();
+            for w in order {
+                let r = solve_tpdg(p, &sets[w], None);
+                t[w][0].push(r.timings_ms.predict);
+                t[w][1].push(r.timings_ms.total);
+                pred[w] = r.timings_ms.predict;
+                what[w] = (r.path.as_str().to_string(), r.solves);
+            }
+            diff.push(pred[0] - pred[1]);
+            if k == 0 && what[0] != what[1] {
+                changed += 1;
+            }
+        }
+    }
+    let q = |v: &mut Vec<f64>, f: f64| {
+        v.sort_by(f64::total_cmp);
+        v[((v.len() - 1) as f64 * f).round() as usize]
+    };
+    for (w, name) in ["A", "B"].iter().enumerate() {
+        let [pr, tot] = &mut t[w];
+        println!(
+            "{name} {:30} predict p50 / p90 / p99 {:.3} / {:.3} / {:.3} ms, answer p50 / p90 / p99 {:.3} / {:.3} / {:.3} ms",
+            a[w],
+            q(pr, 0.5),
+            q(pr, 0.9),
+            q(pr, 0.99),
+            q(tot, 0.5),
+            q(tot, 0.9),
+            q(tot, 0.99)
+        );
+    }
+    println!(
+        "prediction A minus B per answer: median {:.3} ms, p10 / p90 {:.3} / {:.3} ms; {changed} of {} draws took another path or solve count with B; {:.1} s",
+        q(&mut diff, 0.5),
+        q(&mut diff, 0.1),
+        q(&mut diff, 0.9),
+        problems.len(),
+        start.elapsed().as_secs_f64()
+    );
+}
