@@ -156,6 +156,12 @@ pub struct SolverConfig {
     /// the pipeline for its correction steps.
     #[serde(skip)]
     pub warm_verdict_optional: bool,
+    /// The structured method's first iterate within its almost-solved tolerances is answered
+    /// when the full-problem checker passes on it ([`crate::solve::ipm::Accept`]). Not a
+    /// `[solver]` key: set for reduced solves from `tpdg.reduced_accept_verified` by
+    /// [`Config::reduced_solver`].
+    #[serde(skip)]
+    pub accept_verified: bool,
 }
 
 impl SolverConfig {

@@ -157,6 +157,10 @@ pub struct TpdgConfig {
     /// the structured method from that solution ([`crate::solve::warm`]; Clarabel when it does
     /// not converge).
     pub reduced_warm_start: bool,
+    /// The structured method's first almost-solved iterate of a reduced solve (residuals
+    /// within 1e-7, fuel within a millionth of its dual bound) is the answer when it passes the
+    /// full-problem checker, instead of iterating on to `reduced_tol`.
+    pub reduced_accept_verified: bool,
 }
 
 impl Config {
@@ -167,6 +171,7 @@ impl Config {
             equilibrate: self.tpdg.reduced_equilibrate,
             structured: self.tpdg.reduced_structured,
             warm_start: self.tpdg.reduced_warm_start,
+            accept_verified: self.tpdg.reduced_accept_verified,
             ..self.solver.with_tol(self.tpdg.reduced_tol)
         }
     }

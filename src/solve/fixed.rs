@@ -384,15 +384,10 @@ fn solve_socp_inner(
     // The structured method's answer (cold when configured, warm from this request's last
     // point of the pattern), unless it stopped short of its tolerances and that point fails the
     // checker: then Clarabel solves the problem as if it had not been tried.
-    let structured = match super::warm::structured_first(socp, sc).transpose() {
-        Ok(raw) => raw,
+    let structured = match super::warm::structured_answer(problem, socp, sc) {
+        Ok(answer) => answer,
         Err(verdict) => return verdict,
-    }
-    .map(|raw| {
-        let solution = build_solution(problem, &extract(socp, &raw.x), raw.status);
-        (raw, solution)
-    })
-    .filter(|(raw, sol)| raw.status == SolverStatus::Solved || sol.guard.passed);
+    };
     let (raw, mut solution) = match structured {
         Some(answer) => answer,
         None => match run_clarabel(socp, sc, clarabel_limit(sc, time_limit_s, start)) {
@@ -404,7 +399,7 @@ fn solve_socp_inner(
         },
     };
     let status = raw.status;
-    if sc.warm_start && status == SolverStatus::Solved {
+    if sc.warm_start && (status == SolverStatus::Solved || solution.guard.passed) {
         reuse::keep_warm(socp, &raw.x, &raw.z, &raw.s);
     }
     if slope && solution.guard.passed {

@@ -23,12 +23,20 @@
 //! in 900 flight answers (three seeds) Clarabel answered one, and each cost a Clarabel solve of
 //! about 1.7 ms (BENCHMARKS.md, "No Clarabel verdict for a correction step's unsettled warm solve").
 //! The warm points live in the request's solver-reuse scope ([`super::reuse`]).
+//!
+//! Early answers (`tpdg.reduced_accept_verified`, on by default): the method's first iterate
+//! within its almost-solved tolerances (residuals 1e-7, fuel within a millionth of the dual
+//! bound) is checked against the full problem, and a point the checker passes is the answer
+//! ([`structured_answer`]): one to five iterations (two at the median) before the reduced
+//! tolerance of 1e-9 would end the solve, the same paths and solve counts (BENCHMARKS.md,
+//! "Verified early answers").
 
-use super::fixed::{FixedOutcome, RawSolution};
-use super::ipm::{IpmSettings, IpmStatus, solve_socp_from};
+use super::fixed::{FixedOutcome, RawSolution, build_solution, extract};
+use super::ipm::{Accept, IpmSettings, IpmStatus, solve_socp_accepting};
 use super::reuse;
-use super::solution::SolverStatus;
+use super::solution::{Solution, SolverStatus};
 use crate::config::SolverConfig;
+use crate::problem::Problem;
 use crate::problem::assemble::Socp;
 
 /// Iterations a warm solve may take before Clarabel takes over. Warm solves of feasible
@@ -40,10 +48,12 @@ pub const WARM_MAX_ITER: u32 = 20;
 /// The structured method's answer to `socp` before Clarabel's: its solution, its certified
 /// infeasibility verdict (`Err`, a [`FixedOutcome::Infeasible`]), or `None` (Clarabel decides).
 /// It starts from this request's last solution of the pattern when `sc.warm_start` and there
-/// is one, else from scratch when `sc.structured`.
-pub(crate) fn structured_first(
+/// is one, else from scratch when `sc.structured`. `accept` is the caller's test of the first
+/// almost-solved iterate ([`super::ipm::Accept`]).
+fn structured_first(
     socp: &Socp,
     sc: &SolverConfig,
+    accept: Option<Accept<'_>>,
 ) -> Option<Result<RawSolution, FixedOutcome>> {
     let warm = sc.warm_start.then(|| reuse::warm_point(socp)).flatten();
     let mut settings = IpmSettings::for_solver(sc);
@@ -52,7 +62,7 @@ pub(crate) fn structured_first(
     } else if !sc.structured {
         return None;
     }
-    let sol = solve_socp_from(socp, &settings, warm.as_ref());
+    let sol = solve_socp_accepting(socp, &settings, warm.as_ref(), accept);
     let status = match sol.status {
         IpmStatus::Solved => SolverStatus::Solved,
         IpmStatus::AlmostSolved => SolverStatus::AlmostSolved,
@@ -86,4 +96,37 @@ pub(crate) fn structured_first(
         s: sol.s,
         iterations: sol.iterations,
     }))
+}
+
+/// The structured method's accepted answer to `socp` with its checked solution: `Ok(None)`
+/// when Clarabel is to solve it (the method did not run, or stopped short of its tolerances at
+/// a point the full-problem checker rejects), `Err` for its certified verdict. With
+/// `sc.accept_verified` its first almost-solved iterate is the answer when the checker passes
+/// on it ([`super::ipm::Accept`]); that check's solution is kept, not rebuilt.
+pub(crate) fn structured_answer(
+    problem: &Problem,
+    socp: &Socp,
+    sc: &SolverConfig,
+) -> Result<Option<(RawSolution, Solution)>, FixedOutcome> {
+    let mut verified: Option<Solution> = None;
+    let mut test = |x: &[f64]| {
+        let solution = build_solution(problem, &extract(socp, x), SolverStatus::AlmostSolved);
+        let passed = solution.guard.passed;
+        if passed {
+            verified = Some(solution);
+        }
+        passed
+    };
+    let accept = sc
+        .accept_verified
+        .then_some(&mut test as &mut dyn FnMut(&[f64]) -> bool);
+    let Some(raw) = structured_first(socp, sc, accept).transpose()? else {
+        return Ok(None);
+    };
+    // An accepted iterate is the one returned: the method stops at once.
+    let solution = match verified.take() {
+        Some(s) if raw.status == SolverStatus::AlmostSolved => s,
+        _ => build_solution(problem, &extract(socp, &raw.x), raw.status),
+    };
+    Ok((raw.status == SolverStatus::Solved || solution.guard.passed).then_some((raw, solution)))
 }

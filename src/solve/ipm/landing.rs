@@ -2,7 +2,7 @@
 //! stage, and the entry points the fixed-tf solve uses ([`solve_socp_from`], cold or warm,
 //! through [`crate::solve::warm`]).
 
-use super::{ConeProgram, IpmSettings, IpmSolution, solve_from, unstructured};
+use super::{Accept, ConeProgram, IpmSettings, IpmSolution, solve_accepting, unstructured};
 use crate::problem::assemble::Socp;
 
 /// The stage of every column of a condensed landing problem: node k's log-mass, thrust and
@@ -28,16 +28,27 @@ pub fn solve_socp(socp: &Socp, settings: &IpmSettings) -> IpmSolution {
     solve_socp_from(socp, settings, None)
 }
 
-/// [`solve_socp`] from a warm start ([`solve_from`]).
+/// [`solve_socp`] from a warm start ([`super::solve_from`]).
 pub fn solve_socp_from(
     socp: &Socp,
     settings: &IpmSettings,
     warm: Option<&IpmSolution>,
 ) -> IpmSolution {
+    solve_socp_accepting(socp, settings, warm, None)
+}
+
+/// [`solve_socp_from`] with the caller's test of the first almost-solved iterate
+/// ([`super::solve_accepting`]).
+pub fn solve_socp_accepting(
+    socp: &Socp,
+    settings: &IpmSettings,
+    warm: Option<&IpmSolution>,
+    accept: Option<Accept<'_>>,
+) -> IpmSolution {
     let Some(stage) = stages_of(socp) else {
         return unstructured(socp.columns(), socp.rows());
     };
-    solve_from(
+    solve_accepting(
         &ConeProgram {
             a: &socp.a,
             b: &socp.b,
@@ -47,5 +58,6 @@ pub fn solve_socp_from(
         },
         settings,
         warm,
+        accept,
     )
 }

@@ -31,14 +31,15 @@ mod kkt;
 mod landing;
 mod settings;
 mod split;
+mod start;
 
-pub use landing::{solve_socp, solve_socp_from, stages_of};
+pub use landing::{solve_socp, solve_socp_accepting, solve_socp_from, stages_of};
 pub use settings::IpmSettings;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::SupportedConeT;
 
-use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step, min_eig};
+use self::cones::{Cone, Scaling, jordan, jordan_solve, max_step};
 use self::kkt::{Kkt, Work};
 use self::split::{Rows, Split};
 
@@ -157,6 +158,23 @@ pub fn solve_from(
     settings: &IpmSettings,
     warm: Option<&IpmSolution>,
 ) -> IpmSolution {
+    solve_accepting(prog, settings, warm, None)
+}
+
+/// A caller's test of a primal point, asked once per solve at the first iterate within the
+/// almost-solved tolerances ([`ALMOST_FEAS`], [`ALMOST_GAP_REL`]): `true` ends the solve
+/// there as [`IpmStatus::AlmostSolved`]. The pipeline's test is the full-problem checker, so a
+/// point it verifies is answered two iterations before the full tolerances would end the solve
+/// (the fuel within a millionth of the optimum), and one it rejects costs one check.
+pub type Accept<'a> = &'a mut dyn FnMut(&[f64]) -> bool;
+
+/// [`solve_from`], with the caller's [`Accept`] test of the first almost-solved iterate.
+pub fn solve_accepting(
+    prog: &ConeProgram,
+    settings: &IpmSettings,
+    warm: Option<&IpmSolution>,
+    accept: Option<Accept<'_>>,
+) -> IpmSolution {
     let (n, m) = (prog.a.n, prog.a.m);
     // Rows by kind; cones over the inequality rows.
     let (mut eq_rows, mut ineq_rows, mut cones) = (Vec::new(), Vec::new(), Vec::new());
@@ -211,7 +229,7 @@ pub fn solve_from(
         return unstructured(n, m);
     };
     let warm = warm.filter(|w| w.x.len() == n && w.z.len() == m && w.s.len() == m);
-    Ipm::new(&split).run(&mut kkt, settings, warm)
+    Ipm::new(&split).run(&mut kkt, settings, warm, accept)
 }
 
 /// The iterates over the problem's split data.
@@ -245,21 +263,6 @@ impl<'a> Ipm<'a> {
         }
     }
 
-    /// Shifts `v` into the interior of the cones (CVXOPT's starting point rule).
-    fn shift_inside(cones: &[Cone], v: &mut [f64]) {
-        let worst = cones
-            .iter()
-            .map(|c| -min_eig(c, &v[c.rows()]))
-            .fold(f64::NEG_INFINITY, f64::max);
-        let norm = norm_inf(v).max(1.0);
-        if worst >= -1e-8 * norm {
-            let t = 1.0 + worst.max(0.0);
-            for c in cones {
-                v[c.start] += t;
-            }
-        }
-    }
-
     fn step_to_boundary(&self, s: &[f64], ds: &[f64], z: &[f64], dz: &[f64]) -> f64 {
         let mut a = 1.0f64;
         let nr = self.rays;
@@ -279,56 +282,13 @@ impl<'a> Ipm<'a> {
         a
     }
 
-    /// CVXOPT's starting point: the least-squares primal and dual at W = I, shifted inside the
-    /// cones (`w` holds the identity scalings; `d*` are scratch).
-    #[allow(clippy::too_many_arguments)]
-    fn cold_start(
+    fn run(
         &mut self,
         kkt: &mut Kkt,
-        w: &[Scaling],
-        work: &mut Work,
-        dx: &mut [f64],
-        dy: &mut [f64],
-        dz: &mut [f64],
-    ) {
-        let p = self.p;
-        kkt.factor(&p.cones, w);
-        let zero_n = vec![0.0; p.q.len()];
-        kkt.solve(p, w, (&zero_n, &p.be, &p.h), dx, dy, dz, work, 2);
-        self.x.copy_from_slice(dx);
-        self.s.iter_mut().zip(dz.iter()).for_each(|(s, z)| *s = -z);
-        let mq: Vec<f64> = p.q.iter().map(|v| -v).collect();
-        let (zero_e, zero_i) = (vec![0.0; p.be.len()], vec![0.0; p.h.len()]);
-        kkt.solve(p, w, (&mq, &zero_e, &zero_i), dx, dy, dz, work, 2);
-        self.y.copy_from_slice(dy);
-        self.z.copy_from_slice(dz);
-        Self::shift_inside(&p.cones, &mut self.s);
-        Self::shift_inside(&p.cones, &mut self.z);
-    }
-
-    /// An earlier solution of the same shape, its slacks and duals pushed [`WARM_SHIFT`]
-    /// inside the cones.
-    fn warm_start(&mut self, ws: &IpmSolution) {
-        let p = self.p;
-        self.x.copy_from_slice(&ws.x);
-        for (e, &r) in p.eq_rows.iter().enumerate() {
-            self.y[e] = ws.z[r];
-        }
-        for (i, &r) in p.ineq_rows.iter().enumerate() {
-            self.z[i] = ws.z[r];
-            self.s[i] = ws.s[r];
-        }
-        for c in &p.cones {
-            for v in [&mut self.s, &mut self.z] {
-                let e = min_eig(c, &v[c.rows()]);
-                if e < WARM_SHIFT {
-                    v[c.start] += WARM_SHIFT - e;
-                }
-            }
-        }
-    }
-
-    fn run(&mut self, kkt: &mut Kkt, st: &IpmSettings, warm: Option<&IpmSolution>) -> IpmSolution {
+        st: &IpmSettings,
+        warm: Option<&IpmSolution>,
+        mut accept: Option<Accept<'_>>,
+    ) -> IpmSolution {
         let p = self.p;
         let (cones, q, be, h) = (&p.cones, p.q, &p.be, &p.h);
         let (n, me, mi) = (self.x.len(), self.y.len(), self.z.len());
@@ -394,6 +354,12 @@ impl<'a> Ipm<'a> {
             // iteration limit answers when the iterates lost accuracy after it (the Newton
             // system's rounding near the optimum can push the residuals back up).
             if almost {
+                // The caller's test, once: the first almost-solved iterate it accepts ends here.
+                if let Some(test) = accept.take()
+                    && test(&self.x)
+                {
+                    return self.answer(IpmStatus::AlmostSolved, iter);
+                }
                 last_almost = Some(self.answer(IpmStatus::AlmostSolved, iter));
             }
             if iter == st.max_iter {

@@ -106,8 +106,10 @@ fn reduced_condensed_problem_matches_clarabel() {
 fn reduced_solves_through_the_structured_method_give_clarabels_answers() {
     let (cfg, p) = nominal();
     let (solution, keep) = optimum_and_keep(&p);
+    // To the full tolerances (the early answer of a verified iterate is the next test's).
     let on = crate::config::SolverConfig {
         structured: true,
+        accept_verified: false,
         ..cfg.reduced_solver()
     };
     let off = crate::config::SolverConfig {
@@ -335,4 +337,82 @@ fn an_unsettled_warm_solve_asks_clarabel_only_when_a_verdict_is_needed() {
         .solution()
         .expect("a converging warm solve still answers");
     assert!(settled.guard.passed, "{:?}", settled.guard.failed);
+}
+
+#[test]
+fn a_verified_almost_solved_iterate_ends_the_solve_early_and_a_rejected_one_does_not() {
+    // The pipeline's test is the full-problem checker: the first iterate within the
+    // almost-solved tolerances that it passes is the answer, fuel within a millionth of the
+    // full-tolerance optimum (the tolerance's gap); one it rejects changes nothing.
+    let (cfg, p) = nominal();
+    let (solution, keep) = optimum_and_keep(&p);
+    let st = IpmSettings::for_solver(&cfg.reduced_solver());
+    for tf in [solution.tf_s, 1.02 * solution.tf_s] {
+        let socp = assemble(&p, tf, Some(&keep));
+        let full = solve_socp(&socp, &st);
+        assert_eq!(full.status, IpmStatus::Solved);
+        let mut asked = 0;
+        let mut reject = |_: &[f64]| {
+            asked += 1;
+            false
+        };
+        let rejected = solve_socp_accepting(&socp, &st, None, Some(&mut reject));
+        assert_eq!(asked, 1, "asked once per solve");
+        assert_eq!(rejected.status, IpmStatus::Solved);
+        assert_eq!(rejected.iterations, full.iterations);
+        assert_eq!(rejected.x, full.x);
+        let mut check = |x: &[f64]| {
+            build_solution(
+                &p,
+                &extract(&socp, x),
+                crate::solve::SolverStatus::AlmostSolved,
+            )
+            .guard
+            .passed
+        };
+        let early = solve_socp_accepting(&socp, &st, None, Some(&mut check));
+        assert_eq!(early.status, IpmStatus::AlmostSolved);
+        assert!(
+            early.iterations < full.iterations,
+            "{} iterations against {}",
+            early.iterations,
+            full.iterations
+        );
+        let status = crate::solve::SolverStatus::AlmostSolved;
+        let (a, b) = (
+            build_solution(&p, &extract(&socp, &early.x), status),
+            build_solution(&p, &extract(&socp, &full.x), status),
+        );
+        assert!(a.guard.passed);
+        assert!(
+            (a.fuel_kg - b.fuel_kg).abs() <= 1e-6 * b.fuel_kg,
+            "fuel {} against {}",
+            a.fuel_kg,
+            b.fuel_kg
+        );
+        // Through the fixed-tf solve as the pipeline runs it: the early answer, and its fuel
+        // slope from the less converged duals within 1e-3 kg/s of the full solve's. The
+        // correction's Newton step divides the slope by the fuel's curvature in tf (0.33
+        // kg/s^2 here: fixed-tf fuels 211.010 / 210.238 / 210.782 kg at tf* - 2, tf*, tf* + 2
+        // s), so such an error moves its final time by 3 ms and its fuel by e^2 / (2 c) =
+        // 1.5e-6 kg.
+        let pipeline = cfg.reduced_solver();
+        assert!(pipeline.accept_verified);
+        let full_cfg = crate::config::SolverConfig {
+            accept_verified: false,
+            ..pipeline.clone()
+        };
+        let a = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &pipeline, 10.0);
+        let b = crate::solve::solve_fixed_tf_reduced(&p, tf, &keep, &full_cfg, 10.0);
+        let (a, b) = (a.solution().expect("early"), b.solution().expect("full"));
+        assert_eq!(a.solver_status, crate::solve::SolverStatus::AlmostSolved);
+        assert_eq!(b.solver_status, crate::solve::SolverStatus::Solved);
+        assert!(a.iterations < b.iterations);
+        assert!((a.fuel_kg - b.fuel_kg).abs() <= 1e-6 * b.fuel_kg);
+        let (sa, sb) = (
+            a.fuel_slope_kg_per_s.unwrap(),
+            b.fuel_slope_kg_per_s.unwrap(),
+        );
+        assert!((sa - sb).abs() <= 1e-3, "slope {sa} vs {sb}");
+    }
 }
