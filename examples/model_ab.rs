@@ -15,6 +15,7 @@ use tpdg::Config;
 use tpdg::dataset::{Distribution, Drawer};
 use tpdg::predict::OnnxPredictor;
 use tpdg::solve::solve_tpdg;
+use tpdg::summary::{Summary, percentile};
 
 fn load(dir: &str, cfg: &Config) -> OnnxPredictor {
     if dir == "embedded" {
@@ -70,28 +71,19 @@ fn main() {
             }
         }
     }
-    let q = |v: &mut Vec<f64>, f: f64| {
-        v.sort_by(f64::total_cmp);
-        v[((v.len() - 1) as f64 * f).round() as usize]
-    };
     for (w, name) in ["A", "B"].iter().enumerate() {
-        let [pr, tot] = &mut t[w];
+        let (pr, tot) = (Summary::of(&t[w][0]), Summary::of(&t[w][1]));
         println!(
             "{name} {:30} predict p50 / p90 / p99 {:.3} / {:.3} / {:.3} ms, answer p50 / p90 / p99 {:.3} / {:.3} / {:.3} ms",
-            a[w],
-            q(pr, 0.5),
-            q(pr, 0.9),
-            q(pr, 0.99),
-            q(tot, 0.5),
-            q(tot, 0.9),
-            q(tot, 0.99)
+            a[w], pr.p50, pr.p90, pr.p99, tot.p50, tot.p90, tot.p99
         );
     }
+    diff.sort_by(f64::total_cmp);
     println!(
         "prediction A minus B per answer: median {:.3} ms, p10 / p90 {:.3} / {:.3} ms; {changed} of {} draws took another path or solve count with B; {:.1} s",
-        q(&mut diff, 0.5),
-        q(&mut diff, 0.1),
-        q(&mut diff, 0.9),
+        percentile(&diff, 0.5),
+        percentile(&diff, 0.1),
+        percentile(&diff, 0.9),
         problems.len(),
         start.elapsed().as_secs_f64()
     );

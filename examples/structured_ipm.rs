@@ -68,7 +68,7 @@ fn main() {
         if let Some(seed) = clarabel_iterate(&base, &clarabel) {
             for (_, next) in &nearby {
                 let t0 = Instant::now();
-                let warm = solve_socp_from(next, &settings, Some(&seed));
+                let warm = solve_socp_from(next, &settings, Some(&seed), None);
                 let t1 = Instant::now();
                 let cl = solve_socp_clarabel(&p, next, &clarabel, 10.0, t1);
                 let t2 = Instant::now();
@@ -88,7 +88,7 @@ fn main() {
                 let t0 = Instant::now();
                 let cold = solve_socp(next, &settings);
                 let t1 = Instant::now();
-                let warm = solve_socp_from(next, &settings, Some(&first));
+                let warm = solve_socp_from(next, &settings, Some(&first), None);
                 let t2 = Instant::now();
                 if cold.status == IpmStatus::Solved {
                     cold_it.push(cold.iterations as f64);

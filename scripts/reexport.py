@@ -30,18 +30,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import train  # noqa: E402  (the graph code lives there)
 
 
-def initializers(path):
-    """name -> numpy array for every initializer of the ONNX file."""
-    return {i.name: onnx.numpy_helper.to_array(i) for i in onnx.load(str(path)).graph.initializer}
+def initializers(model):
+    """name -> numpy array for every initializer of the ONNX model."""
+    return {i.name: onnx.numpy_helper.to_array(i) for i in model.graph.initializer}
 
 
-def matmul_weights(path):
+def matmul_weights(model):
     """The exporter stores an nn.Linear's weight, when the graph multiplies by it, as a
     transposed initializer named `onnx::MatMul_K`: in module order (the order of the MatMul
     nodes reading them) each block's qkv, proj, ff.0 and ff.2 weights. A block that computes
     only the summary token slices its qkv weight, which then stays a named initializer
     (`core.blocks.I.qkv.weight`) and is not in this list."""
-    model = onnx.load(str(path))
     names = {i.name for i in model.graph.initializer if i.name.startswith("onnx::MatMul")}
     order = []
     for node in model.graph.node:
@@ -56,7 +55,8 @@ def rebuild(path, arch, out_width):
     train.py before or after the summary-only last block and the embedding as one product)."""
     if arch.get("kind") != "transformer":
         raise SystemExit(f"{path}: only transformer sets are re-exported (architecture {arch})")
-    init = initializers(path)
+    model = onnx.load(str(path))
+    init = initializers(model)
     n, d = len(init["core.mean"]), arch["d_model"]
     core = train.ThetaTransformer(init["core.mean"], init["core.std"], out_width, d,
                                   arch["heads"], arch["layers"], arch["ffn"])
@@ -67,7 +67,7 @@ def rebuild(path, arch, out_width):
         if len(wide) != 1:
             raise SystemExit(f"{path}: no single [1, {n}, {d}] embedding weight ({wide})")
         state["w"] = torch.from_numpy(np.array(init[wide[0]])[0].copy())
-    mm = iter(matmul_weights(path))
+    mm = iter(matmul_weights(model))
     for layer in range(arch["layers"]):
         linears = ["proj", "ff.0", "ff.2"]
         if f"blocks.{layer}.qkv.weight" not in state:

@@ -369,22 +369,29 @@ impl Searcher<'_> {
         (a, b)
     }
 
+    /// What [`Self::divert_scan`] decided once it found the target unreachable, the ground of
+    /// both modes' verdicts ([`Self::divert_finish`], [`Self::landing_verdict`]): `None` when
+    /// it could not decide (the deadline or `search.max_solves` cut its grid, or numerical
+    /// failures before any landing was found), `Some(None)` when no probed final time has a
+    /// safe landing, else the closest landing found.
+    fn scan_decision(&self) -> Option<Option<&Landed>> {
+        if !self.divert.grid_done {
+            return None;
+        }
+        match &self.divert.closest {
+            None if self.divert.failed > 0 || self.stop.is_some() => None,
+            closest => Some(closest.as_ref()),
+        }
+    }
+
     /// After [`Self::divert_scan`] found the target unreachable: None when the scan could not
-    /// decide (the deadline or `search.max_solves` cut its grid, or numerical failures before
-    /// any landing was found); else the divert, or why there is no safe landing.
+    /// decide ([`Self::scan_decision`]); else the divert, or why there is no safe landing.
     pub(super) fn divert_finish(
         &mut self,
         lo: f64,
         hi: f64,
     ) -> Option<Result<Box<Divert>, String>> {
-        if !self.divert.grid_done {
-            return None;
-        }
-        let target = self.problem.target;
-        let Some(closest) = self.divert.closest.clone() else {
-            if self.divert.failed > 0 || self.stop.is_some() {
-                return None;
-            }
+        let Some(closest) = self.scan_decision()?.cloned() else {
             return Some(Err(format!(
                 "no safe landing: the minimum-landing-error problem is infeasible at every one of \
                  {} probed final times in [{lo:.3}, {hi:.3}] s (the vehicle cannot stop on the \
@@ -392,6 +399,7 @@ impl Searcher<'_> {
                 self.divert.no_landing_at.len()
             )));
         };
+        let target = self.problem.target;
         let q = &self.problem.config.divert;
         let radius = closest.miss_m * (1.0 + q.miss_tol_rel) + q.miss_tol_m;
         // The landing-error minimiser converged (or was cut: then no more solves).
@@ -513,15 +521,10 @@ impl Searcher<'_> {
     /// ([`Self::divert_scan`]) found no final time reaching the target: the same probes
     /// [`Self::divert_finish`] decides on, without its fuel solves toward the closest landing,
     /// so that both modes give the same verdict on every start. `None` when the scan decided
-    /// nothing (its grid cut, or no landing anywhere with some probes failed): the caller says
-    /// why it is not certified.
+    /// nothing ([`Self::scan_decision`]): the caller says why it is not certified.
     pub(super) fn landing_verdict(&self, lo: f64, hi: f64) -> Option<SearchOutcome> {
-        if !self.divert.grid_done {
-            return None;
-        }
         let n = self.probes.len() + self.extra_solves;
-        let reason = match &self.divert.closest {
-            None if self.divert.failed > 0 || self.stop.is_some() => return None,
+        let reason = match self.scan_decision()? {
             None => format!(
                 "no final time in [{lo:.3}, {hi:.3}] s reaches the target: no safe landing, the \
                  minimum-landing-error problem is infeasible at every one of {} probed final \

@@ -32,7 +32,7 @@
 //! "Verified early answers").
 
 use super::fixed::{FixedOutcome, RawSolution, build_solution, extract};
-use super::ipm::{Accept, IpmSettings, IpmStatus, solve_socp_accepting};
+use super::ipm::{Accept, IpmSettings, IpmStatus, solve_socp_from};
 use super::reuse;
 use super::solution::{Solution, SolverStatus};
 use crate::config::SolverConfig;
@@ -62,7 +62,7 @@ fn structured_first(
     } else if !sc.structured {
         return None;
     }
-    let sol = solve_socp_accepting(socp, &settings, warm.as_ref(), accept);
+    let sol = solve_socp_from(socp, &settings, warm.as_ref(), accept);
     let status = match sol.status {
         IpmStatus::Solved => SolverStatus::Solved,
         IpmStatus::AlmostSolved => SolverStatus::AlmostSolved,
@@ -123,10 +123,8 @@ pub(crate) fn structured_answer(
     let Some(raw) = structured_first(socp, sc, accept).transpose()? else {
         return Ok(None);
     };
-    // An accepted iterate is the one returned: the method stops at once.
-    let solution = match verified.take() {
-        Some(s) if raw.status == SolverStatus::AlmostSolved => s,
-        _ => build_solution(problem, &extract(socp, &raw.x), raw.status),
-    };
+    // An accepted iterate is the one returned (the method stops at once), checked already.
+    let solution =
+        verified.unwrap_or_else(|| build_solution(problem, &extract(socp, &raw.x), raw.status));
     Ok((raw.status == SolverStatus::Solved || solution.guard.passed).then_some((raw, solution)))
 }

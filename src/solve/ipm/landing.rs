@@ -2,7 +2,7 @@
 //! stage, and the entry points the fixed-tf solve uses ([`solve_socp_from`], cold or warm,
 //! through [`crate::solve::warm`]).
 
-use super::{Accept, ConeProgram, IpmSettings, IpmSolution, solve_accepting, unstructured};
+use super::{Accept, ConeProgram, IpmSettings, IpmSolution, solve_from, unstructured};
 use crate::problem::assemble::Socp;
 
 /// The stage of every column of a condensed landing problem: node k's log-mass, thrust and
@@ -25,21 +25,12 @@ pub fn stages_of(socp: &Socp) -> Option<Vec<usize>> {
 
 /// Runs [`super::solve`] on an assembled landing problem (see [`stages_of`]).
 pub fn solve_socp(socp: &Socp, settings: &IpmSettings) -> IpmSolution {
-    solve_socp_from(socp, settings, None)
+    solve_socp_from(socp, settings, None, None)
 }
 
-/// [`solve_socp`] from a warm start ([`super::solve_from`]).
+/// [`solve_socp`] from a warm start and with the caller's test of the first almost-solved
+/// iterate, either optional ([`solve_from`]).
 pub fn solve_socp_from(
-    socp: &Socp,
-    settings: &IpmSettings,
-    warm: Option<&IpmSolution>,
-) -> IpmSolution {
-    solve_socp_accepting(socp, settings, warm, None)
-}
-
-/// [`solve_socp_from`] with the caller's test of the first almost-solved iterate
-/// ([`super::solve_accepting`]).
-pub fn solve_socp_accepting(
     socp: &Socp,
     settings: &IpmSettings,
     warm: Option<&IpmSolution>,
@@ -48,7 +39,7 @@ pub fn solve_socp_accepting(
     let Some(stage) = stages_of(socp) else {
         return unstructured(socp.columns(), socp.rows());
     };
-    solve_accepting(
+    solve_from(
         &ConeProgram {
             a: &socp.a,
             b: &socp.b,

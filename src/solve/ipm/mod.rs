@@ -33,7 +33,7 @@ mod settings;
 mod split;
 mod start;
 
-pub use landing::{solve_socp, solve_socp_accepting, solve_socp_from, stages_of};
+pub use landing::{solve_socp, solve_socp_from, stages_of};
 pub use settings::IpmSettings;
 
 use clarabel::algebra::CscMatrix;
@@ -143,23 +143,12 @@ fn norm_inf(v: &[f64]) -> f64 {
 
 /// Solves `prog` (see the module documentation for what a status other than `Solved` means).
 pub fn solve(prog: &ConeProgram, settings: &IpmSettings) -> IpmSolution {
-    solve_from(prog, settings, None)
+    solve_from(prog, settings, None, None)
 }
 
 /// Fraction by which a warm start's slacks and duals are pushed inside their cones (each
 /// cone's smallest eigenvalue raised to at least this).
 pub const WARM_SHIFT: f64 = 1e-2;
-
-/// [`solve`] starting from an earlier solution of a problem of the same shape (a nearby
-/// final time), its slacks and duals pushed [`WARM_SHIFT`] inside the cones, instead of the
-/// least-squares starting point.
-pub fn solve_from(
-    prog: &ConeProgram,
-    settings: &IpmSettings,
-    warm: Option<&IpmSolution>,
-) -> IpmSolution {
-    solve_accepting(prog, settings, warm, None)
-}
 
 /// A caller's test of a primal point, asked once per solve at the first iterate within the
 /// almost-solved tolerances ([`ALMOST_FEAS`], [`ALMOST_GAP_REL`]): `true` ends the solve
@@ -168,8 +157,11 @@ pub fn solve_from(
 /// (the fuel within a millionth of the optimum), and one it rejects costs one check.
 pub type Accept<'a> = &'a mut dyn FnMut(&[f64]) -> bool;
 
-/// [`solve_from`], with the caller's [`Accept`] test of the first almost-solved iterate.
-pub fn solve_accepting(
+/// [`solve`] starting from an earlier solution of a problem of the same shape (a nearby
+/// final time), its slacks and duals pushed [`WARM_SHIFT`] inside the cones, instead of the
+/// least-squares starting point (`warm`), and with the caller's [`Accept`] test of the first
+/// almost-solved iterate (`accept`); either may be absent.
+pub fn solve_from(
     prog: &ConeProgram,
     settings: &IpmSettings,
     warm: Option<&IpmSolution>,

@@ -356,7 +356,7 @@ fn a_verified_almost_solved_iterate_ends_the_solve_early_and_a_rejected_one_does
             asked += 1;
             false
         };
-        let rejected = solve_socp_accepting(&socp, &st, None, Some(&mut reject));
+        let rejected = solve_socp_from(&socp, &st, None, Some(&mut reject));
         assert_eq!(asked, 1, "asked once per solve");
         assert_eq!(rejected.status, IpmStatus::Solved);
         assert_eq!(rejected.iterations, full.iterations);
@@ -370,7 +370,7 @@ fn a_verified_almost_solved_iterate_ends_the_solve_early_and_a_rejected_one_does
             .guard
             .passed
         };
-        let early = solve_socp_accepting(&socp, &st, None, Some(&mut check));
+        let early = solve_socp_from(&socp, &st, None, Some(&mut check));
         assert_eq!(early.status, IpmStatus::AlmostSolved);
         assert!(
             early.iterations < full.iterations,
