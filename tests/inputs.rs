@@ -278,6 +278,11 @@ fn bad_config_names_the_key() {
             "probe_floor_max_age_s = nan",
             "tpdg.probe_floor_max_age_s",
         ),
+        (
+            "follow_up_keep_slack = 1e-4",
+            "follow_up_keep_slack = -1e-4",
+            "tpdg.follow_up_keep_slack",
+        ),
         // Looser than 1e-4 is refused: landing errors must stay well inside the divert's own
         // slack (0.25 %).
         (

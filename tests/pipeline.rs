@@ -888,3 +888,61 @@ fn warm_started_follow_up_solves_give_the_answers_of_clarabel_alone() {
         "{warm_answers} answers came from a warm-started solve"
     );
 }
+
+/// Short re-plans whose strategy keeps more than eight glideslope and speed entries (the
+/// model spreads a few per cent over the last half of the descent and the threshold is 0.03):
+/// with `tpdg.follow_up_keep` the correction's steps keep only those near a binding one, and
+/// the answers are those of the full mask: the same path, verified, the fuel within the
+/// correction's minimum gain (`tpdg.tf_correction_min_gain_rel`, 1e-4 of the fuel: the two
+/// masks' steps may stop one step apart, each short of a saving that size), and on these draws
+/// within 1e-5.
+#[test]
+fn the_corrections_narrower_masks_give_the_answers_of_the_strategys_mask() {
+    let (cfg, onnx, drawer) = flight_draws(20261215);
+    assert!(cfg.tpdg.follow_up_keep, "on by default");
+    let mut off = cfg.clone();
+    off.tpdg.follow_up_keep = false;
+    let cat = tpdg::problem::Catalogue::new(cfg.discretisation.nodes);
+    for i in [28, 169, 202, 222] {
+        let what = format!("flight draw {i} of seed 20261215");
+        let p = drawer.draw(i).problem(&cfg).expect("a valid draw");
+        let strategy = tpdg::solve::StrategyPredictor::predict(&onnx, &p)
+            .expect("a prediction")
+            .expect("in the models' domain");
+        let keep = tpdg::solve::keep_mask(&cat, &strategy, cfg.tpdg.dilate_nodes);
+        let state = cat
+            .entries()
+            .zip(&keep)
+            .filter(|(e, k)| {
+                **k && matches!(
+                    e.family,
+                    tpdg::problem::Family::Glideslope | tpdg::problem::Family::Velocity
+                )
+            })
+            .count();
+        assert!(
+            state > tpdg::problem::assemble::CONDENSE_MAX_STATE_ENTRIES,
+            "{what}: {state} kept state entries (the case this test is for)"
+        );
+        let narrow = solve_tpdg(&p, &onnx, None);
+        let q = drawer.draw(i).problem(&off).expect("the same draw");
+        let full = solve_tpdg(&q, &onnx, None);
+        assert_eq!(narrow.path, full.path, "{what}");
+        assert!(
+            matches!(narrow.path, Path::Reduced | Path::Repaired),
+            "{what}"
+        );
+        let (a, b) = (
+            narrow.solution.as_ref().expect("an answer"),
+            full.solution.as_ref().expect("an answer"),
+        );
+        assert!(a.guard.passed && b.guard.passed, "{what}: verified");
+        let rel = (a.fuel_kg - b.fuel_kg).abs() / b.fuel_kg;
+        assert!(
+            rel <= 1e-5,
+            "{what}: fuel {} against {}",
+            a.fuel_kg,
+            b.fuel_kg
+        );
+    }
+}

@@ -150,8 +150,8 @@ pub struct SolverConfig {
     #[serde(skip)]
     pub warm_start: bool,
     /// The caller treats a final time without a verified answer alike whether it is infeasible
-    /// or not (the final-time correction's steps): a warm structured solve that neither
-    /// converges nor certifies infeasibility then ends as `FixedOutcome::Failed` instead of
+    /// or not (the final-time correction's steps): a structured solve (warm or cold) that
+    /// neither converges nor certifies infeasibility then ends as `FixedOutcome::Failed` instead of
     /// going to Clarabel for a verdict ([`crate::solve::warm`]). Not a `[solver]` key: set by
     /// the pipeline for its correction steps.
     #[serde(skip)]

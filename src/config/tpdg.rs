@@ -137,6 +137,16 @@ pub struct TpdgConfig {
     /// The two keys above apply to re-plans whose previous plan is younger than this, s
     /// (`elapsed_s`): an older plan's time to go may fall short of the edge by more.
     pub probe_floor_max_age_s: f64,
+    /// The correction's steps keep a glideslope or speed entry of the first solve's keep mask
+    /// only where it, or a neighbour within `dilate_nodes`, has a normalised slack of at most
+    /// `follow_up_keep_slack` at the accepted answer, when that puts the steps in the condensed
+    /// form and the first solve's mask did not (`false`: that mask throughout). A strategy
+    /// that keeps more than eight such entries is solved in the sparse form, three times the
+    /// condensed one's cost, and near touchdown most of them are slack.
+    pub follow_up_keep: bool,
+    /// The slack below which [`Self::follow_up_keep`] keeps an entry (normalised as
+    /// `tightness.slack_tol`).
+    pub follow_up_keep_slack: f64,
     /// Refine tf around the accepted one with a few reduced solves.
     pub refine: bool,
     /// Half-width of the refinement bracket, relative to tf.
@@ -239,6 +249,7 @@ impl TpdgConfig {
             ),
             ("tpdg.probe_floor_min_gain_rel", t.probe_floor_min_gain_rel),
             ("tpdg.probe_floor_max_age_s", t.probe_floor_max_age_s),
+            ("tpdg.follow_up_keep_slack", t.follow_up_keep_slack),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ConfigError::Invalid {

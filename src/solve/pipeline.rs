@@ -102,7 +102,7 @@ impl Run<'_> {
     }
 
     /// [`Run::reduced`] for a final-time correction step, which treats every final time without
-    /// a verified answer alike (it only bounds the next steps): a warm structured solve that
+    /// a verified answer alike (it only bounds the next steps): a structured solve that
     /// neither converges nor certifies ends there, without Clarabel's verdict
     /// (`SolverConfig::warm_verdict_optional`).
     fn step(&mut self, tf: f64, keep: &[bool]) -> Reduced {

@@ -19,9 +19,12 @@
 //! stands, and every answer is checked against the full problem as before. A caller that needs
 //! no verdict (`SolverConfig::warm_verdict_optional`: the final-time correction's steps, for
 //! which an infeasible final time and one without an answer bound the next step alike) gets
-//! `FixedOutcome::Failed` for an unsettled warm solve instead: of 115 unsettled structured solves
-//! in 900 flight answers (three seeds) Clarabel answered one, and each cost a Clarabel solve of
-//! about 1.7 ms (BENCHMARKS.md, "No Clarabel verdict for a correction step's unsettled warm solve").
+//! `FixedOutcome::Failed` for an unsettled structured solve instead, warm or cold: of 115
+//! unsettled warm solves in 900 flight answers (three seeds) Clarabel answered one, and each
+//! cost a Clarabel solve of about 1.7 ms (BENCHMARKS.md, "No Clarabel verdict for a correction
+//! step's unsettled warm solve"). Cold ones come from steps whose keep mask the correction
+//! narrowed (`tpdg.follow_up_keep`: the first step of a new pattern has no warm point); an
+//! infeasible one ran the method's 40 iterations and then Clarabel's, up to 12 ms.
 //! The warm points live in the request's solver-reuse scope ([`super::reuse`]).
 //!
 //! Early answers (`tpdg.reduced_accept_verified`, on by default): the method's first iterate
@@ -76,14 +79,14 @@ fn structured_first(
                 iterations: sol.iterations,
             }));
         }
-        IpmStatus::MaxIterations | IpmStatus::Stalled
-            if warm.is_some() && sc.warm_verdict_optional =>
-        {
+        IpmStatus::MaxIterations | IpmStatus::Stalled if sc.warm_verdict_optional => {
             return Some(Err(FixedOutcome::Failed {
                 reason: format!(
-                    "warm structured solve at tf = {:.3} s neither converged nor certified \
+                    "{} structured solve at tf = {:.3} s neither converged nor certified \
                      infeasibility in {} iterations (no verdict asked)",
-                    socp.tf, sol.iterations
+                    if warm.is_some() { "warm" } else { "cold" },
+                    socp.tf,
+                    sol.iterations
                 ),
             }));
         }

@@ -297,8 +297,8 @@ fn an_infeasible_reduced_problem_gets_a_checked_certificate() {
 /// A warm follow-up solve that neither converges nor certifies infeasibility (here cut off by a
 /// three-iteration cap) goes to Clarabel for its verdict, unless the caller said it needs none
 /// (`warm_verdict_optional`, the final-time correction's steps, which treat every final time
-/// without a verified answer alike): then it ends as `Failed` at once, naming why. A warm solve
-/// that converges is unaffected by the flag.
+/// without a verified answer alike): then it ends as `Failed` at once, naming why, and so does
+/// a cold one. A warm solve that converges is unaffected by the flag.
 #[test]
 fn an_unsettled_warm_solve_asks_clarabel_only_when_a_verdict_is_needed() {
     let (cfg, p) = nominal();
@@ -329,6 +329,17 @@ fn an_unsettled_warm_solve_asks_clarabel_only_when_a_verdict_is_needed() {
     if let crate::solve::FixedOutcome::Failed { reason } = follow_up(capped(false)) {
         assert!(!reason.contains("no verdict asked"), "{reason}");
     }
+    // A cold solve (no warm point: the first of a pattern) under the same cap, likewise.
+    let cold = crate::solve::reuse::scoped(|| {
+        crate::solve::solve_fixed_tf_reduced(&p, next, &keep, &capped(true), 10.0)
+    });
+    let crate::solve::FixedOutcome::Failed { reason } = cold else {
+        panic!("a capped cold solve with no verdict asked fails: {cold:?}");
+    };
+    assert!(
+        reason.contains("cold") && reason.contains("no verdict asked"),
+        "{reason}"
+    );
     let settled = follow_up(crate::config::SolverConfig {
         warm_verdict_optional: true,
         ..on.clone()

@@ -6,7 +6,9 @@
 
 use std::time::Instant;
 
-use super::{Reduced, Run, ms};
+use super::{Reduced, Run, keep_configured_families, ms};
+use crate::problem::assemble::Formulation;
+use crate::problem::{Catalogue, Family, Problem};
 use crate::solve::solution::Solution;
 
 /// A bracket end replaced by a point whose slope is above this fraction of its own is on a
@@ -75,7 +77,8 @@ impl Run<'_> {
     /// the meeting point crept up that wall, a few hundredths of a per cent of fuel a solve.
     /// It stops when the tangents' lower bound on the fuel leaves less than the minimum gain,
     /// or, once a side is seen to curve, when the cubic's minimum does. Violated dropped
-    /// constraints are added and the same tf re-solved; a tf where nothing verified was found
+    /// constraints are added and the same tf re-solved (up to `tpdg.max_repair_rounds` times a
+    /// step; those re-solves are not steps); a tf where nothing verified was found
     /// (a failed candidate of the pipeline's, `failed`, or a failed step) is never reached
     /// again, the next step goes halfway toward it. `probe` (the previous plan's time to go, when a re-plan
     /// reported one) is the first step when the slope points toward it: a re-plan near
@@ -99,7 +102,9 @@ impl Run<'_> {
     /// (`tpdg.probe_floor_max_age_s`) that found no answer is the floor of the steps toward it
     /// at `tpdg.probe_floor_frac` of the way, with `tpdg.probe_floor_min_gain_rel` as their
     /// minimum gain: the edge is most often just above it.
-    /// Keeps the best verified solution.
+    /// The steps keep the glideslope and speed entries of `keep` near those that bind at the
+    /// accepted answer ([`follow_up_keep`], `tpdg.follow_up_keep`) when that takes them from
+    /// the sparse form to the condensed one. Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
     /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
@@ -129,7 +134,20 @@ impl Run<'_> {
         // (they are added and the same tf re-solved); one that found no verified solution
         // (typically past the shortest feasible tf) becomes the floor or ceiling below.
         let mut keep = keep.to_vec();
+        // Narrowed only where that takes the steps from the sparse form to the condensed one:
+        // elsewhere it saves little and risks repairs.
+        if cfg.follow_up_keep
+            && Formulation::for_keep(self.problem.n, Some(&keep)) == Formulation::Sparse
+        {
+            let narrow = follow_up_keep(self.problem, &best, &keep, cfg.follow_up_keep_slack);
+            if Formulation::for_keep(self.problem.n, Some(&narrow)) == Formulation::Condensed {
+                keep = narrow;
+            }
+        }
         let mut retry: Option<f64> = None;
+        // Steps taken (re-solves of a step with violated entries added are not steps), and the
+        // re-solves of the current one (at most `tpdg.max_repair_rounds`).
+        let (mut steps, mut step_repairs) = (0, 0);
         // The probe once it verified (the steps below it are capped by `tpdg.probe_step_rel`):
         // the accepted tf itself when that is the probe (a re-plan answered at its time to go),
         // else once stepped to.
@@ -173,7 +191,13 @@ impl Run<'_> {
             .copied()
             .filter(|&f| f > tf_a)
             .reduce(f64::min);
-        for _ in 0..cfg.tf_correction_max_solves {
+        loop {
+            if retry.is_none() {
+                if steps == cfg.tf_correction_max_solves {
+                    break;
+                }
+                (steps, step_repairs) = (steps + 1, 0);
+            }
             let Some(g) = g_a else { break };
             if let Some(lb) = edge_bound(burn, tf_a, fuel_a, g) {
                 floor = Some(floor.map_or(lb, |f| f.max(lb)));
@@ -294,7 +318,8 @@ impl Run<'_> {
             }
             let sol = match self.step(tf, &keep) {
                 Reduced::Passed(sol) | Reduced::MadeLossless(sol) => sol,
-                Reduced::Violated(v) if !v.is_empty() => {
+                Reduced::Violated(v) if !v.is_empty() && step_repairs < cfg.max_repair_rounds => {
+                    step_repairs += 1;
                     for i in v {
                         keep[i] = true;
                     }
@@ -396,6 +421,37 @@ impl Run<'_> {
     }
 }
 
+/// `keep` without the glideslope and speed entries that are slack at `sol`: an entry stays only
+/// when it, or a neighbour of its family within `tpdg.dilate_nodes` nodes, has a normalised
+/// slack of at most `slack_max` there. Families the configuration keeps whole stay whole, and
+/// nothing is added (a step's violated entries are, by its repair).
+///
+/// Why: the correction's steps move tf by a few per cent at most, so the state constraints that
+/// bind at the last verified point are the ones that can bind at the next; the strategy's mask
+/// was the model's guess before any solve, and near touchdown it keeps 20 to 30 glideslope
+/// entries of which two bind, which puts every step in the sparse form (three times the
+/// condensed one's cost: [`crate::problem::assemble::CONDENSE_MAX_STATE_ENTRIES`]).
+pub(super) fn follow_up_keep(
+    problem: &Problem,
+    sol: &Solution,
+    keep: &[bool],
+    slack_max: f64,
+) -> Vec<bool> {
+    let cat = Catalogue::new(problem.n);
+    let mut whole = vec![false; keep.len()];
+    keep_configured_families(problem, &cat, sol.tf_s, &mut whole);
+    let dilate = problem.config.tpdg.dilate_nodes;
+    let mut out = keep.to_vec();
+    for family in [Family::Glideslope, Family::Velocity] {
+        let (off, count) = (cat.offset(family), family.count(cat.nodes()));
+        for k in (0..count).filter(|&k| keep[off + k] && !whole[off + k]) {
+            let nodes = k.saturating_sub(dilate)..(k + dilate + 1).min(count);
+            out[off + k] = nodes.into_iter().any(|j| sol.slacks[off + j] <= slack_max);
+        }
+    }
+    out
+}
+
 /// The shortest final time that can be feasible, given a verified point `(tf, fuel)` whose
 /// fuel slope `g` is positive (fuel falls as the final time shortens): no landing burns more
 /// than full thrust all the way (`burn` kg/s, so `fuel(t) <= burn t`), and the fuel curve,
@@ -408,7 +464,60 @@ fn edge_bound(burn: f64, tf: f64, fuel: f64, g: f64) -> Option<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::{Point, edge_bound, hermite_min};
+    use super::{Point, edge_bound, follow_up_keep, hermite_min};
+    use crate::Config;
+    use crate::problem::{Catalogue, Family, Problem, Theta};
+    use crate::solve::search::solve_free_tf;
+    use crate::solve::{SearchOutcome, Solution};
+
+    /// The nominal first plan's optimum.
+    fn nominal_optimum() -> (Problem, Solution) {
+        let cfg = Config::default();
+        let theta = Theta::nominal().validate(&cfg.limits).expect("nominal");
+        let p = Problem::new(&cfg, &theta);
+        let SearchOutcome::Optimal { solution, .. } = solve_free_tf(&p, None).outcome else {
+            panic!("nominal is feasible");
+        };
+        (p, *solution)
+    }
+
+    /// From a mask that keeps every entry, the follow-up mask keeps exactly the glideslope and
+    /// speed entries within `dilate_nodes` of one whose slack is at most the threshold, every
+    /// other family's entries as they were, and a family the configuration keeps whole whole.
+    #[test]
+    fn the_follow_up_mask_keeps_the_state_entries_near_binding_ones() {
+        let (mut p, sol) = nominal_optimum();
+        let cat = Catalogue::new(p.n);
+        let all = vec![true; cat.len()];
+        let slack_max = 1e-4;
+        let kept = follow_up_keep(&p, &sol, &all, slack_max);
+        let mut dropped = 0;
+        for family in Family::ORDER {
+            let (off, count) = (cat.offset(family), family.count(cat.nodes()));
+            for k in 0..count {
+                let i = off + k;
+                let expected = !matches!(family, Family::Glideslope | Family::Velocity)
+                    || (k.saturating_sub(1)..(k + 2).min(count))
+                        .any(|j| sol.slacks[off + j] <= slack_max);
+                assert_eq!(
+                    kept[i], expected,
+                    "{family:?} node {k}, slack {}",
+                    sol.slacks[i]
+                );
+                dropped += usize::from(!kept[i]);
+            }
+        }
+        // The nominal optimum keeps off its glideslope and speed limit at most nodes.
+        assert!(dropped > 50, "{dropped} entries dropped");
+        // Nothing is added to a mask that dropped an entry.
+        let none = vec![false; cat.len()];
+        assert_eq!(follow_up_keep(&p, &sol, &none, 1.0), none);
+        // A family configured whole stays whole.
+        p.config.tpdg.keep.glideslope = true;
+        let kept = follow_up_keep(&p, &sol, &all, slack_max);
+        assert!(cat.family_entries(Family::Glideslope).all(|(i, _)| kept[i]));
+        assert!(cat.family_entries(Family::Velocity).any(|(i, _)| !kept[i]));
+    }
 
     /// The cubic through two points with their slopes is exact on a cubic: its minimum and
     /// value are the curve's (f(t) = (t - 1)^2 (t + 2) on [0, 2], minimum f(1) = 0), up to
