@@ -137,10 +137,10 @@ pub struct TpdgConfig {
     /// The two keys above apply to re-plans whose previous plan is younger than this, s
     /// (`elapsed_s`): an older plan's time to go may fall short of the edge by more.
     pub probe_floor_max_age_s: f64,
-    /// The correction's steps keep a glideslope or speed entry of the first solve's keep mask
-    /// only where it, or a neighbour within `dilate_nodes`, has a normalised slack of at most
-    /// `follow_up_keep_slack` at the accepted answer, when that puts the steps in the condensed
-    /// form and the first solve's mask did not (`false`: that mask throughout). A strategy
+    /// A re-plan's correction steps keep a glideslope or speed entry of the first solve's keep
+    /// mask only where it, or a neighbour within `dilate_nodes`, has a normalised slack of at
+    /// most `follow_up_keep_slack` at the accepted answer, when that puts the steps in the
+    /// condensed form and the first solve's mask did not (`false`: that mask throughout). A strategy
     /// that keeps more than eight such entries is solved in the sparse form, three times the
     /// condensed one's cost, and near touchdown most of them are slack.
     pub follow_up_keep: bool,

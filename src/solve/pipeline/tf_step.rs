@@ -102,9 +102,9 @@ impl Run<'_> {
     /// (`tpdg.probe_floor_max_age_s`) that found no answer is the floor of the steps toward it
     /// at `tpdg.probe_floor_frac` of the way, with `tpdg.probe_floor_min_gain_rel` as their
     /// minimum gain: the edge is most often just above it.
-    /// The steps keep the glideslope and speed entries of `keep` near those that bind at the
-    /// accepted answer ([`follow_up_keep`], `tpdg.follow_up_keep`) when that takes them from
-    /// the sparse form to the condensed one. Keeps the best verified solution.
+    /// A re-plan's steps keep the glideslope and speed entries of `keep` near those that bind
+    /// at the accepted answer ([`follow_up_keep`], `tpdg.follow_up_keep`) when that takes them
+    /// from the sparse form to the condensed one. Keeps the best verified solution.
     ///
     /// Why: the first tf is off tf* by the model's (or the previous plan's) error; the fuel is
     /// flat near a smooth tf* (the loss is quadratic in the error), so most answers gain nothing
@@ -134,9 +134,12 @@ impl Run<'_> {
         // (they are added and the same tf re-solved); one that found no verified solution
         // (typically past the shortest feasible tf) becomes the floor or ceiling below.
         let mut keep = keep.to_vec();
-        // Narrowed only where that takes the steps from the sparse form to the condensed one:
-        // elsewhere it saves little and risks repairs.
+        // Narrowed only for a re-plan, and only where that takes the steps from the sparse form
+        // to the condensed one: elsewhere it saves little and risks repairs, and a first plan's
+        // correction travels far enough (paper draw 113: 78 to 51 s) that entries slack at its
+        // first answer bind on the way (three repairs on that draw, one more solve).
         if cfg.follow_up_keep
+            && self.problem.is_replan()
             && Formulation::for_keep(self.problem.n, Some(&keep)) == Formulation::Sparse
         {
             let narrow = follow_up_keep(self.problem, &best, &keep, cfg.follow_up_keep_slack);
