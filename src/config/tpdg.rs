@@ -140,9 +140,9 @@ pub struct TpdgConfig {
     /// A re-plan's correction steps keep a glideslope or speed entry of the first solve's keep
     /// mask only where it, or a neighbour within `dilate_nodes`, has a normalised slack of at
     /// most `follow_up_keep_slack` at the accepted answer, when that puts the steps in the
-    /// condensed form and the first solve's mask did not (`false`: that mask throughout). A strategy
-    /// that keeps more than eight such entries is solved in the sparse form, three times the
-    /// condensed one's cost, and near touchdown most of them are slack.
+    /// condensed form and the first solve's mask did not (`false`: that mask throughout). A
+    /// strategy that keeps more than eight such entries is solved in the sparse form, three
+    /// times the condensed one's cost, and near touchdown most of them are slack.
     pub follow_up_keep: bool,
     /// The slack below which [`Self::follow_up_keep`] keeps an entry (normalised as
     /// `tightness.slack_tol`).
