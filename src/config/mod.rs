@@ -151,9 +151,9 @@ pub struct SolverConfig {
     pub warm_start: bool,
     /// The caller treats a final time without a verified answer alike whether it is infeasible
     /// or not (the final-time correction's steps): a structured solve (warm or cold) that
-    /// neither converges nor certifies infeasibility then ends as `FixedOutcome::Failed` instead of
-    /// going to Clarabel for a verdict ([`crate::solve::warm`]). Not a `[solver]` key: set by
-    /// the pipeline for its correction steps.
+    /// neither converges nor certifies infeasibility then ends as `FixedOutcome::Failed`
+    /// instead of going to Clarabel for a verdict ([`crate::solve::warm`]). Not a `[solver]`
+    /// key: set by the pipeline for its correction steps.
     #[serde(skip)]
     pub warm_verdict_optional: bool,
     /// The structured method's first iterate within its almost-solved tolerances is answered

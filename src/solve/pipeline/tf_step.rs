@@ -492,7 +492,7 @@ mod tests {
         let (mut p, sol) = nominal_optimum();
         let cat = Catalogue::new(p.n);
         let all = vec![true; cat.len()];
-        let slack_max = 1e-4;
+        let (slack_max, dilate) = (1e-4, p.config.tpdg.dilate_nodes);
         let kept = follow_up_keep(&p, &sol, &all, slack_max);
         let mut dropped = 0;
         for family in Family::ORDER {
@@ -500,7 +500,7 @@ mod tests {
             for k in 0..count {
                 let i = off + k;
                 let expected = !matches!(family, Family::Glideslope | Family::Velocity)
-                    || (k.saturating_sub(1)..(k + 2).min(count))
+                    || (k.saturating_sub(dilate)..(k + dilate + 1).min(count))
                         .any(|j| sol.slacks[off + j] <= slack_max);
                 assert_eq!(
                     kept[i], expected,
