@@ -13,10 +13,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use tpdg::Config;
-use tpdg::dataset::{Distribution, Drawer};
+use tpdg::dataset::Drawer;
 use tpdg::predict::OnnxPredictor;
 use tpdg::solve::solve_tpdg;
 use tpdg::summary::Summary;
+
+mod common;
 
 fn load(file: &str) -> Config {
     let path = (file != "default").then(|| Path::new(file));
@@ -24,17 +26,8 @@ fn load(file: &str) -> Config {
 }
 
 fn main() {
-    let a: Vec<String> = std::env::args().skip(1).collect();
-    if a.len() < 2 {
-        eprintln!("usage: config_ab FILE_A FILE_B [DIST SEED COUNT REPEAT]");
-        std::process::exit(2);
-    }
-    let dist: Distribution =
-        clap::ValueEnum::from_str(a.get(2).map_or("flight", String::as_str), true)
-            .expect("DIST: paper, box or flight");
-    let seed: u64 = a.get(3).map_or(20261215, |s| s.parse().expect("SEED"));
-    let count: u64 = a.get(4).map_or(300, |s| s.parse().expect("COUNT"));
-    let repeat: usize = a.get(5).map_or(3, |s| s.parse().expect("REPEAT"));
+    let usage = "config_ab FILE_A FILE_B [DIST SEED COUNT REPEAT]";
+    let (a, dist, seed, count, repeat) = common::ab_args(usage, ("flight", 20261215));
     let cfgs = [load(&a[0]), load(&a[1])];
     let onnx = OnnxPredictor::embedded(&cfgs[0]).expect("shipped models");
     let drawer = Drawer::new(dist, seed, &cfgs[0]);

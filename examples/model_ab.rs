@@ -12,10 +12,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use tpdg::Config;
-use tpdg::dataset::{Distribution, Drawer};
+use tpdg::dataset::Drawer;
 use tpdg::predict::OnnxPredictor;
 use tpdg::solve::solve_tpdg;
 use tpdg::summary::{Summary, percentile};
+
+mod common;
 
 fn load(dir: &str, cfg: &Config) -> OnnxPredictor {
     if dir == "embedded" {
@@ -26,17 +28,8 @@ fn load(dir: &str, cfg: &Config) -> OnnxPredictor {
 }
 
 fn main() {
-    let a: Vec<String> = std::env::args().skip(1).collect();
-    if a.len() < 2 {
-        eprintln!("usage: model_ab DIR_A DIR_B [DIST SEED COUNT REPEAT]");
-        std::process::exit(2);
-    }
-    let dist: Distribution =
-        clap::ValueEnum::from_str(a.get(2).map_or("paper", String::as_str), true)
-            .expect("DIST: paper, box or flight");
-    let seed: u64 = a.get(3).map_or(20261213, |s| s.parse().expect("SEED"));
-    let count: u64 = a.get(4).map_or(300, |s| s.parse().expect("COUNT"));
-    let repeat: usize = a.get(5).map_or(3, |s| s.parse().expect("REPEAT"));
+    let usage = "model_ab DIR_A DIR_B [DIST SEED COUNT REPEAT]";
+    let (a, dist, seed, count, repeat) = common::ab_args(usage, ("paper", 20261213));
     let cfg = Config::default();
     let sets = [load(&a[0], &cfg), load(&a[1], &cfg)];
     let drawer = Drawer::new(dist, seed, &cfg);

@@ -4,8 +4,9 @@
 //! `paper|box|flight SEED COUNT [STEP_S]` arguments of the landing-grid checks
 //! (`certificate_check`, `landing_window`), the numeric arguments of the others, and the
 //! `DIVERT_TOL` option of the divert examples, and the short in-flight re-plans with their
-//! shortest feasible final time (`tf_edge`, `coarse_edge`), so each example says only what it
-//! does with them.
+//! shortest feasible final time (`tf_edge`, `coarse_edge`), and the arguments of the
+//! side-by-side examples (`model_ab`, `config_ab`), so each example says only what it does with
+//! them.
 
 // Each example reads the fields it needs, not all of them.
 #![allow(dead_code)]
@@ -123,6 +124,23 @@ pub fn seed_and_count(usage: &str, default: (u64, u64)) -> (u64, u64) {
         a.first().copied().unwrap_or(default.0),
         a.get(1).copied().unwrap_or(default.1),
     )
+}
+
+/// The arguments of the side-by-side examples (`model_ab`, `config_ab`): the two things
+/// compared, then `[DIST SEED COUNT REPEAT]`, DIST and SEED `default`'s when left out, COUNT
+/// 300 and REPEAT 3 (exits with `usage` when the two are missing).
+pub fn ab_args(usage: &str, default: (&str, u64)) -> ([String; 2], Distribution, u64, u64, usize) {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    if a.len() < 2 {
+        eprintln!("usage: {usage}");
+        std::process::exit(2);
+    }
+    let dist = Distribution::from_str(a.get(2).map_or(default.0, String::as_str), true)
+        .expect("DIST: paper, box or flight");
+    let seed = a.get(3).map_or(default.1, |s| s.parse().expect("SEED"));
+    let count = a.get(4).map_or(300, |s| s.parse().expect("COUNT"));
+    let repeat = a.get(5).map_or(3, |s| s.parse().expect("REPEAT"));
+    ([a[0].clone(), a[1].clone()], dist, seed, count, repeat)
 }
 
 /// The shipped config with `TPDG__SECTION__KEY` environment overrides (as `tpdg serve` reads
