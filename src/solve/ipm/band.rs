@@ -145,6 +145,12 @@ impl Band {
         match k {
             8 => self.solve_many_fixed::<8>(x),
             16 => self.solve_many_fixed::<16>(x),
+            24 => self.solve_many_fixed::<24>(x),
+            32 => self.solve_many_fixed::<32>(x),
+            40 => self.solve_many_fixed::<40>(x),
+            48 => self.solve_many_fixed::<48>(x),
+            56 => self.solve_many_fixed::<56>(x),
+            64 => self.solve_many_fixed::<64>(x),
             _ => self.solve_many_any(x, k),
         }
     }
@@ -297,6 +303,42 @@ mod tests {
             let ax: f64 = (0..n).map(|j| dense[i][j] * xx[2 * j + 1]).sum();
             assert!((xx[2 * i] - x[i]).abs() < 1e-14);
             assert!((ax - (2.0 * b[i] - 1.0)).abs() < 1e-12);
+        }
+    }
+
+    /// The border's widths (multiples of 8 up to the largest border, each with its own
+    /// fixed-width kernel) give the generic kernel's columns, and those are single solves'.
+    #[test]
+    fn every_border_width_solves_its_columns_like_single_solves() {
+        let (n, bw) = (30, 6);
+        let sign: Vec<f64> = (0..n)
+            .map(|i| if i % 3 == 2 { -1.0 } else { 1.0 })
+            .collect();
+        let mut band = Band::new(sign.clone(), bw);
+        for i in 0..n {
+            band.add(i, i, sign[i] * (4.0 + 0.05 * i as f64));
+            for j in i.saturating_sub(bw)..i {
+                band.add(i, j, 0.2 * ((i * 5 + j * 11) % 7) as f64 - 0.6);
+            }
+        }
+        band.factor();
+        for k in (8..=64).step_by(8) {
+            let x0: Vec<f64> = (0..n * k).map(|v| ((v * 37 % 101) as f64).sin()).collect();
+            let (mut fixed, mut any) = (x0.clone(), x0.clone());
+            band.solve_many(&mut fixed, k);
+            band.solve_many_any(&mut any, k);
+            // The backward pass gathers in one and scatters in the other: equal to rounding.
+            for (i, (f, a)) in fixed.iter().zip(&any).enumerate() {
+                assert!((f - a).abs() <= 1e-14, "width {k} entry {i}: {f} vs {a}");
+            }
+            let mut col: Vec<f64> = (0..n).map(|i| x0[i * k + k - 1]).collect();
+            band.solve(&mut col);
+            for i in 0..n {
+                assert!(
+                    (col[i] - fixed[i * k + k - 1]).abs() <= 1e-13,
+                    "width {k} row {i}"
+                );
+            }
         }
     }
 

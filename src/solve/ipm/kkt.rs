@@ -60,8 +60,10 @@ pub(super) struct Kkt {
     g_ptr: Vec<usize>,
     /// `Y = K^-1 C'`, row-major over band positions (`y[p * dp + r]`, columns `d..dp` zero).
     y: Vec<f64>,
-    /// `Y`'s row stride: the border's size rounded up to 8 or 16 (fixed-width kernels of
-    /// [`Band::solve_many`]), else the size itself.
+    /// `Y`'s row stride: the border's size rounded up to a multiple of 8 (each width up to
+    /// [`MAX_BORDER`] has fixed-width kernels: [`Band::solve_many`], `add_rows`,
+    /// `sub_products`, whose loops over the columns the compiler turns into vector
+    /// operations).
     dp: usize,
     s: Vec<f64>,
     /// Scratch.
@@ -72,7 +74,9 @@ pub(super) struct Kkt {
 /// Largest half-bandwidth and border the structured solver accepts (beyond them a general
 /// sparse factorisation is the better tool).
 const MAX_BW: usize = 48;
-const MAX_BORDER: usize = 64;
+pub(super) const MAX_BORDER: usize = 64;
+// The border's widths are rounded up to multiples of 8, each with its own kernels.
+const _: () = assert!(MAX_BORDER % 8 == 0);
 
 impl Kkt {
     /// Classifies rows and cones by the stages their columns belong to and lays out the band;
@@ -194,11 +198,8 @@ impl Kkt {
             return None;
         }
         let nb = sign.len();
-        let dp = match d {
-            0..=8 => 8,
-            9..=16 => 16,
-            _ => d,
-        };
+        // At most MAX_BORDER (a multiple of 8), so every width has its fixed-width kernels.
+        let dp = d.max(1).div_ceil(8) * 8;
         let mut band = Band::new(sign, bw);
         for c in 0..n {
             band.add(pos_col[c], pos_col[c], REG);
@@ -315,9 +316,16 @@ impl Kkt {
         }
         for r in 0..d {
             let srow = &mut self.s[r * d..(r + 1) * d];
+            let row = &self.border_rows[r];
             match dp {
-                8 => add_rows::<8>(&self.border_rows[r], &self.y, srow),
-                16 => add_rows::<16>(&self.border_rows[r], &self.y, srow),
+                8 => add_rows::<8>(row, &self.y, srow),
+                16 => add_rows::<16>(row, &self.y, srow),
+                24 => add_rows::<24>(row, &self.y, srow),
+                32 => add_rows::<32>(row, &self.y, srow),
+                40 => add_rows::<40>(row, &self.y, srow),
+                48 => add_rows::<48>(row, &self.y, srow),
+                56 => add_rows::<56>(row, &self.y, srow),
+                64 => add_rows::<64>(row, &self.y, srow),
                 _ => {
                     for &(p, v) in &self.border_rows[r] {
                         let y = &self.y[p * dp..p * dp + d];
@@ -386,6 +394,12 @@ impl Kkt {
             match self.dp {
                 8 => sub_products::<8>(&self.y, g, fb),
                 16 => sub_products::<16>(&self.y, g, fb),
+                24 => sub_products::<24>(&self.y, g, fb),
+                32 => sub_products::<32>(&self.y, g, fb),
+                40 => sub_products::<40>(&self.y, g, fb),
+                48 => sub_products::<48>(&self.y, g, fb),
+                56 => sub_products::<56>(&self.y, g, fb),
+                64 => sub_products::<64>(&self.y, g, fb),
                 dp => {
                     for (p, u) in fb.iter_mut().enumerate() {
                         let y = &self.y[p * dp..p * dp + d];
@@ -484,7 +498,7 @@ impl Kkt {
 
 /// `out += sum over (p, v) of v Y[p]` for one border row, `Y` padded to `K` columns (the
 /// Schur complement's row; `out` holds its first `out.len()` columns).
-fn add_rows<const K: usize>(row: &[(usize, f64)], y: &[f64], out: &mut [f64]) {
+pub(super) fn add_rows<const K: usize>(row: &[(usize, f64)], y: &[f64], out: &mut [f64]) {
     let mut acc = [0.0; K];
     for &(p, v) in row {
         let yp: &[f64; K] = y[p * K..(p + 1) * K].try_into().expect("K columns");
@@ -498,7 +512,7 @@ fn add_rows<const K: usize>(row: &[(usize, f64)], y: &[f64], out: &mut [f64]) {
 }
 
 /// `u[p] -= Y[p] . g` for every band position, `Y` padded to `K` columns (zero beyond `g`).
-fn sub_products<const K: usize>(y: &[f64], g: &[f64], u: &mut [f64]) {
+pub(super) fn sub_products<const K: usize>(y: &[f64], g: &[f64], u: &mut [f64]) {
     let mut gk = [0.0; K];
     gk[..g.len()].copy_from_slice(g);
     for (p, u) in u.iter_mut().enumerate() {

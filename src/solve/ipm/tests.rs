@@ -1,5 +1,6 @@
 //! Cross-checks against Clarabel on the landing problem's own SOCPs.
 
+use super::kkt::{MAX_BORDER, add_rows, sub_products};
 use super::*;
 use crate::config::Config;
 use crate::problem::assemble::{Formulation, assemble, assemble_as};
@@ -425,5 +426,58 @@ fn a_verified_almost_solved_iterate_ends_the_solve_early_and_a_rejected_one_does
             b.fuel_slope_kg_per_s.unwrap(),
         );
         assert!((sa - sb).abs() <= 1e-3, "slope {sa} vs {sb}");
+    }
+}
+
+/// Each fixed-width kernel of the border (padded to its width with zero columns) gives the
+/// plain loops' values for a border of every size up to `MAX_BORDER`: the Schur
+/// complement's row (`add_rows`) and the correction of the band's solution
+/// (`sub_products`).
+#[test]
+fn the_border_kernels_give_the_plain_loops_values_at_every_width() {
+    let positions = 25;
+    for d in 1..=MAX_BORDER {
+        let dp = d.div_ceil(8) * 8;
+        let mut y = vec![0.0; positions * dp];
+        for p in 0..positions {
+            for r in 0..d {
+                y[p * dp + r] = (((p * 13 + r * 7) % 17) as f64 - 8.0) / 9.0;
+            }
+        }
+        let row: Vec<(usize, f64)> = (0..positions)
+            .step_by(3)
+            .map(|p| (p, 0.5 - (p % 4) as f64 * 0.3))
+            .collect();
+        let g: Vec<f64> = (0..d).map(|r| (r as f64 * 0.7).cos()).collect();
+        let (mut out, mut plain) = (vec![0.25; d], vec![0.25; d]);
+        let mut u: Vec<f64> = (0..positions).map(|p| p as f64 * 0.1).collect();
+        let mut u_plain = u.clone();
+        macro_rules! at_width {
+            ($($k:literal),*) => {
+                match dp {
+                    $($k => {
+                        add_rows::<$k>(&row, &y, &mut out);
+                        sub_products::<$k>(&y, &g, &mut u);
+                    })*
+                    _ => unreachable!("width {dp}"),
+                }
+            };
+        }
+        at_width!(8, 16, 24, 32, 40, 48, 56, 64);
+        for &(p, v) in &row {
+            for r in 0..d {
+                plain[r] += v * y[p * dp + r];
+            }
+        }
+        for (p, u) in u_plain.iter_mut().enumerate() {
+            *u -= (0..d).map(|r| y[p * dp + r] * g[r]).sum::<f64>();
+        }
+        // Sums in another order: equal to rounding (the terms are O(1), a few dozen each).
+        for r in 0..d {
+            assert!((out[r] - plain[r]).abs() <= 1e-13, "d {d} column {r}");
+        }
+        for p in 0..positions {
+            assert!((u[p] - u_plain[p]).abs() <= 1e-13, "d {d} position {p}");
+        }
     }
 }
