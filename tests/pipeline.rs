@@ -5,6 +5,7 @@ use tpdg::dataset::{Distribution, Drawer, ThetaSampler};
 use tpdg::predict::{
     FixedPredictor, NoPredictor, OnnxPredictor, OraclePredictor, PerturbPredictor, Strategy,
 };
+use tpdg::problem::assemble::Formulation;
 use tpdg::solve::{Path, SearchOutcome, SolveResponse, Status, solve_free_tf, solve_tpdg};
 use tpdg::{Config, Problem, Theta};
 
@@ -910,19 +911,11 @@ fn the_corrections_narrower_masks_give_the_answers_of_the_strategys_mask() {
             .expect("a prediction")
             .expect("in the models' domain");
         let keep = tpdg::solve::keep_mask(&cat, &strategy, cfg.tpdg.dilate_nodes);
-        let state = cat
-            .entries()
-            .zip(&keep)
-            .filter(|(e, k)| {
-                **k && matches!(
-                    e.family,
-                    tpdg::problem::Family::Glideslope | tpdg::problem::Family::Velocity
-                )
-            })
-            .count();
-        assert!(
-            state > tpdg::problem::assemble::CONDENSE_MAX_STATE_ENTRIES,
-            "{what}: {state} kept state entries (the case this test is for)"
+        // More than CONDENSE_MAX_STATE_ENTRIES kept glideslope and speed entries.
+        assert_eq!(
+            Formulation::for_keep(p.n, Some(&keep)),
+            Formulation::Sparse,
+            "{what}: the strategy's mask is in the sparse form (the case this test is for)"
         );
         let narrow = solve_tpdg(&p, &onnx, None);
         let q = drawer.draw(i).problem(&off).expect("the same draw");

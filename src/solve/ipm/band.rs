@@ -137,26 +137,60 @@ impl Band {
     }
 }
 
+/// Runs `$body` with the const `$k` set to `$width` when that is one of the border's widths
+/// with fixed-width kernels (the multiples of 8 up to 64, the largest border), else
+/// `$other`: one dispatch for every kernel that takes its width as a const parameter.
+macro_rules! by_width {
+    ($width:expr, $k:ident => $body:expr, _ => $other:expr) => {
+        match $width {
+            8 => {
+                const $k: usize = 8;
+                $body
+            }
+            16 => {
+                const $k: usize = 16;
+                $body
+            }
+            24 => {
+                const $k: usize = 24;
+                $body
+            }
+            32 => {
+                const $k: usize = 32;
+                $body
+            }
+            40 => {
+                const $k: usize = 40;
+                $body
+            }
+            48 => {
+                const $k: usize = 48;
+                $body
+            }
+            56 => {
+                const $k: usize = 56;
+                $body
+            }
+            64 => {
+                const $k: usize = 64;
+                $body
+            }
+            _ => $other,
+        }
+    };
+}
+pub(super) use by_width;
+
 impl Band {
     /// Solves (L D L') X = B in place for `k` right-hand sides stored row-major
     /// (`x[i * k + c]`): the columns advance together, so the inner loop has no dependency
     /// chain (the border's `K^-1 C'`, one call instead of `k`).
     pub fn solve_many(&self, x: &mut [f64], k: usize) {
-        match k {
-            8 => self.solve_many_fixed::<8>(x),
-            16 => self.solve_many_fixed::<16>(x),
-            24 => self.solve_many_fixed::<24>(x),
-            32 => self.solve_many_fixed::<32>(x),
-            40 => self.solve_many_fixed::<40>(x),
-            48 => self.solve_many_fixed::<48>(x),
-            56 => self.solve_many_fixed::<56>(x),
-            64 => self.solve_many_fixed::<64>(x),
-            _ => self.solve_many_any(x, k),
-        }
+        by_width!(k, K => self.solve_many_fixed::<K>(x), _ => self.solve_many_any(x, k))
     }
 
     /// [`Band::solve_many`] for a width known at compile time: the columns' loops unroll into
-    /// vector operations (the border, padded to 8 or 16 columns).
+    /// vector operations (the border, padded to a multiple of 8 columns: [`by_width`]).
     fn solve_many_fixed<const K: usize>(&self, x: &mut [f64]) {
         let (n, bw, w) = (self.n, self.bw, self.bw + 1);
         let x = &mut x[..n * K];

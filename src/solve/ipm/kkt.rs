@@ -18,7 +18,7 @@
 //! dense Schur complement: `[K C'; C -Q]` with `Q = W^2` (cones) or `delta` (equalities).
 //! Iterative refinement against the unregularised system removes the regularisation error.
 
-use super::band::{Band, cholesky, cholesky_solve};
+use super::band::{Band, by_width, cholesky, cholesky_solve};
 use super::cones::{Cone, MAX_SOC, Scaling};
 use super::split::Split;
 
@@ -61,7 +61,7 @@ pub(super) struct Kkt {
     /// `Y = K^-1 C'`, row-major over band positions (`y[p * dp + r]`, columns `d..dp` zero).
     y: Vec<f64>,
     /// `Y`'s row stride: the border's size rounded up to a multiple of 8 (each width up to
-    /// [`MAX_BORDER`] has fixed-width kernels: [`Band::solve_many`], `add_rows`,
+    /// [`MAX_BORDER`] has fixed-width kernels, `by_width`: [`Band::solve_many`], `add_rows`,
     /// `sub_products`, whose loops over the columns the compiler turns into vector
     /// operations).
     dp: usize,
@@ -75,8 +75,9 @@ pub(super) struct Kkt {
 /// sparse factorisation is the better tool).
 const MAX_BW: usize = 48;
 pub(super) const MAX_BORDER: usize = 64;
-// The border's widths are rounded up to multiples of 8, each with its own kernels.
-const _: () = assert!(MAX_BORDER % 8 == 0);
+// The border's widths are rounded up to multiples of 8, each with its own kernels up to 64
+// (`by_width`).
+const _: () = assert!(MAX_BORDER % 8 == 0 && MAX_BORDER <= 64);
 
 impl Kkt {
     /// Classifies rows and cones by the stages their columns belong to and lays out the band;
@@ -317,24 +318,14 @@ impl Kkt {
         for r in 0..d {
             let srow = &mut self.s[r * d..(r + 1) * d];
             let row = &self.border_rows[r];
-            match dp {
-                8 => add_rows::<8>(row, &self.y, srow),
-                16 => add_rows::<16>(row, &self.y, srow),
-                24 => add_rows::<24>(row, &self.y, srow),
-                32 => add_rows::<32>(row, &self.y, srow),
-                40 => add_rows::<40>(row, &self.y, srow),
-                48 => add_rows::<48>(row, &self.y, srow),
-                56 => add_rows::<56>(row, &self.y, srow),
-                64 => add_rows::<64>(row, &self.y, srow),
-                _ => {
-                    for &(p, v) in &self.border_rows[r] {
-                        let y = &self.y[p * dp..p * dp + d];
-                        for (sv, yv) in srow.iter_mut().zip(y) {
-                            *sv += v * yv;
-                        }
+            by_width!(dp, K => add_rows::<K>(row, &self.y, srow), _ => {
+                for &(p, v) in row {
+                    let y = &self.y[p * dp..p * dp + d];
+                    for (sv, yv) in srow.iter_mut().zip(y) {
+                        *sv += v * yv;
                     }
                 }
-            }
+            });
         }
         cholesky(&mut self.s, d);
     }
@@ -391,22 +382,13 @@ impl Kkt {
                 g[r] = cu - g[r];
             }
             cholesky_solve(&self.s, d, g);
-            match self.dp {
-                8 => sub_products::<8>(&self.y, g, fb),
-                16 => sub_products::<16>(&self.y, g, fb),
-                24 => sub_products::<24>(&self.y, g, fb),
-                32 => sub_products::<32>(&self.y, g, fb),
-                40 => sub_products::<40>(&self.y, g, fb),
-                48 => sub_products::<48>(&self.y, g, fb),
-                56 => sub_products::<56>(&self.y, g, fb),
-                64 => sub_products::<64>(&self.y, g, fb),
-                dp => {
-                    for (p, u) in fb.iter_mut().enumerate() {
-                        let y = &self.y[p * dp..p * dp + d];
-                        *u -= y.iter().zip(g.iter()).map(|(a, b)| a * b).sum::<f64>();
-                    }
+            let dp = self.dp;
+            by_width!(dp, K => sub_products::<K>(&self.y, g, fb), _ => {
+                for (p, u) in fb.iter_mut().enumerate() {
+                    let y = &self.y[p * dp..p * dp + d];
+                    *u -= y.iter().zip(g.iter()).map(|(a, b)| a * b).sum::<f64>();
                 }
-            }
+            });
             for &(e, off) in &self.border_eq {
                 dy[e] = g[off];
             }

@@ -1,5 +1,6 @@
 //! Cross-checks against Clarabel on the landing problem's own SOCPs.
 
+use super::band::by_width;
 use super::kkt::{MAX_BORDER, add_rows, sub_products};
 use super::*;
 use crate::config::Config;
@@ -452,18 +453,10 @@ fn the_border_kernels_give_the_plain_loops_values_at_every_width() {
         let (mut out, mut plain) = (vec![0.25; d], vec![0.25; d]);
         let mut u: Vec<f64> = (0..positions).map(|p| p as f64 * 0.1).collect();
         let mut u_plain = u.clone();
-        macro_rules! at_width {
-            ($($k:literal),*) => {
-                match dp {
-                    $($k => {
-                        add_rows::<$k>(&row, &y, &mut out);
-                        sub_products::<$k>(&y, &g, &mut u);
-                    })*
-                    _ => unreachable!("width {dp}"),
-                }
-            };
-        }
-        at_width!(8, 16, 24, 32, 40, 48, 56, 64);
+        by_width!(dp, K => {
+            add_rows::<K>(&row, &y, &mut out);
+            sub_products::<K>(&y, &g, &mut u);
+        }, _ => unreachable!("width {dp}"));
         for &(p, v) in &row {
             for r in 0..d {
                 plain[r] += v * y[p * dp + r];
