@@ -142,39 +142,14 @@ impl Band {
 /// `$other`: one dispatch for every kernel that takes its width as a const parameter.
 macro_rules! by_width {
     ($width:expr, $k:ident => $body:expr, _ => $other:expr) => {
+        by_width!(@arms $width, $k, $body, $other; 8 16 24 32 40 48 56 64)
+    };
+    (@arms $width:expr, $k:ident, $body:expr, $other:expr; $($w:literal)*) => {
         match $width {
-            8 => {
-                const $k: usize = 8;
+            $($w => {
+                const $k: usize = $w;
                 $body
-            }
-            16 => {
-                const $k: usize = 16;
-                $body
-            }
-            24 => {
-                const $k: usize = 24;
-                $body
-            }
-            32 => {
-                const $k: usize = 32;
-                $body
-            }
-            40 => {
-                const $k: usize = 40;
-                $body
-            }
-            48 => {
-                const $k: usize = 48;
-                $body
-            }
-            56 => {
-                const $k: usize = 56;
-                $body
-            }
-            64 => {
-                const $k: usize = 64;
-                $body
-            }
+            })*
             _ => $other,
         }
     };
