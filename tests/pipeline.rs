@@ -939,3 +939,33 @@ fn the_corrections_narrower_masks_give_the_answers_of_the_strategys_mask() {
         );
     }
 }
+
+/// Speculative solves on an idle core (`tpdg.speculate`, on by default) change when a solve
+/// runs, never what it answers: on the flight draws whose answers chain failed solves (draw 73:
+/// nine candidate final times; 24 and 169: the coarse check's steps up; 169 and 287: correction
+/// steps toward a failed final time), the answer with speculation is the answer without it, to
+/// the bit, with the same path and solves. A speculation counts only when it is the very solve
+/// the pipeline asks for from the same warm points, so nothing may move at all. (Under the
+/// test harness's other threads a speculation may not start: then both sides solve alike.)
+#[test]
+fn speculation_changes_the_time_only() {
+    let (cfg, onnx, drawer) = flight_draws(20261215);
+    assert!(cfg.tpdg.speculate, "on by default");
+    let mut off = cfg.clone();
+    off.tpdg.speculate = false;
+    for i in [24, 73, 169, 287] {
+        let what = format!("flight draw {i} of seed 20261215");
+        let on = solve_tpdg(&drawer.draw(i).problem(&cfg).expect("valid"), &onnx, None);
+        let q = drawer.draw(i).problem(&off).expect("the same draw");
+        let plain = solve_tpdg(&q, &onnx, None);
+        assert_eq!(on.path, plain.path, "{what}");
+        assert_eq!(on.solves, plain.solves, "{what}");
+        let (a, b) = (
+            on.solution.as_ref().expect("an answer"),
+            plain.solution.as_ref().expect("an answer"),
+        );
+        assert!(a.guard.passed, "{what}: verified");
+        assert_eq!(a.tf_s.to_bits(), b.tf_s.to_bits(), "{what}: tf");
+        assert_eq!(a.fuel_kg.to_bits(), b.fuel_kg.to_bits(), "{what}: fuel");
+    }
+}

@@ -171,6 +171,9 @@ pub struct TpdgConfig {
     /// within 1e-7, fuel within a millionth of its dual bound) is the answer when it passes the
     /// full-problem checker, instead of iterating on to `reduced_tol`.
     pub reduced_accept_verified: bool,
+    /// While a core is idle, the reduced solve a failure would call for next runs on it at once
+    /// with the one it follows (`solve::pipeline::spec`): the same answers, sooner.
+    pub speculate: bool,
 }
 
 impl Config {

@@ -24,14 +24,14 @@
 //! itself only returns verified trajectories.
 
 mod coarse;
+mod spec;
 mod tf_step;
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use super::divert::{no_landing_certificate, starts_outside_glideslope};
-use super::fixed::{
-    FixedOutcome, make_reduced_lossless, solve_fixed_tf_kept, solve_fixed_tf_reduced,
-};
+use super::fixed::{FixedOutcome, make_reduced_lossless};
 use super::response::{Optimality, Path, PipelineReport, SolveResponse, Timings};
 use super::search::{ScanStart, solve_free_tf_from};
 use super::solution::Solution;
@@ -72,6 +72,10 @@ struct Run<'a> {
     solves: usize,
     /// Final times tried whose reduced problem was certified infeasible.
     infeasible_at: Vec<f64>,
+    /// Reduced solves started ahead on an idle core (`tpdg.speculate`, [`spec`]).
+    ahead: spec::Queue,
+    /// The problem, shared with speculative solves (made at the first).
+    shared: Option<Arc<Problem>>,
 }
 
 impl Run<'_> {
@@ -121,11 +125,10 @@ impl Run<'_> {
             warm_verdict_optional: verdict_optional,
             ..self.problem.config.reduced_solver()
         };
-        // The fuel slope (one assembly) only feeds the final-time correction.
-        let out = if self.problem.config.tpdg.tf_correction {
-            solve_fixed_tf_reduced(self.problem, tf, keep, &solver, self.time_limit())
-        } else {
-            solve_fixed_tf_kept(self.problem, tf, Some(keep), &solver, self.time_limit())
+        let n = self.problem.n;
+        let out = match self.ahead.take(tf, Some(keep), n, verdict_optional) {
+            Some(out) => out,
+            None => spec::solve_reduced(self.problem, tf, keep, &solver, self.time_limit()),
         };
         self.solves += 1;
         let elapsed = ms(t);
@@ -205,7 +208,17 @@ impl Run<'_> {
         // A first plan stops after this many final times, all certified infeasible, from the first.
         let most = self.problem.config.tpdg.first_plan_max_infeasible_tfs;
         let stop_after = (most > 0 && !self.problem.is_replan()).then_some(most);
-        'tf: for &tf in candidates {
+        // Speculation on the next candidate only where this one often fails: after a failed
+        // one, or first on a re-plan near touchdown (the feasible edge close above its time to
+        // go). Elsewhere the first passes 96 to 99 % of the time, and a solve on the other
+        // core slows this one's by about a tenth.
+        let tcfg = &self.problem.config.tpdg;
+        let near_touchdown = tcfg.use_previous_plan
+            && self
+                .problem
+                .tf_hint_s
+                .is_some_and(|h| h < tcfg.near_touchdown_s);
+        'tf: for (i, &tf) in candidates.iter().enumerate() {
             if self.expired() {
                 break;
             }
@@ -220,6 +233,15 @@ impl Run<'_> {
             for round in 0..=max_rounds {
                 if self.expired() {
                     break 'tf;
+                }
+                if round == 0 && (i > 0 || near_touchdown) {
+                    let attempts = report.tf_attempts;
+                    let defers = defer.is_some();
+                    if let Some(next) =
+                        self.next_candidate(candidates, i, defers, stop_after, attempts)
+                    {
+                        self.speculate(next, keep, false, tf);
+                    }
                 }
                 match self.reduced(tf, keep, round == 0) {
                     Reduced::Passed(sol) => return Some(sol),
@@ -285,6 +307,7 @@ pub fn solve_tpdg(
     predictor: &dyn StrategyPredictor,
     deadline: Option<Instant>,
 ) -> SolveResponse {
+    let _busy = spec::Busy::enter();
     super::reuse::scoped(|| pipeline(problem, predictor, deadline))
 }
 
@@ -302,6 +325,8 @@ fn pipeline(
         timings: Timings::default(),
         solves: 0,
         infeasible_at: Vec::new(),
+        ahead: spec::Queue::default(),
+        shared: None,
     };
     let full_size = problem_size(problem.n, None);
     let mut report = PipelineReport {

@@ -26,6 +26,7 @@
 //! `tpdg.reduced_warm_start`, see [`crate::solve::warm`]).
 
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
@@ -45,6 +46,7 @@ const SLOTS: usize = 6;
 
 /// The sparsity pattern and cones of a problem: what a cached solver or a warm point belongs
 /// to (the constraint rows depend on the keep mask only, not on the final time).
+#[derive(Clone)]
 struct Pattern {
     p_colptr: Vec<usize>,
     p_rowval: Vec<usize>,
@@ -94,10 +96,14 @@ struct Pool {
     reused: usize,
     /// The last solved point of each pattern, for warm starts ([`warm_point`]).
     warm: Vec<Warm>,
+    /// Warm points kept so far ([`keep_warm`] calls): a [`Fork`] is current while this has
+    /// not moved since it was made.
+    warm_writes: u64,
 }
 
 /// A solved problem's primal-dual point (Clarabel's convention: `q + A' z = 0`, `A x + s = b`),
 /// with the pattern and final time it belongs to.
+#[derive(Clone)]
 struct Warm {
     pattern: Pattern,
     tf: f64,
@@ -125,6 +131,7 @@ pub fn keep_warm(socp: &Socp, x: &[f64], z: &[f64], s: &[f64]) {
     let Ok(mut pool) = pool.lock() else {
         return;
     };
+    pool.warm_writes += 1;
     pool.warm.retain(|w| !w.pattern.is_of(socp));
     if pool.warm.len() == SLOTS {
         pool.warm.remove(0);
@@ -145,6 +152,73 @@ pub fn keep_warm(socp: &Socp, x: &[f64], z: &[f64], s: &[f64]) {
 /// A scope's cache, to hand to work on another thread ([`within`]).
 pub struct Handle(Option<Arc<Mutex<Pool>>>);
 
+/// A copy of this thread's scope for one solve that may or may not count: a speculative solve
+/// on another core (`solve::pipeline`'s speculation) runs [`within`] its [`Fork::handle`], from
+/// the warm points the scope had when the fork was made, and keeps its own into the copy. The
+/// solve counts only while the fork is [`current`](Fork::current) (no warm point was kept in the
+/// scope since), and then [`Fork::adopt`] makes the scope what the same solve run in it would
+/// have left: its warm points the copy's. So a speculative answer is bit for bit the one the
+/// scope would have given (the copy's solvers are new ones, which answer as reused ones do).
+pub struct Fork {
+    /// The scope forked (none outside a scope) and its warm writes then.
+    parent: Option<(Arc<Mutex<Pool>>, u64)>,
+    /// The copy the speculative solve runs in.
+    child: Arc<Mutex<Pool>>,
+}
+
+/// A [`Fork`] of this thread's scope (of an empty one outside a scope, where nothing is warm).
+pub fn fork() -> Fork {
+    let parent = handle().0;
+    let (warm, at) = parent
+        .as_ref()
+        .and_then(|p| p.lock().ok())
+        .map(|p| (p.warm.clone(), p.warm_writes))
+        .unwrap_or_default();
+    Fork {
+        parent: parent.map(|p| (p, at)),
+        child: Arc::new(Mutex::new(Pool {
+            warm,
+            ..Pool::default()
+        })),
+    }
+}
+
+impl Fork {
+    /// The copy, to run the speculative solve [`within`].
+    pub fn handle(&self) -> Handle {
+        Handle(Some(self.child.clone()))
+    }
+
+    /// Whether the scope kept no warm point since the fork: a solve run in the copy now would
+    /// have started from the same points in the scope.
+    pub fn current(&self) -> bool {
+        self.parent
+            .as_ref()
+            .is_none_or(|(p, at)| p.lock().is_ok_and(|p| p.warm_writes == *at))
+    }
+
+    /// Takes the copy's warm points (and its solvers) into the scope, as if the solve had run
+    /// there; call it only while [`current`](Fork::current).
+    pub fn adopt(self) {
+        let Some((parent, _)) = self.parent else {
+            return;
+        };
+        let (Ok(mut parent), Ok(mut child)) = (parent.lock(), self.child.lock()) else {
+            return;
+        };
+        if child.warm_writes > 0 {
+            parent.warm = std::mem::take(&mut child.warm);
+            parent.warm_writes += child.warm_writes;
+        }
+        for slot in child.slots.drain(..) {
+            if parent.slots.len() == SLOTS {
+                parent.slots.remove(0);
+            }
+            parent.slots.push(slot);
+        }
+    }
+}
+
 /// This thread's scope: its depth and cache.
 #[derive(Default)]
 struct Reuse {
@@ -154,6 +228,46 @@ struct Reuse {
 
 thread_local! {
     static REUSE: RefCell<Reuse> = RefCell::new(Reuse::default());
+    /// Set while this thread solves for a caller that may call the solve off ([`with_call_off`]).
+    static CALL_OFF: RefCell<Option<Arc<AtomicBool>>> = const { RefCell::new(None) };
+}
+
+/// Runs `f` with `flag` as its call-off switch: once it is set, the solvers `f` runs on this
+/// thread stop at their next iteration (Clarabel's termination callback, the structured
+/// method's loop), and their answers are worth nothing. For a speculative solve that is no
+/// longer wanted (`solve::pipeline`'s speculation): the core is free again at once.
+pub fn with_call_off<R>(flag: Arc<AtomicBool>, f: impl FnOnce() -> R) -> R {
+    let saved = CALL_OFF.with(|c| c.replace(Some(flag)));
+    /// Restores the thread's switch when dropped (also on unwinding).
+    struct Restore(Option<Arc<AtomicBool>>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            CALL_OFF.with(|c| *c.borrow_mut() = self.0.take());
+        }
+    }
+    let _restore = Restore(saved);
+    f()
+}
+
+/// Whether the solve running on this thread was called off ([`with_call_off`]).
+pub fn called_off() -> bool {
+    CALL_OFF.with(|c| {
+        c.borrow()
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::Relaxed))
+    })
+}
+
+/// Solves with `solver`, stopping when the thread's solve is called off ([`with_call_off`]).
+fn solve_with_call_off(solver: &mut DefaultSolver<f64>) {
+    let flag = CALL_OFF.with(|c| c.borrow().clone());
+    if let Some(flag) = flag {
+        solver.set_termination_callback(move |_| flag.load(Ordering::Relaxed));
+        solver.solve();
+        solver.unset_termination_callback();
+    } else {
+        solver.solve();
+    }
 }
 
 /// Leaves a scope when dropped (also on unwinding).
@@ -258,7 +372,7 @@ pub fn solve<R>(
             && s.update_b(&socp.b).is_ok()
             && s.update_settings(settings.clone()).is_ok();
         if updated {
-            s.solve();
+            solve_with_call_off(s);
             let out = read(s);
             put(pool, slot, true);
             return Ok(out);
@@ -266,7 +380,7 @@ pub fn solve<R>(
     }
     let mut solver =
         DefaultSolver::new(p, &socp.q, a, &socp.b, cones, settings).map_err(|e| e.to_string())?;
-    solver.solve();
+    solve_with_call_off(&mut solver);
     let out = read(&solver);
     if let Some(pool) = &pool {
         let slot = Slot {
@@ -377,6 +491,37 @@ mod tests {
             "the second solve reused the other thread's solver"
         );
         assert_eq!(reused_fuel, new);
+    }
+
+    /// A fork counts while its scope keeps nothing warm, and adopting it gives the scope the
+    /// warm point its solve kept in the copy: what that solve would have left in the scope.
+    #[test]
+    fn a_fork_counts_only_while_its_scope_keeps_nothing_warm() {
+        let cfg = Config::default();
+        let theta = Theta::nominal().validate(&cfg.limits).expect("valid");
+        let p = Problem::new(&cfg, &theta);
+        let socp = crate::problem::assemble::assemble(&p, 50.0, None);
+        let (n, m) = (socp.q.len(), socp.b.len());
+        let (x, z, s) = (vec![1.0; n], vec![2.0; m], vec![3.0; m]);
+        scoped(|| {
+            let f = fork();
+            assert!(f.current());
+            within(&f.handle(), || keep_warm(&socp, &x, &z, &s));
+            assert!(f.current(), "the copy's warm point is not the scope's");
+            assert!(
+                warm_point(&socp).is_none(),
+                "nothing warm in the scope before adopting"
+            );
+            f.adopt();
+            let adopted = warm_point(&socp).expect("adopted");
+            assert_eq!(
+                (adopted.x, adopted.z, adopted.s),
+                (x.clone(), z.clone(), s.clone())
+            );
+            let g = fork();
+            keep_warm(&socp, &x, &z, &s);
+            assert!(!g.current(), "the scope kept a warm point after the fork");
+        });
     }
 
     /// Reuse is off outside a scope, on inside, and the cache is gone after the scope.

@@ -304,6 +304,10 @@ impl<'a> Ipm<'a> {
         let mut iter = 0;
         let mut last_almost: Option<IpmSolution> = None;
         loop {
+            // A speculative solve no longer wanted stops here (its answer is thrown away).
+            if crate::solve::reuse::called_off() {
+                return self.stop(last_almost, IpmStatus::Stalled, iter);
+            }
             // Residuals and the stopping test.
             rx.iter_mut().for_each(|r| *r = 0.0);
             p.add_times_t(1.0, &self.y, &self.z, &mut rx);

@@ -12,9 +12,10 @@
 //! Nothing here is trusted: the reduced solve and the guard still decide, and a coarse verdict
 //! never enters the correction's floors.
 
+use std::sync::Arc;
 use std::time::Instant;
 
-use super::{Run, ms};
+use super::{Run, ms, spec};
 use crate::problem::Problem;
 use crate::solve::fixed::{FixedOutcome, solve_fixed_tf_kept};
 
@@ -43,19 +44,37 @@ impl Run<'_> {
         let steps = cfg.coarse_edge_max_steps;
         let margin = cfg.coarse_edge_margin_rel;
         let t = Instant::now();
-        let coarse = coarse_problem(self.problem, nodes);
+        let coarse = Arc::new(coarse_problem(self.problem, nodes));
         let solver = coarse.config.reduced_solver();
         let (limit, deadline) = (self.time_limit(), self.deadline);
         let mut solves = 0;
-        let mut feasible = |tf: f64| {
+        // The solve a refusal calls for next starts ahead on an idle core (`spec`).
+        let mut ahead = cfg.speculate.then(spec::Queue::default);
+        let mut feasible = |tf: f64, next: Option<f64>| {
             if deadline.is_some_and(|d| Instant::now() >= d) {
                 return None;
             }
             solves += 1;
-            Some(matches!(
-                solve_fixed_tf_kept(&coarse, tf, None, &solver, limit),
-                FixedOutcome::Optimal(_)
-            ))
+            let Some(ahead) = ahead.as_mut() else {
+                let out = solve_fixed_tf_kept(&coarse, tf, None, &solver, limit);
+                return Some(matches!(out, FixedOutcome::Optimal(_)));
+            };
+            if let Some(next) = next {
+                let (problem, sc) = (coarse.clone(), solver.clone());
+                let key = spec::Key {
+                    tf: next,
+                    keep: None,
+                    nodes,
+                    verdict_optional: false,
+                };
+                ahead.push(key, (tf, None, nodes, false), move || {
+                    solve_fixed_tf_kept(&problem, next, None, &sc, limit)
+                });
+            }
+            let out = ahead
+                .take(tf, None, nodes, false)
+                .unwrap_or_else(|| solve_fixed_tf_kept(&coarse, tf, None, &solver, limit));
+            Some(matches!(out, FixedOutcome::Optimal(_)))
         };
         let check = first * (1.0 + margin);
         let found = step_up_to_edge(&mut feasible, check, hi, step, steps, halvings);
@@ -68,29 +87,34 @@ impl Run<'_> {
 /// The shortest final time `feasible` accepts above `check`, when it refuses `check`: steps of
 /// `step` (relative) up from `check`, at most `steps` of them and never past `hi`, then `halvings`
 /// bisections of the last step; the result is a final time `feasible` accepted. `None` when it
-/// accepts `check`, accepts none of the steps, or answers `None` (the deadline passed).
+/// accepts `check`, accepts none of the steps, or answers `None` (the deadline passed). Each call
+/// of `feasible` also names the final time it asks next if this one is refused (none when a
+/// refusal ends the search): the solve to speculate on.
 fn step_up_to_edge(
-    feasible: &mut impl FnMut(f64) -> Option<bool>,
+    feasible: &mut impl FnMut(f64, Option<f64>) -> Option<bool>,
     check: f64,
     hi: f64,
     step: f64,
     steps: usize,
     halvings: usize,
 ) -> Option<f64> {
-    if feasible(check)? {
+    // The step up from `below` with `left` steps left (none past `hi`).
+    let up = |below: f64, left: usize| {
+        let tf = (below * (1.0 + step)).min(hi);
+        (left > 0 && tf > below).then_some(tf)
+    };
+    if feasible(check, up(check, steps))? {
         return None;
     }
     let mut below = check;
-    for _ in 0..steps {
-        let tf = (below * (1.0 + step)).min(hi);
-        if tf <= below {
-            return None;
-        }
-        if feasible(tf)? {
+    for taken in 0..steps {
+        let tf = up(below, steps - taken)?;
+        if feasible(tf, up(tf, steps - taken - 1))? {
             let mut above = tf;
-            for _ in 0..halvings {
+            for left in (0..halvings).rev() {
                 let mid = 0.5 * (below + above);
-                match feasible(mid) {
+                let refused = (left > 0).then_some(0.5 * (mid + above));
+                match feasible(mid, refused) {
                     Some(true) => above = mid,
                     Some(false) => below = mid,
                     None => break,
@@ -116,8 +140,8 @@ mod tests {
     use super::step_up_to_edge;
 
     /// A feasibility that accepts final times from `edge` on, counting its calls.
-    fn from(edge: f64, calls: &mut usize) -> impl FnMut(f64) -> Option<bool> + '_ {
-        move |tf| {
+    fn from(edge: f64, calls: &mut usize) -> impl FnMut(f64, Option<f64>) -> Option<bool> + '_ {
+        move |tf, _| {
             *calls += 1;
             Some(tf >= edge)
         }
@@ -132,6 +156,30 @@ mod tests {
         let last_step = 10.0 * 1.08f64.powi(3) - 10.0 * 1.08f64.powi(2);
         assert!(tf >= 12.3 && tf - 12.3 <= last_step / 8.0 + 1e-12, "{tf}");
         assert_eq!(calls, 1 + 3 + 3);
+    }
+
+    /// The final time each call names for after a refusal is the one asked next when the call
+    /// was refused (the speculation's solve), to the bit; none where a refusal ends the search.
+    #[test]
+    fn each_call_names_the_final_time_a_refusal_asks_next() {
+        for (edge, hi, steps) in [(12.3, 100.0, 6), (20.0, 100.0, 6), (10.9, 11.0, 6)] {
+            let mut calls: Vec<(f64, Option<f64>, bool)> = Vec::new();
+            let mut feasible = |tf: f64, next: Option<f64>| {
+                calls.push((tf, next, tf >= edge));
+                Some(tf >= edge)
+            };
+            step_up_to_edge(&mut feasible, 10.0, hi, 0.08, steps, 3);
+            for pair in calls.windows(2) {
+                let ((_, next, accepted), (asked, _, _)) = (pair[0], pair[1]);
+                if !accepted {
+                    assert_eq!(next.map(f64::to_bits), Some(asked.to_bits()), "{calls:?}");
+                }
+            }
+            let &(_, next, accepted) = calls.last().expect("a call");
+            if !accepted {
+                assert_eq!(next, None, "the last refusal ended the search: {calls:?}");
+            }
+        }
     }
 
     #[test]
@@ -159,7 +207,7 @@ mod tests {
     #[test]
     fn a_passed_deadline_stops_the_steps() {
         let mut left = 2;
-        let mut feasible = |tf: f64| {
+        let mut feasible = |tf: f64, _: Option<f64>| {
             if left == 0 {
                 return None;
             }
