@@ -14,12 +14,12 @@
 //! warm, as a failure does); its warm point is then adopted. So its outcome is bit for bit the
 //! one the pipeline would have computed itself, and the answer, its solves and its path are
 //! the same with or without speculation (`tests/pipeline.rs`,
-//! `speculation_changes_the_time_only`). A speculation that is not asked for is dropped (a
-//! solve already running finishes on its core and is thrown away).
+//! `speculation_changes_the_time_only`). A speculation that is not asked for is dropped, and a
+//! solve of it already running is called off at its next iteration ([`reuse::with_call_off`]).
 //!
-//! **Only on idle cores.** A process-wide count of threads busy with T-PDG answers and their
-//! speculative solves ([`Busy`]) gates each start: under load (the service's workers on every
-//! core) nothing is speculated, and throughput is what it was.
+//! **Only on idle cores.** A process-wide count of threads busy with T-PDG answers and of
+//! wanted speculations ([`Busy`]; one called off counts no more) gates each start: under load
+//! (the service's workers on every core) nothing is speculated, and throughput is what it was.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, OnceLock};
@@ -144,7 +144,7 @@ impl Cell {
     }
 }
 
-/// A reduced solve started ahead of the pipeline's asking, on rayon's pool.
+/// A reduced solve started ahead of the pipeline's asking, on the speculation thread.
 pub(super) struct Ahead {
     key: Key,
     cell: Arc<Cell>,
@@ -154,8 +154,9 @@ pub(super) struct Ahead {
 }
 
 impl Ahead {
-    /// Starts `solve` (the solve of `key`) on rayon's pool inside a fork of this thread's scope,
-    /// when a core is idle (`waiting` busy threads counted as idle); `None` otherwise.
+    /// Starts `solve` (the solve of `key`) on the speculation thread inside a fork of this
+    /// thread's scope, when a core is idle (`waiting` busy threads counted as idle); `None`
+    /// otherwise.
     pub(super) fn start(
         key: Key,
         waiting: usize,
