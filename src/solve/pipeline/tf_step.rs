@@ -319,22 +319,20 @@ impl Run<'_> {
             if (tf - tf_a).abs() < 1e-9 * tf_a {
                 break;
             }
-            if retry.is_none() {
-                // The step a failure here calls for next: halfway back toward tf_a (a
-                // tenth-odd of the way from a failed young time to go), as the floor and
-                // ceiling rules above place it.
-                let frac = if young && probed.is_some_and(|p| same(p, tf)) {
-                    cfg.probe_floor_frac
-                } else {
-                    0.5
-                };
-                let next = if tf < tf_a {
-                    tf + frac * (tf_a - tf)
-                } else {
-                    0.5 * (tf + tf_a)
-                };
-                self.speculate(next, &keep, true, tf);
-            }
+            // The step a failure here calls for next, started ahead on an idle core (`spec`):
+            // halfway back toward tf_a (`tpdg.probe_floor_frac` of the way from a failed young
+            // time to go), as the floor and ceiling rules above place it.
+            let frac = if young && probed.is_some_and(|p| same(p, tf)) {
+                cfg.probe_floor_frac
+            } else {
+                0.5
+            };
+            let next = if tf < tf_a {
+                tf + frac * (tf_a - tf)
+            } else {
+                0.5 * (tf + tf_a)
+            };
+            self.speculate(next, &keep, true, tf);
             let sol = match self.step(tf, &keep) {
                 Reduced::Passed(sol) | Reduced::MadeLossless(sol) => sol,
                 Reduced::Violated(v) if !v.is_empty() && step_repairs < cfg.max_repair_rounds => {
