@@ -33,6 +33,18 @@ fn flight_draws_without_coarse_check(seed: u64) -> (Config, OnnxPredictor, Drawe
     (cfg, onnx, drawer)
 }
 
+/// Draw `i` of `drawer` answered under each of two configurations (a feature on and off), for
+/// the tests that a feature changes no answer; `None` when the draw is no valid request.
+fn answers_under(
+    drawer: &Drawer,
+    onnx: &OnnxPredictor,
+    i: u64,
+    configs: [&Config; 2],
+) -> Option<[SolveResponse; 2]> {
+    let answer = |cfg: &Config| Some(solve_tpdg(&drawer.draw(i).problem(cfg)?, onnx, None));
+    Some([answer(configs[0])?, answer(configs[1])?])
+}
+
 /// The full search's optimum of `p`, which must be feasible (`what` names it in the panic).
 fn full_optimum(p: &Problem, what: &str) -> tpdg::solve::Solution {
     let SearchOutcome::Optimal { solution, .. } = solve_free_tf(p, None).outcome else {
@@ -845,12 +857,9 @@ fn warm_started_follow_up_solves_give_the_answers_of_clarabel_alone() {
     let (mut follow_ups, mut warm_answers) = (0, 0);
     for i in 0..24 {
         let what = format!("draw {i}");
-        let Some(p) = drawer.draw(i).problem(&cfg) else {
+        let Some([on, without]) = answers_under(&drawer, &onnx, i, [&cfg, &off]) else {
             continue;
         };
-        let on = solve_tpdg(&p, &onnx, None);
-        let q = drawer.draw(i).problem(&off).expect("the same draw");
-        let without = solve_tpdg(&q, &onnx, None);
         assert_eq!(on.status, without.status, "{what}");
         assert_eq!(on.path, without.path, "{what}");
         assert_eq!(on.solves, without.solves, "{what}");
@@ -917,9 +926,7 @@ fn the_corrections_narrower_masks_give_the_answers_of_the_strategys_mask() {
             Formulation::Sparse,
             "{what}: the strategy's mask is in the sparse form (the case this test is for)"
         );
-        let narrow = solve_tpdg(&p, &onnx, None);
-        let q = drawer.draw(i).problem(&off).expect("the same draw");
-        let full = solve_tpdg(&q, &onnx, None);
+        let [narrow, full] = answers_under(&drawer, &onnx, i, [&cfg, &off]).expect("valid");
         assert_eq!(narrow.path, full.path, "{what}");
         assert!(
             matches!(narrow.path, Path::Reduced | Path::Repaired),
@@ -955,9 +962,7 @@ fn speculation_changes_the_time_only() {
     off.tpdg.speculate = false;
     for i in [24, 73, 169, 287] {
         let what = format!("flight draw {i} of seed 20261215");
-        let on = solve_tpdg(&drawer.draw(i).problem(&cfg).expect("valid"), &onnx, None);
-        let q = drawer.draw(i).problem(&off).expect("the same draw");
-        let plain = solve_tpdg(&q, &onnx, None);
+        let [on, plain] = answers_under(&drawer, &onnx, i, [&cfg, &off]).expect("valid");
         assert_eq!(on.path, plain.path, "{what}");
         assert_eq!(on.solves, plain.solves, "{what}");
         let (a, b) = (

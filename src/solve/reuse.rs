@@ -101,6 +101,16 @@ struct Pool {
     warm_writes: u64,
 }
 
+impl Pool {
+    /// Caches `slot` in place of the oldest when the cache is full.
+    fn cache(&mut self, slot: Slot) {
+        if self.slots.len() == SLOTS {
+            self.slots.remove(0);
+        }
+        self.slots.push(slot);
+    }
+}
+
 /// A solved problem's primal-dual point (Clarabel's convention: `q + A' z = 0`, `A x + s = b`),
 /// with the pattern and final time it belongs to.
 #[derive(Clone)]
@@ -210,11 +220,8 @@ impl Fork {
             parent.warm = std::mem::take(&mut child.warm);
             parent.warm_writes += child.warm_writes;
         }
-        for slot in child.slots.drain(..) {
-            if parent.slots.len() == SLOTS {
-                parent.slots.remove(0);
-            }
-            parent.slots.push(slot);
+        for slot in std::mem::take(&mut child.slots) {
+            parent.cache(slot);
         }
     }
 }
@@ -355,10 +362,7 @@ pub fn solve<R>(
     };
     let put = |pool: &Mutex<Pool>, slot: Slot, reused: bool| {
         if let Ok(mut pool) = pool.lock() {
-            if pool.slots.len() == SLOTS {
-                pool.slots.remove(0);
-            }
-            pool.slots.push(slot);
+            pool.cache(slot);
             pool.reused += usize::from(reused);
         }
     };

@@ -49,17 +49,14 @@ impl Run<'_> {
         let (limit, deadline) = (self.time_limit(), self.deadline);
         let mut solves = 0;
         // The solve a refusal calls for next starts ahead on an idle core (`spec`).
-        let mut ahead = cfg.speculate.then(spec::Queue::default);
+        let speculate = cfg.speculate;
+        let mut ahead = spec::Queue::default();
         let mut feasible = |tf: f64, next: Option<f64>| {
             if deadline.is_some_and(|d| Instant::now() >= d) {
                 return None;
             }
             solves += 1;
-            let Some(ahead) = ahead.as_mut() else {
-                let out = solve_fixed_tf_kept(&coarse, tf, None, &solver, limit);
-                return Some(matches!(out, FixedOutcome::Optimal(_)));
-            };
-            if let Some(next) = next {
+            if let Some(next) = next.filter(|_| speculate) {
                 let (problem, sc) = (coarse.clone(), solver.clone());
                 let key = spec::Key {
                     tf: next,
@@ -67,7 +64,7 @@ impl Run<'_> {
                     nodes,
                     verdict_optional: false,
                 };
-                ahead.push(key, (tf, None, nodes, false), move || {
+                ahead.push(key, tf, move || {
                     solve_fixed_tf_kept(&problem, next, None, &sc, limit)
                 });
             }

@@ -283,7 +283,6 @@ impl Run<'_> {
             nodes: n,
             verdict_optional,
         };
-        let asked = (asked, Some(keep), n, verdict_optional);
         self.ahead.push(key, asked, move || {
             solve_reduced(&problem, tf, &mask, &solver, limit)
         });
@@ -344,19 +343,25 @@ pub(super) struct Queue {
 
 impl Queue {
     /// Starts `solve`, the solve of `key`, ahead, when a core is idle (this round's asked-for
-    /// solve, `asked`, counted idle when a speculation of it is already running: the thread
-    /// waits for it).
+    /// solve, at `asked_tf` with `key`'s mask, grid and verdict, counted idle when a
+    /// speculation of it is already running: the thread waits for it).
     pub(super) fn push(
         &mut self,
         key: Key,
-        asked: (f64, Option<&[bool]>, usize, bool),
+        asked_tf: f64,
         solve: impl FnOnce() -> FixedOutcome + Send + 'static,
     ) {
-        let (tf, keep, nodes, verdict_optional) = asked;
         let waiting = self
             .ahead
             .iter()
-            .filter(|(_, a)| a.running_for(tf, keep, nodes, verdict_optional))
+            .filter(|(_, a)| {
+                a.running_for(
+                    asked_tf,
+                    key.keep.as_deref(),
+                    key.nodes,
+                    key.verdict_optional,
+                )
+            })
             .count();
         if let Some(a) = Ahead::start(key, waiting, solve) {
             self.ahead.push((self.round, a));
